@@ -1,0 +1,1 @@
+"""lang package (see ARCHITECTURE in README)."""

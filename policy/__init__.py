@@ -1,0 +1,1 @@
+"""policy package (see ARCHITECTURE in README)."""

@@ -1,0 +1,1 @@
+"""segmenters package (see ARCHITECTURE in README)."""
