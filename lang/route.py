@@ -1,0 +1,56 @@
+"""Route instructions to tasks: ``python -m lang.route [OPTIONS] [INSTRUCTION ...]``.
+
+Reads instructions from the arguments, or one per line from standard input, and prints one
+line per instruction: the task name (or ``unknown``), a tab, the confidence (cosine similarity
+to the K-Means centroid, 4 decimals). A blank input line prints ``unknown<TAB>0.0000`` so that
+output lines stay aligned with input lines. Progress messages go to standard error.
+
+    echo "open the drawer" | python -m lang.route
+    python -m lang.route --raw "turn on the green led" "make me a sandwich"
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from lang.build import RouterSettings, get_router
+from lang.encoders import DEFAULT_ENCODER, ENCODERS, EncoderError
+from lang.instructions import TRAIN_PATH, InstructionSetError
+from lang.router import UNKNOWN
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m lang.route", description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("instructions", nargs="*", help="instructions to route (default: read stdin, one per line)")
+    p.add_argument("--encoder", default=DEFAULT_ENCODER,
+                   help=f"encoder name ({', '.join(sorted(ENCODERS))}) or a local sentence-transformers folder")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--finetuned", dest="finetune", action="store_true", default=True,
+                   help="fine-tuned encoder (default)")
+    g.add_argument("--raw", dest="finetune", action="store_false", help="the encoder as shipped, not fine-tuned")
+    p.add_argument("--train", default=str(TRAIN_PATH), help="train instruction file the router is fitted on")
+    p.add_argument("--cache-dir", default=None, help="router cache (default $SEARCH_POLICY_CACHE or ~/.cache/search-policy)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--rebuild", action="store_true", help="refit the router even if it is cached")
+    a = p.parse_args(argv)
+
+    try:
+        router = get_router(a.encoder, a.finetune, instructions=a.train, settings=RouterSettings(seed=a.seed),
+                            cache_dir=a.cache_dir, rebuild=a.rebuild)
+    except (EncoderError, InstructionSetError, ValueError, ImportError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    lines = a.instructions if a.instructions else [line.rstrip("\n") for line in sys.stdin]
+    texts = [t for t in lines if t.strip()]
+    routed = iter(router.route_batch(texts) if texts else [])
+    for t in lines:
+        task, conf = next(routed) if t.strip() else (UNKNOWN, 0.0)
+        print(f"{task}\t{conf:.4f}")
+    sys.stdout.flush()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,108 @@
+"""Pick fine-tuning settings by cross-validation on the train phrasings only.
+
+``python -m lang.select [--encoder minilm] [--folds 3] [--out results/lang]`` runs every
+candidate in ``CANDIDATES`` (plus the raw encoder as a baseline) through
+:func:`lang.crossval.cross_validate` and writes ``finetune_selection.md`` / ``.json``: held-out
+routing accuracy, ARI / NMI / silhouette of K-Means on each fold's train part, and fine-tuning
+seconds. The best candidate (highest held-out accuracy, then ARI, then fewer seconds) is
+what ``FinetuneConfig``'s defaults should be; the test set is never read here.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import shlex
+import sys
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+from lang.crossval import cross_validate
+from lang.encoders import DEFAULT_ENCODER, load_encoder
+from lang.finetune import FinetuneConfig
+from lang.instructions import TRAIN_PATH, fingerprint, load_train
+
+CANDIDATES: tuple[FinetuneConfig, ...] = (
+    FinetuneConfig(loss="batch_all_triplet", lr=2e-5),  # the trainer's default learning rate
+    FinetuneConfig(loss="batch_all_triplet", lr=2e-4),
+    FinetuneConfig(loss="batch_all_triplet", lr=5e-4),
+    FinetuneConfig(loss="batch_all_triplet", lr=1e-3),
+    FinetuneConfig(loss="batch_all_triplet", lr=5e-4, epochs=6),
+    FinetuneConfig(loss="batch_hard_soft_margin", lr=2e-4),
+    FinetuneConfig(loss="batch_hard_soft_margin", lr=1e-3),
+    FinetuneConfig(loss="mnrl", lr=2e-4),
+    FinetuneConfig(loss="mnrl", lr=1e-3),
+)
+
+
+def _label(cfg: FinetuneConfig | None) -> str:
+    if cfg is None:
+        return "raw (no fine-tuning)"
+    extra = f", margin {cfg.margin}" if cfg.loss == "batch_all_triplet" else ""
+    return f"{cfg.loss}, lr {cfg.lr:g}, {cfg.epochs:g} epochs{extra}"
+
+
+def rank_key(row: dict) -> tuple:
+    """Higher held-out accuracy first, then higher ARI, then fewer fine-tuning seconds."""
+    s = row["cv"]
+    return (-round(s["heldout_accuracy"], 6), -round(s["ari"], 6), s["finetune_seconds"])
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m lang.select", description=__doc__.split("\n\n")[0])
+    p.add_argument("--encoder", default=DEFAULT_ENCODER, help="'minilm' or a local model folder")
+    p.add_argument("--instructions", default=str(TRAIN_PATH))
+    p.add_argument("--folds", type=int, default=3)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default="results/lang", help="folder for finetune_selection.md / .json")
+    p.add_argument("--limit", type=int, default=None, help="run only the first N candidates (for a quick look)")
+    a = p.parse_args(argv)
+    command = "python -m lang.select " + " ".join(shlex.quote(x) for x in (argv if argv is not None else sys.argv[1:]))
+
+    train = load_train(a.instructions)
+    encoder = load_encoder(a.encoder)
+    candidates: list[FinetuneConfig | None] = [None, *CANDIDATES[: a.limit]]
+    rows = []
+    for i, cfg in enumerate(candidates):
+        print(f"[{i + 1}/{len(candidates)}] {_label(cfg)}", file=sys.stderr, flush=True)
+        t0 = time.perf_counter()
+        cv = cross_validate(train, encoder=encoder, finetune_config=cfg, n_folds=a.folds, seed=a.seed,
+                            log=lambda m: print(m, file=sys.stderr, flush=True))
+        rows.append({"label": _label(cfg), "config": None if cfg is None else asdict(cfg), "cv": cv.summary(),
+                     "folds": cv.folds, "seconds": round(time.perf_counter() - t0, 1)})
+    tuned = [r for r in rows if r["config"] is not None]
+    best = min(tuned, key=rank_key)
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    payload = {"command": command, "encoder": encoder.identity, "instructions_sha256": fingerprint(train),
+               "n_folds": a.folds, "seed": a.seed, "machine": platform.platform(), "rows": rows, "best": best["label"],
+               "best_config": best["config"]}
+    (out / "finetune_selection.json").write_text(json.dumps(payload, indent=2) + "\n")
+    lines = [
+        "# Fine-tuning settings, chosen by cross-validation on the train phrasings",
+        "",
+        f"Command: `{command}`  ",
+        f"Encoder: `{encoder.identity}`; train set `{Path(a.instructions).name}` "
+        f"(sha256 {fingerprint(train)[:12]}), {a.folds}-fold CV per task, seed {a.seed}. The test set is not read.",
+        "",
+        "Each fold: fine-tune on the other folds, fit K-Means (k = 34) on them, route the held-out fold.",
+        "ARI / NMI / silhouette are of K-Means on the fold's own train part; all numbers are fold means.",
+        "",
+        "| setting | held-out routing acc | ARI | NMI | silhouette | fine-tune s / fold |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        s = r["cv"]
+        mark = " **(chosen)**" if r is best else ""
+        lines.append(f"| {r['label']}{mark} | {s['heldout_accuracy']:.3f} | {s['ari']:.3f} | {s['nmi']:.3f} | "
+                     f"{s['silhouette']:.3f} | {s['finetune_seconds']:.1f} |")
+    lines += ["", f"Chosen: {best['label']} (highest held-out accuracy, then ARI, then time).", ""]
+    (out / "finetune_selection.md").write_text("\n".join(lines))
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

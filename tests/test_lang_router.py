@@ -1,0 +1,158 @@
+"""The K-Means router: fitting, routing, rejection, storage, caching and determinism.
+
+Uses a tiny three-task instruction set and the raw MiniLM encoder, so every test takes seconds.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import lang.build as build
+from lang.build import RouterSettings, get_router, router_dir
+from lang.encoders import load_encoder
+from lang.instructions import flatten
+from lang.router import UNKNOWN, InstructionRouter, hungarian_mapping, nearest_centroid
+
+TINY = {
+    "open_drawer": ["open the drawer", "pull the drawer open", "pull out the drawer", "slide the drawer out"],
+    "turn_on_led": ["turn on the green led", "press the button to switch on the led", "make the led light up",
+                    "switch the green light on"],
+    "lift_red_block_table": ["pick up the red block", "lift the red block from the table",
+                             "grab the red cube and lift it", "raise the red block off the desk"],
+}
+RAW = RouterSettings(finetune=None, calibration_folds=2)
+
+
+@pytest.fixture(scope="module")
+def minilm():
+    return load_encoder("minilm")
+
+
+@pytest.fixture(autouse=True)
+def _fresh_memo():
+    build._MEMO.clear()
+    yield
+    build._MEMO.clear()
+
+
+def test_hungarian_mapping_undoes_a_permutation():
+    tasks = np.array([0, 0, 1, 1, 2, 2, 2])
+    clusters = np.array([2, 2, 0, 0, 1, 1, 0])  # one point of task 2 in the wrong cluster
+    np.testing.assert_array_equal(hungarian_mapping(clusters, tasks, 3), [1, 2, 0])
+
+
+def test_nearest_centroid_confidence_is_cosine_to_the_centroid():
+    cents = np.array([[1.0, 0.0], [0.0, 0.5]], dtype=np.float32)
+    x = np.array([[0.8, 0.6], [0.0, 1.0]], dtype=np.float32)
+    ids, conf = nearest_centroid(x, cents)
+    assert ids.tolist() == [0, 1]
+    np.testing.assert_allclose(conf, [0.8, 1.0], atol=1e-6)
+
+
+def test_fit_routes_every_train_phrasing_to_its_task(minilm):
+    texts, labels = flatten(TINY)
+    router = InstructionRouter.fit(minilm.encode(texts), labels, encoder=minilm, seed=0)
+    assert [t for t, _ in router.route_batch(texts)] == labels
+    task, conf = router.route("pull open the drawer")
+    assert task == "open_drawer" and 0.5 < conf <= 1.0
+
+
+def test_fit_needs_enough_points_and_known_labels(minilm):
+    emb = minilm.encode(["open the drawer", "close the drawer"])
+    with pytest.raises(ValueError, match="k=3 needs at least 3 embeddings"):
+        InstructionRouter.fit(emb, ["a", "b"], tasks=["a", "b", "c"])
+    with pytest.raises(ValueError, match=r"labels \['z'\] are not among"):
+        InstructionRouter.fit(emb, ["a", "z"], tasks=["a", "b"])
+
+
+def test_get_router_calibrates_a_threshold_that_rejects_unrelated_instructions(minilm, tmp_path):
+    messages = []
+    router = get_router(minilm, finetune=False, instructions=TINY, settings=RAW, cache_dir=tmp_path,
+                        log=messages.append)
+    assert any("building the raw minilm router" in m for m in messages)
+    cal = router.info["calibration"]
+    assert cal["threshold"] == router.threshold and cal["heldout_n"] == 12
+    assert cal["heldout_conf_min"] <= router.threshold <= cal["heldout_conf_median"]
+    texts, labels = flatten(TINY)
+    assert [t for t, _ in router.route_batch(texts)] == labels
+    task, conf = router.route("make me a sandwich")
+    assert task == UNKNOWN and conf < router.threshold
+    assert router.route("what is the weather like today")[0] == UNKNOWN
+
+
+def test_cache_hit_loads_without_refitting(minilm, tmp_path, monkeypatch):
+    first = get_router(minilm, finetune=False, instructions=TINY, settings=RAW, cache_dir=tmp_path, log=lambda m: None)
+    folder = router_dir("minilm", minilm.identity, TINY, RAW, tmp_path)
+    assert (folder / "router.json").is_file() and (folder / "centroids.npy").is_file()
+    assert not [p for p in folder.parent.iterdir() if p.name.startswith(".tmp-")]  # built atomically
+    stamp = (folder / "router.json").stat().st_mtime_ns
+
+    def no_refit(*args, **kwargs):
+        raise AssertionError("the cached router was refitted")
+
+    monkeypatch.setattr(build, "build_router", no_refit)
+    monkeypatch.setattr(InstructionRouter, "fit", no_refit)
+    build._MEMO.clear()
+    messages = []
+    second = get_router("minilm", finetune=False, instructions=TINY, settings=RAW, cache_dir=tmp_path,
+                        log=messages.append)
+    assert messages == [] and (folder / "router.json").stat().st_mtime_ns == stamp
+    np.testing.assert_array_equal(second.centroids, first.centroids)
+    assert second.threshold == first.threshold
+    probes = ["open the drawer please", "make me a sandwich"]
+    assert second.route_batch(probes) == first.route_batch(probes)
+    assert get_router("minilm", finetune=False, instructions=TINY, settings=RAW, cache_dir=tmp_path) is second
+
+
+def test_cache_key_changes_with_instructions_and_settings(minilm, tmp_path):
+    base = router_dir("minilm", minilm.identity, TINY, RAW, tmp_path)
+    changed = {**TINY, "open_drawer": [*TINY["open_drawer"], "open up the drawer"]}
+    assert router_dir("minilm", minilm.identity, changed, RAW, tmp_path) != base
+    assert router_dir("minilm", minilm.identity, TINY, RouterSettings(finetune=None, calibration_folds=2, seed=1),
+                      tmp_path) != base
+    assert router_dir("minilm", "minilm:another-model", TINY, RAW, tmp_path) != base
+    assert router_dir("minilm", minilm.identity, TINY, RouterSettings(calibration_folds=2), tmp_path) != base
+    assert base.parent == tmp_path / "lang" / "routers" and base.name.startswith("minilm-raw-")
+    # a changed set builds a second router next to the first
+    get_router(minilm, finetune=False, instructions=TINY, settings=RAW, cache_dir=tmp_path, log=lambda m: None)
+    get_router(minilm, finetune=False, instructions=changed, settings=RAW, cache_dir=tmp_path, log=lambda m: None)
+    assert len(list((tmp_path / "lang" / "routers").iterdir())) == 2
+
+
+def test_cache_dir_defaults_to_the_environment_variable(tmp_path, monkeypatch):
+    monkeypatch.setenv("SEARCH_POLICY_CACHE", str(tmp_path / "c"))
+    assert build.default_cache_dir() == tmp_path / "c"
+    monkeypatch.delenv("SEARCH_POLICY_CACHE")
+    assert build.default_cache_dir().name == "search-policy"
+
+
+def test_same_seed_same_router(minilm, tmp_path):
+    a = get_router(minilm, finetune=False, instructions=TINY, settings=RAW, cache_dir=tmp_path / "a", log=lambda m: None)
+    b = get_router(minilm, finetune=False, instructions=TINY, settings=RAW, cache_dir=tmp_path / "b", log=lambda m: None)
+    np.testing.assert_array_equal(a.centroids, b.centroids)
+    assert a.threshold == b.threshold and a.cluster_to_task.tolist() == b.cluster_to_task.tolist()
+    probes = ["pull the drawer", "switch on the led", "lift the red cube", "play some music"]
+    assert a.route_batch(probes) == b.route_batch(probes)
+
+
+def test_save_load_round_trip(minilm, tmp_path):
+    texts, labels = flatten(TINY)
+    router = InstructionRouter.fit(minilm.encode(texts), labels, encoder_ref="minilm", threshold=0.5, encoder=minilm)
+    router.save(tmp_path / "r")
+    meta = json.loads((tmp_path / "r" / "router.json").read_text())
+    assert meta["tasks"] == list(TINY) and meta["encoder_ref"] == "minilm"
+    loaded = InstructionRouter.load(tmp_path / "r")
+    assert loaded.threshold == 0.5
+    assert loaded.route_batch(texts) == router.route_batch(texts)
+    with pytest.raises(FileNotFoundError, match="no router at"):
+        InstructionRouter.load(tmp_path / "missing")
+
+
+def test_settings_are_validated():
+    with pytest.raises(ValueError, match="reject_quantile"):
+        RouterSettings(reject_quantile=0.7)
+    with pytest.raises(ValueError, match="n_init"):
+        RouterSettings(n_init=0)
