@@ -1,0 +1,168 @@
+"""The static and gripper cameras: CALVIN-like poses and intrinsics, PyBullet's CPU renderer.
+
+Each render gives RGB (uint8) and, on request, depth (float32, metres) and a ground-truth part
+segmentation (uint8 ids from sim.parts.PART_IDS).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim.parts import DESK_LINK_PART, PART_IDS
+
+
+@dataclass(frozen=True)
+class CameraSpec:
+    width: int
+    height: int
+    fov: float  # vertical, degrees
+    near: float
+    far: float
+
+
+# CALVIN's static camera is at (2.871, -2.167, 2.555) looking at (-0.026, -0.030, 0.392) with a
+# 10 degree field of view. Our desk is a little wider than the part of CALVIN's desk that view
+# shows, so the field of view is widened to keep the whole desk in the image.
+STATIC = CameraSpec(200, 200, 12.5, 0.01, 10.0)
+STATIC_EYE = np.array([2.871, -2.167, 2.555])
+STATIC_TARGET = np.array([0.0, -0.06, 0.45])
+STATIC_UP = np.array([0.404, 0.226, 0.886])
+GRIPPER = CameraSpec(84, 84, 75.0, 0.01, 2.0)
+GRIPPER_BACK = 0.10  # eye this far behind the TCP, along the fingers
+
+
+def projection(spec: CameraSpec, client) -> list[float]:
+    return client.computeProjectionMatrixFOV(spec.fov, spec.width / spec.height, spec.near, spec.far)
+
+
+def static_view(client) -> list[float]:
+    return client.computeViewMatrix(STATIC_EYE.tolist(), STATIC_TARGET.tolist(), STATIC_UP.tolist())
+
+
+def gripper_view(client, tcp_pos: np.ndarray, tcp_quat: np.ndarray) -> list[float]:
+    """View matrix of the camera on the hand: behind the TCP, looking along the fingers."""
+    rot = np.array(client.getMatrixFromQuaternion(tcp_quat.tolist())).reshape(3, 3)
+    forward, up = rot[:, 2], -rot[:, 0]
+    eye = tcp_pos - GRIPPER_BACK * forward + 0.03 * up
+    return client.computeViewMatrix(eye.tolist(), (eye + forward).tolist(), up.tolist())
+
+
+class Renderer:
+    """Renders one camera; turns PyBullet's body/link segmentation into part ids."""
+
+    def __init__(self, client, spec: CameraSpec, body_part: dict[int, int], desk_uid: int) -> None:
+        self.p, self.spec = client, spec
+        self.proj = projection(spec, client)
+        # segmentation lookup: PyBullet encodes uid + ((link + 1) << 24)
+        self._lut = {}
+        for uid, part in body_part.items():
+            self._lut[uid] = part
+        for link, name in DESK_LINK_PART.items():
+            self._lut[desk_uid + ((link + 1) << 24)] = PART_IDS[name]
+        self._desk = desk_uid
+
+    def render(self, view: list[float], *, segmentation: bool = False, depth: bool = False) -> dict[str, np.ndarray]:
+        p, s = self.p, self.spec
+        flags = p.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX if segmentation else p.ER_NO_SEGMENTATION_MASK
+        w, h, rgba, zbuf, seg = p.getCameraImage(s.width, s.height, view, self.proj, renderer=p.ER_TINY_RENDERER,
+                                                 flags=flags, shadow=0)
+        out = {"rgb": np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[:, :, :3].copy(),
+               "zbuf": np.asarray(zbuf, dtype=np.float32).reshape(h, w)}
+        if depth:
+            out["depth"] = self.metric_depth(out["zbuf"])
+        if segmentation:
+            out["seg"] = self._parts(np.asarray(seg, dtype=np.int64).reshape(h, w))
+        return out
+
+    def metric_depth(self, zbuf: np.ndarray) -> np.ndarray:
+        s = self.spec
+        return (s.far * s.near / (s.far - (s.far - s.near) * zbuf)).astype(np.float32)
+
+    def _parts(self, raw: np.ndarray) -> np.ndarray:
+        out = np.zeros(raw.shape, dtype=np.uint8)
+        for value in np.unique(raw):
+            if value < 0:
+                continue
+            part = self._lut.get(int(value))
+            if part is None:
+                part = self._lut.get(int(value) & ((1 << 24) - 1), 0)
+            out[raw == value] = part
+        return out
+
+
+class CompositeStaticCamera:
+    """The static camera, rendered as a fixed background plus the parts that move.
+
+    The static camera never moves, and most of what it sees (floor, desk body, shelf) never
+    moves either. Those are rendered once, with depth, in a private client; each frame renders
+    only the robot, blocks, drawer, slider, button, switch and lights in a second private client
+    that mirrors the physics state, and a per-pixel depth test merges the two. The result equals
+    a direct render of the whole world (tests/test_sim_render.py checks this) at about half the cost.
+    """
+
+    def __init__(self, world) -> None:
+        import pybullet as pb
+        from pybullet_utils import bullet_client
+
+        from sim.desk import ALL_PARTS, STATIC_PARTS, build_desk
+        from sim.robot import BASE_POSITION, low_poly_urdf
+
+        self.world = world
+        bg = bullet_client.BulletClient(connection_mode=pb.DIRECT)
+        handles = build_desk(bg, world.scene, visible=STATIC_PARTS)
+        bg_view = static_view(bg)
+        background = Renderer(bg, STATIC, {handles.plane: PART_IDS["background"]}, handles.desk)
+        self._bg = background.render(bg_view, segmentation=True)
+        bg.disconnect()
+
+        self.p = dyn = bullet_client.BulletClient(connection_mode=pb.DIRECT)
+        handles = build_desk(dyn, world.scene, visible=ALL_PARTS - STATIC_PARTS)
+        self._desk, self._blocks = handles.desk, handles.blocks
+        self._robot = dyn.loadURDF(str(low_poly_urdf()), BASE_POSITION, useFixedBase=True,
+                                   flags=dyn.URDF_ENABLE_CACHED_GRAPHICS_SHAPES)
+        body_part = {self._robot: PART_IDS["robot"], handles.plane: PART_IDS["background"],
+                     **{uid: PART_IDS[f"{c}_block"] for c, uid in handles.blocks.items()}}
+        self._renderer = Renderer(dyn, STATIC, body_part, handles.desk)
+        self._view = static_view(dyn)
+        self._robot_joints = list(range(dyn.getNumJoints(self._robot)))
+        self._lights: tuple | None = None
+
+    def close(self) -> None:
+        try:
+            self.p.disconnect()
+        except Exception:
+            pass
+
+    def _sync(self) -> None:
+        from sim.desk import BULB_ON_RGBA, LED_ON_RGBA, OFF_RGBA
+        from sim.parts import DESK_LINKS
+
+        w, dyn = self.world, self.p
+        states = w.p.getJointStates(w.robot.uid, self._robot_joints)
+        for j, st in zip(self._robot_joints, states):
+            dyn.resetJointState(self._robot, j, st[0])
+        for name in ("drawer", "slider", "button", "switch"):
+            j = DESK_LINKS[name]
+            dyn.resetJointState(self._desk, j, w.p.getJointState(w.desk, j)[0])
+        for color, uid in w.blocks.items():
+            pos, orn = w.p.getBasePositionAndOrientation(uid)
+            dyn.resetBasePositionAndOrientation(self._blocks[color], pos, orn)
+        lights = (w.led_on, w.bulb_on)
+        if lights != self._lights:
+            dyn.changeVisualShape(self._desk, DESK_LINKS["led"], rgbaColor=LED_ON_RGBA if w.led_on else OFF_RGBA)
+            dyn.changeVisualShape(self._desk, DESK_LINKS["lightbulb"], rgbaColor=BULB_ON_RGBA if w.bulb_on else OFF_RGBA)
+            self._lights = lights
+
+    def render(self, *, segmentation: bool = False, depth: bool = False) -> dict[str, np.ndarray]:
+        self._sync()
+        fg = self._renderer.render(self._view, segmentation=segmentation)
+        front = (fg["zbuf"] < self._bg["zbuf"])[..., None]
+        out = {"rgb": np.where(front, fg["rgb"], self._bg["rgb"])}
+        zbuf = np.minimum(fg["zbuf"], self._bg["zbuf"])
+        if depth:
+            out["depth"] = self._renderer.metric_depth(zbuf)
+        if segmentation:
+            out["seg"] = np.where(front[..., 0], fg["seg"], self._bg["seg"])
+        return out

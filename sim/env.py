@@ -1,0 +1,130 @@
+"""A Gymnasium environment around DeskWorld: CALVIN-like observations, actions and resets.
+
+Observation: rgb_static (200, 200, 3), rgb_gripper (84, 84, 3), robot_obs (15), scene_obs (24),
+plus depth and ground-truth segmentation of both views when asked for. Actions: 7 numbers,
+relative (CALVIN's scaled deltas in [-1, 1]) or absolute (TCP xyz, euler xyz, gripper).
+
+reset(options=...) takes at most one of:
+  {"robot_obs": ..., "scene_obs": ...}  a stored state (e.g. a demonstration frame)
+  {"symbolic": 0..191 or a name}        a symbolic start state, robot at the neutral pose
+and, with any of them, {"task": name}: reward 1 and termination when the oracle says it is done.
+Without a state option the scene is randomised from the seed (robot at the neutral pose).
+
+info holds "state" (the WorldState the oracle needs), "completed_tasks" (every task completed
+since the reset), and "failure" when physics blew up (the episode then terminates).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from sim import oracle
+from sim import state as S
+from sim.cameras import GRIPPER, STATIC
+from sim.robot import WORKSPACE_HIGH, WORKSPACE_LOW
+from sim.start_states import random_scene_obs, symbolic_scene_obs
+from sim.tasks import check_task
+from sim.world import ACTION_MODES, DeskWorld, PhysicsBlowUp
+
+RESET_OPTIONS = ("robot_obs", "scene_obs", "symbolic", "task")
+
+
+class CalvinLikeEnv(gym.Env):
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
+
+    def __init__(self, scene: str = "A", action_mode: str = "relative", *, depth: bool = False,
+                 segmentation: bool = False, render_mode: str | None = None) -> None:
+        if action_mode not in ACTION_MODES:
+            raise ValueError(f"unknown action mode {action_mode!r}; choose one of: {', '.join(ACTION_MODES)}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"unknown render mode {render_mode!r}; choose one of: {', '.join(self.metadata['render_modes'])}")
+        self.world = DeskWorld(scene)
+        self.scene = self.world.scene
+        self.action_mode, self.depth, self.segmentation, self.render_mode = action_mode, depth, segmentation, render_mode
+        obs = {
+            "rgb_static": spaces.Box(0, 255, (STATIC.height, STATIC.width, 3), np.uint8),
+            "rgb_gripper": spaces.Box(0, 255, (GRIPPER.height, GRIPPER.width, 3), np.uint8),
+            "robot_obs": spaces.Box(-np.inf, np.inf, (S.ROBOT_OBS_DIM,), np.float64),
+            "scene_obs": spaces.Box(-np.inf, np.inf, (S.SCENE_OBS_DIM,), np.float64),
+        }
+        for view, spec in (("static", STATIC), ("gripper", GRIPPER)):
+            if depth:
+                obs[f"depth_{view}"] = spaces.Box(0, spec.far, (spec.height, spec.width), np.float32)
+            if segmentation:
+                obs[f"seg_{view}"] = spaces.Box(0, 255, (spec.height, spec.width), np.uint8)
+        self.observation_space = spaces.Dict(obs)
+        if action_mode == "relative":
+            self.action_space = spaces.Box(-1.0, 1.0, (7,), np.float64)
+        else:
+            low = np.concatenate([WORKSPACE_LOW, [-np.pi] * 3, [-1.0]])
+            high = np.concatenate([WORKSPACE_HIGH, [np.pi] * 3, [1.0]])
+            self.action_space = spaces.Box(low, high, dtype=np.float64)
+        self.task: str | None = None
+        self._start = None
+        self._obs: dict | None = None
+
+    # ------------------------------------------------------------------ API
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        options = dict(options or {})
+        unknown = sorted(set(options) - set(RESET_OPTIONS))
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {unknown}; valid: {', '.join(RESET_OPTIONS)}")
+        self.task = check_task(options["task"]) if options.get("task") is not None else None
+        has_state = "robot_obs" in options or "scene_obs" in options
+        if has_state and "symbolic" in options:
+            raise ValueError("give either robot_obs/scene_obs or symbolic in reset options, not both")
+        if has_state:
+            if not ("robot_obs" in options and "scene_obs" in options):
+                raise ValueError("a stored-state reset needs both robot_obs and scene_obs")
+            robot_obs, scene_obs = options["robot_obs"], options["scene_obs"]
+        elif "symbolic" in options:
+            robot_obs, scene_obs = self.world.neutral_robot_obs, symbolic_scene_obs(self.scene, options["symbolic"], self.np_random)
+        else:
+            robot_obs, scene_obs = self.world.neutral_robot_obs, random_scene_obs(self.scene, self.np_random)
+        self.world.set_state(robot_obs, scene_obs)
+        self._start = self.world.snapshot()
+        self._obs = self._observe()
+        return self._obs, self._info(self._start, [])
+
+    def step(self, action):
+        if self._start is None:
+            raise RuntimeError("call reset() before step()")
+        try:
+            self.world.step(action, self.action_mode)
+        except PhysicsBlowUp as e:
+            info = {"state": None, "completed_tasks": [], "failure": f"physics blow-up: {e}"}
+            return self._obs, 0.0, True, False, info
+        now = self.world.snapshot()
+        done = oracle.completed_tasks(self._start, now)
+        self._obs = self._observe()
+        success = self.task is not None and self.task in done
+        return self._obs, float(success), bool(success), False, self._info(now, done)
+
+    def render(self):
+        if self.render_mode == "rgb_array":
+            return self._obs["rgb_static"].copy() if self._obs is not None else self.world.render_static()["rgb"]
+        return None
+
+    def close(self) -> None:
+        self.world.close()
+
+    # ------------------------------------------------------------- helpers
+    def _observe(self) -> dict[str, np.ndarray]:
+        w = self.world
+        st = w.render_static(segmentation=self.segmentation, depth=self.depth)
+        gr = w.render_gripper(segmentation=self.segmentation, depth=self.depth)
+        obs = {"rgb_static": st["rgb"], "rgb_gripper": gr["rgb"], "robot_obs": w.robot_obs(), "scene_obs": w.scene_obs()}
+        for view, out in (("static", st), ("gripper", gr)):
+            if self.depth:
+                obs[f"depth_{view}"] = np.clip(out["depth"], 0, (STATIC if view == "static" else GRIPPER).far)
+            if self.segmentation:
+                obs[f"seg_{view}"] = out["seg"]
+        return obs
+
+    def _info(self, state, done: list[str]) -> dict[str, Any]:
+        return {"state": state, "completed_tasks": done, "task": self.task}
