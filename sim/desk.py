@@ -32,7 +32,8 @@ WHITE = (1.0, 1.0, 1.0, 1.0)
 SWITCH_AXIS = (0.0, 0.5, 0.866)
 SWITCH_RANGE = 0.088
 BUTTON_RANGE = 0.02
-JOINT_FRICTION_FORCE = 4.0  # CALVIN's weak velocity motor that keeps doors where they are left
+JOINT_FRICTION_FORCE = 4.0
+BUTTON_SPRING_FORCE = 5.0  # N  # CALVIN's weak velocity motor that keeps doors where they are left
 
 
 @dataclass
@@ -155,7 +156,7 @@ def build_desk(client, scene: SceneSpec, visible: frozenset[str] = ALL_PARTS) ->
         ("drawer", drawer, 0, (dx, *DRAWER_ORIGIN), prismatic, (0, -1, 0)),
         ("drawer_handle", drawer_handle, 2, (0, -0.185, 0.05), fixed, (0, 0, 1)),
         ("slider", slider, 0, (sx + 0.17, -0.025, 0.52), prismatic, (-1, 0, 0)),
-        ("slider_handle", slider_handle, 4, (0.10, -0.02, 0.0), fixed, (0, 0, 1)),
+        ("slider_handle", slider_handle, 4, (0.10, -0.02, 0.012), fixed, (0, 0, 1)),
         ("button", button, 0, (bx, -0.12, 0.455), prismatic, (0, 0, -1)),
         ("switch", switch, 0, (swx, -0.072, 0.52), prismatic, SWITCH_AXIS),
         ("led", led, 0, (bx, 0.104, 0.63), fixed, (0, 0, 1)),
@@ -189,6 +190,9 @@ def build_desk(client, scene: SceneSpec, visible: frozenset[str] = ALL_PARTS) ->
     for j in range(len(links)):
         p.changeDynamics(desk, j, lateralFriction=0.7, jointDamping=0.0)
         p.setJointMotorControl2(desk, j, p.VELOCITY_CONTROL, targetVelocity=0, force=JOINT_FRICTION_FORCE)
+    # the button is sprung: a weak position motor pulls it back up when the robot lets go
+    p.setJointMotorControl2(desk, DESK_LINKS["button"], p.POSITION_CONTROL, targetPosition=0.0,
+                            force=BUTTON_SPRING_FORCE, maxVelocity=0.1)
     p.changeDynamics(desk, -1, lateralFriction=0.7)
     limits = {"drawer": scene.drawer_range, "slider": scene.slider_range, "button": BUTTON_RANGE, "switch": SWITCH_RANGE}
     for name, upper in limits.items():
