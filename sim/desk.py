@@ -10,8 +10,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
 from sim.parts import DESK_LINKS
 from sim.scene_spec import COLORS, SceneSpec, Texture
 from sim.textures import checker_file, texture_file

@@ -13,7 +13,7 @@ import numpy as np
 
 from sim import state as S
 from sim.cameras import GRIPPER, STATIC, CompositeStaticCamera, Renderer, gripper_view, static_view
-from sim.desk import (BLOCK_RGBA, BULB_ON_RGBA, LED_ON_RGBA, OFF_RGBA, build_desk)
+from sim.desk import BULB_ON_RGBA, LED_ON_RGBA, OFF_RGBA, build_desk
 from sim.parts import DESK_LINK_SURFACE, DESK_LINKS, PART_IDS
 from sim.robot import WORKSPACE_HIGH, WORKSPACE_LOW, ArmCommand, Panda
 from sim.scene_spec import COLORS, SceneSpec, load_scene

@@ -12,8 +12,7 @@ import pytest
 from sim import oracle
 from sim import state as S
 from sim.tasks import TASKS
-from tests.sim_helpers import (base_scene_obs, drawer_pose, held, robot_obs_at, slider_pose, snapshot,
-                               table_pose)
+from tests.sim_helpers import base_scene_obs, drawer_pose, held, slider_pose, snapshot, table_pose
 
 COLORS = ("red", "blue", "pink")
 
