@@ -26,7 +26,7 @@ FINGER_OPEN = 0.04  # per finger, m
 ARM_FORCE = 200.0
 ARM_MAX_VELOCITY = 2.0
 FINGER_FORCE_OPEN = 2.0 * 10  # CALVIN opens with force 2; ours is a little stronger so it opens reliably
-FINGER_FORCE_CLOSE = 40.0  # N; holds a 1 kg block with friction 1.0 (MACHINE_NOTES.md)
+FINGER_FORCE_CLOSE = 100.0  # N; holds a 1 kg block through fast moves (40 N let it slip)
 
 # Absolute-action workspace (world frame, m): a TCP target outside is rejected.
 WORKSPACE_LOW = np.array([-0.75, -0.75, 0.20])
@@ -105,7 +105,7 @@ class Panda:
     def hold_joints(self, targets: np.ndarray) -> None:
         for j, q in zip(ARM_JOINTS, targets):
             self.p.setJointMotorControl2(self.uid, j, self.p.POSITION_CONTROL, targetPosition=float(q),
-                                         force=ARM_FORCE, maxVelocity=ARM_MAX_VELOCITY)
+                                         force=ARM_FORCE, maxVelocity=ARM_MAX_VELOCITY, positionGain=0.5)
 
     def arm_joints(self) -> np.ndarray:
         return np.array([s[0] for s in self.p.getJointStates(self.uid, ARM_JOINTS)])
