@@ -1,7 +1,7 @@
 """The procedural desk (one multibody of primitives) and the three blocks, built from a SceneSpec.
 
 World frame as CALVIN's: robot base at (-0.34, -0.46, 0.24), the robot faces +y, table top at
-z = 0.44. The desk spans x -0.5..0.5 and y -0.24..0.14; behind the work area stands a shelf with
+z = 0.44. The desk spans x -0.5..0.5 and y -0.24..0.17; behind the work area stands a shelf with
 two compartments and a sliding door, a switch housing with the lightbulb on top, and a back wall
 holding the LED. The drawer sits under the table top and opens toward the robot (-y).
 """
@@ -16,7 +16,8 @@ from sim.textures import checker_file, texture_file
 
 TABLE_TOP_Z = 0.44
 SHELF_TOP_Z = 0.46  # surface of the shelf compartments' floor
-SHELF_Y = 0.05  # centre of the compartments in y
+CABINET_Y = 0.03  # the shelf, back wall and switch housing stand this far behind y = 0
+SHELF_Y = 0.05 + CABINET_Y  # centre of the compartments in y
 DRAWER_ORIGIN = (-0.08, 0.28)  # (y, z) of the drawer link at joint 0; floor top at z 0.29
 DRAWER_FLOOR_Z = 0.29
 HANDLE_RGBA = (0.22, 0.22, 0.24, 1.0)
@@ -113,12 +114,12 @@ def build_desk(client, scene: SceneSpec, visible: frozenset[str] = ALL_PARTS) ->
 
     sx, bx, dx, swx = scene.slider_x, scene.button_x, scene.drawer_x, scene.switch_x
     base = _Link(p, scene.desk_texture)
-    base.box((0, -0.05, TABLE_TOP_Z - 0.02), (0.5, 0.19, 0.02))  # table top, y -0.24..0.14
+    base.box((0, -0.035, TABLE_TOP_Z - 0.02), (0.5, 0.205, 0.02))  # table top, y -0.24..0.17
     for lx in (-0.46, 0.46):
-        for ly in (-0.20, 0.10):
+        for ly in (-0.20, 0.13):
             base.box((lx, ly, 0.20), (0.025, 0.025, 0.20))
-    base.box((0, 0.125, 0.57), (0.5, 0.015, 0.13))  # back wall, up to z 0.70
-    base.box((swx, 0.05, 0.51), (0.05, 0.06, 0.07))  # switch housing; the lightbulb sits on it
+    base.box((0, 0.125 + CABINET_Y, 0.57), (0.5, 0.015, 0.13))  # back wall, up to z 0.70
+    base.box((swx, SHELF_Y, 0.51), (0.05, 0.06, 0.07))  # switch housing; the lightbulb sits on it
     # panels under the table top beside the drawer, so the desk reads as a cabinet desk
     for side in (-1, 1):
         edge = dx + side * 0.165
@@ -130,13 +131,13 @@ def build_desk(client, scene: SceneSpec, visible: frozenset[str] = ALL_PARTS) ->
     shelf = _Link(p, scene.desk_texture)  # link frame at (slider_x, SHELF_Y, table top)
     shelf.box((0.015, 0, 0.01), (0.305, 0.06, 0.01))  # floor plate, top at z 0.46
     for wx in (-0.29, 0.015, 0.32):
-        shelf.box((wx, 0, 0.07), (0.005, 0.06, 0.05))  # side walls and the divider
+        shelf.box((wx, 0, 0.05), (0.005, 0.06, 0.03))  # side walls and the divider, 6 cm high
 
     drawer = _Link(p, scene.drawer_texture)  # link frame at (drawer_x, -0.08, 0.28) + q * (0, -1, 0)
     drawer.box((0, 0, 0.005), (0.15, 0.155, 0.005))  # floor, top at z 0.29
     for wx in (-0.145, 0.145):
-        drawer.box((wx, 0, 0.05), (0.005, 0.155, 0.045))
-    drawer.box((0, 0.15, 0.05), (0.15, 0.005, 0.045))  # back
+        drawer.box((wx, 0, 0.035), (0.005, 0.155, 0.025))  # side walls, 5 cm high: the hand clears them
+    drawer.box((0, 0.15, 0.035), (0.15, 0.005, 0.025))  # back
     drawer.box((0, -0.16, 0.055), (0.165, 0.01, 0.065))  # front panel, y -0.25..-0.23
     drawer_handle = _Link(p).box((0, 0, 0), (0.06, 0.015, 0.01), HANDLE_RGBA)
 
@@ -153,12 +154,12 @@ def build_desk(client, scene: SceneSpec, visible: frozenset[str] = ALL_PARTS) ->
         ("shelf", shelf, 0, (sx, SHELF_Y, TABLE_TOP_Z), fixed, (0, 0, 1)),
         ("drawer", drawer, 0, (dx, *DRAWER_ORIGIN), prismatic, (0, -1, 0)),
         ("drawer_handle", drawer_handle, 2, (0, -0.185, 0.05), fixed, (0, 0, 1)),
-        ("slider", slider, 0, (sx + 0.17, -0.025, 0.52), prismatic, (-1, 0, 0)),
+        ("slider", slider, 0, (sx + 0.17, -0.025 + CABINET_Y, 0.52), prismatic, (-1, 0, 0)),
         ("slider_handle", slider_handle, 4, (0.10, -0.02, 0.012), fixed, (0, 0, 1)),
         ("button", button, 0, (bx, -0.12, 0.455), prismatic, (0, 0, -1)),
-        ("switch", switch, 0, (swx, -0.072, 0.52), prismatic, SWITCH_AXIS),
-        ("led", led, 0, (bx, 0.104, 0.63), fixed, (0, 0, 1)),
-        ("lightbulb", bulb, 0, (swx, 0.05, 0.615), fixed, (0, 0, 1)),
+        ("switch", switch, 0, (swx, -0.072 + CABINET_Y, 0.52), prismatic, SWITCH_AXIS),
+        ("led", led, 0, (bx, 0.104 + CABINET_Y, 0.63), fixed, (0, 0, 1)),
+        ("lightbulb", bulb, 0, (swx, SHELF_Y, 0.615), fixed, (0, 0, 1)),
     ]
     assert [name for name, *_ in links] == list(DESK_LINKS)
     masses = {"drawer": 1.0, "slider": 1.0, "button": 0.1, "switch": 0.1}

@@ -7,6 +7,7 @@ import json
 import numpy as np
 import pytest
 
+from sim.desk import SHELF_Y
 from sim.parts import PART_IDS
 from sim.scene_spec import BUILTIN_DIR, list_scenes, load_scene
 from sim.world import DeskWorld
@@ -16,6 +17,8 @@ from sim.world import DeskWorld
 def test_scene_builds_and_renders_both_views(name):
     w = DeskWorld(name)
     try:
+        for _ in range(25):  # move the arm aside: in some scenes it hides the switch at the neutral pose
+            w.step(np.array([0.3, -0.4, 0.8, np.pi, 0.0, np.pi / 2, 1.0]), "absolute")
         st = w.render_static(segmentation=True, depth=True)
         gr = w.render_gripper(segmentation=True, depth=True)
         assert st["rgb"].shape == (200, 200, 3) and st["rgb"].dtype == np.uint8
@@ -47,7 +50,7 @@ def test_composite_static_render_equals_direct_render():
         obs[0], obs[1], obs[5] = 0.2, 0.15, 1.0
         obs[6:9] = [0.0, -0.12, 0.46]
         obs[12:15] = [0.1, -0.12, 0.46]
-        obs[18:21] = [w.scene.slider_compartments()[0], 0.05, 0.48]
+        obs[18:21] = [w.scene.slider_compartments()[0], SHELF_Y, 0.48]
         w.set_state(w.neutral_robot_obs, obs)
         for _ in range(3):
             w.step(np.array([0.5, 0.3, -0.2, 0, 0, 0, 1.0]))
