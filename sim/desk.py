@@ -27,6 +27,12 @@ LED_ON_RGBA = (0.0, 1.0, 0.0, 1.0)
 BULB_ON_RGBA = (1.0, 1.0, 0.0, 1.0)
 WHITE = (1.0, 1.0, 1.0, 1.0)
 
+# Where the handles are (world frame, at joint value 0), for scripted experts.
+DRAWER_HANDLE_Y = DRAWER_ORIGIN[0] - 0.21  # bar centre; it moves by -q in y
+DRAWER_HANDLE_Z = DRAWER_ORIGIN[1] + 0.05
+SLIDER_HANDLE = (0.17 - 0.10, -0.045 + 0.03, 0.532)  # (x offset from slider_x, y, z); it moves by -q in x
+SWITCH_KNOB = (-0.08, 0.52)  # (y, z) at joint value 0
+
 # Joint axes in the link frame and what they do.
 SWITCH_AXIS = (0.0, 0.5, 0.866)
 SWITCH_RANGE = 0.088
@@ -139,12 +145,16 @@ def build_desk(client, scene: SceneSpec, visible: frozenset[str] = ALL_PARTS) ->
         drawer.box((wx, 0, 0.035), (0.005, 0.155, 0.025))  # side walls, 5 cm high: the hand clears them
     drawer.box((0, 0.15, 0.035), (0.15, 0.005, 0.025))  # back
     drawer.box((0, -0.16, 0.055), (0.165, 0.01, 0.065))  # front panel, y -0.25..-0.23
-    drawer_handle = _Link(p).box((0, 0, 0), (0.06, 0.015, 0.01), HANDLE_RGBA)
+    # a bar 4 cm in front of the drawer's front panel on two standoffs: closed fingers fit behind it
+    drawer_handle = _Link(p).box((0, 0, 0), (0.06, 0.008, 0.01), HANDLE_RGBA)
+    for sx_ in (-0.055, 0.055):
+        drawer_handle.box((sx_, 0.024, 0), (0.005, 0.016, 0.008), HANDLE_RGBA)
 
     slider = _Link(p, scene.slider_texture).box((0, 0, 0), (0.15, 0.005, 0.06))  # door, z 0.46..0.58
     slider_handle = _Link(p).box((0, 0, 0), (0.01, 0.015, 0.045), HANDLE_RGBA)
     button = _Link(p).cylinder((0, 0, 0), 0.03, 0.03, OFF_RGBA)
-    switch = _Link(p).box((0, 0, 0), (0.04, 0.012, 0.012), HANDLE_RGBA)
+    # the switch: a knob on a rod that comes out of the housing; it slides up and back
+    switch = _Link(p).box((0, 0, 0), (0.012, 0.012, 0.012), HANDLE_RGBA).box((0, 0.056, 0), (0.006, 0.044, 0.006), HANDLE_RGBA)
     led = _Link(p).sphere((0, 0, 0), 0.016, OFF_RGBA)
     bulb = _Link(p).sphere((0, 0, 0), 0.035, OFF_RGBA)
 
@@ -153,11 +163,11 @@ def build_desk(client, scene: SceneSpec, visible: frozenset[str] = ALL_PARTS) ->
     links = [
         ("shelf", shelf, 0, (sx, SHELF_Y, TABLE_TOP_Z), fixed, (0, 0, 1)),
         ("drawer", drawer, 0, (dx, *DRAWER_ORIGIN), prismatic, (0, -1, 0)),
-        ("drawer_handle", drawer_handle, 2, (0, -0.185, 0.05), fixed, (0, 0, 1)),
+        ("drawer_handle", drawer_handle, 2, (0, -0.21, 0.05), fixed, (0, 0, 1)),
         ("slider", slider, 0, (sx + 0.17, -0.025 + CABINET_Y, 0.52), prismatic, (-1, 0, 0)),
-        ("slider_handle", slider_handle, 4, (0.10, -0.02, 0.012), fixed, (0, 0, 1)),
+        ("slider_handle", slider_handle, 4, (-0.10, -0.02, 0.012), fixed, (0, 0, 1)),
         ("button", button, 0, (bx, -0.12, 0.455), prismatic, (0, 0, -1)),
-        ("switch", switch, 0, (swx, -0.072 + CABINET_Y, 0.52), prismatic, SWITCH_AXIS),
+        ("switch", switch, 0, (swx, -0.11 + CABINET_Y, 0.52), prismatic, SWITCH_AXIS),
         ("led", led, 0, (bx, 0.104 + CABINET_Y, 0.63), fixed, (0, 0, 1)),
         ("lightbulb", bulb, 0, (swx, SHELF_Y, 0.615), fixed, (0, 0, 1)),
     ]
