@@ -28,7 +28,9 @@ BULB_ON_RGBA = (1.0, 1.0, 0.0, 1.0)
 WHITE = (1.0, 1.0, 1.0, 1.0)
 
 # Where the handles are (world frame, at joint value 0), for scripted experts.
-DRAWER_HANDLE_Y = DRAWER_ORIGIN[0] - 0.21  # bar centre; it moves by -q in y
+DRAWER_HANDLE_OFFSET = -0.238  # bar centre from the drawer link, in y
+DRAWER_HANDLE_Y = DRAWER_ORIGIN[0] + DRAWER_HANDLE_OFFSET  # bar centre at q = 0; it moves by -q in y
+DRAWER_HOOK_Y = DRAWER_HANDLE_Y + 0.028  # between bar and front panel, where closed fingers pull from
 DRAWER_HANDLE_Z = DRAWER_ORIGIN[1] + 0.05
 SLIDER_HANDLE = (0.17 - 0.10, -0.045 + 0.03, 0.532)  # (x offset from slider_x, y, z); it moves by -q in x
 SWITCH_KNOB = (-0.08, 0.52)  # (y, z) at joint value 0
@@ -145,10 +147,11 @@ def build_desk(client, scene: SceneSpec, visible: frozenset[str] = ALL_PARTS) ->
         drawer.box((wx, 0, 0.035), (0.005, 0.155, 0.025))  # side walls, 5 cm high: the hand clears them
     drawer.box((0, 0.15, 0.035), (0.15, 0.005, 0.025))  # back
     drawer.box((0, -0.16, 0.055), (0.165, 0.01, 0.065))  # front panel, y -0.25..-0.23
-    # a bar 4 cm in front of the drawer's front panel on two standoffs: closed fingers fit behind it
+    # a bar 6 cm in front of the drawer's front panel on two standoffs: closed fingers hook behind it
+    # while the hand stays clear of the table top's front edge
     drawer_handle = _Link(p).box((0, 0, 0), (0.06, 0.008, 0.01), HANDLE_RGBA)
     for sx_ in (-0.055, 0.055):
-        drawer_handle.box((sx_, 0.024, 0), (0.005, 0.016, 0.008), HANDLE_RGBA)
+        drawer_handle.box((sx_, 0.038, 0), (0.005, 0.030, 0.008), HANDLE_RGBA)
 
     slider = _Link(p, scene.slider_texture).box((0, 0, 0), (0.15, 0.005, 0.06))  # door, z 0.46..0.58
     slider_handle = _Link(p).box((0, 0, 0), (0.01, 0.015, 0.045), HANDLE_RGBA)
@@ -163,7 +166,7 @@ def build_desk(client, scene: SceneSpec, visible: frozenset[str] = ALL_PARTS) ->
     links = [
         ("shelf", shelf, 0, (sx, SHELF_Y, TABLE_TOP_Z), fixed, (0, 0, 1)),
         ("drawer", drawer, 0, (dx, *DRAWER_ORIGIN), prismatic, (0, -1, 0)),
-        ("drawer_handle", drawer_handle, 2, (0, -0.21, 0.05), fixed, (0, 0, 1)),
+        ("drawer_handle", drawer_handle, 2, (0, DRAWER_HANDLE_OFFSET, 0.05), fixed, (0, 0, 1)),
         ("slider", slider, 0, (sx + 0.17, -0.025 + CABINET_Y, 0.52), prismatic, (-1, 0, 0)),
         ("slider_handle", slider_handle, 4, (-0.10, -0.02, 0.012), fixed, (0, 0, 1)),
         ("button", button, 0, (bx, -0.12, 0.455), prismatic, (0, 0, -1)),

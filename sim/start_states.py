@@ -110,9 +110,19 @@ def surface_box(scene: SceneSpec, surface: str, drawer_q: float) -> tuple[tuple[
     raise ValueError(f"unknown surface {surface!r}; choose one of: {', '.join(RANDOM_SURFACES)}")
 
 
-def random_scene_obs(scene: SceneSpec, rng: np.random.Generator, max_tries: int = 1000) -> np.ndarray:
+def random_scene_obs(scene: SceneSpec, rng: np.random.Generator, surface_weights: dict[str, float] | None = None,
+                     max_tries: int = 1000) -> np.ndarray:
     """A random scene: doors, switch and LED at random, each block on a random surface at a random
-    position and yaw, retried until no two blocks touch (CALVIN's random reset)."""
+    position and yaw, retried until no two blocks touch (CALVIN's random reset). Surfaces are
+    equally likely unless ``surface_weights`` (surface -> weight) says otherwise."""
+    if surface_weights is None:
+        probs = np.full(len(RANDOM_SURFACES), 1.0 / len(RANDOM_SURFACES))
+    else:
+        bad = sorted(set(surface_weights) - set(RANDOM_SURFACES))
+        if bad:
+            raise ValueError(f"unknown surface(s) {bad}; choose from: {', '.join(RANDOM_SURFACES)}")
+        probs = np.array([float(surface_weights.get(s, 0.0)) for s in RANDOM_SURFACES])
+        probs = probs / probs.sum()
     obs = np.zeros(S.SCENE_OBS_DIM)
     obs[S.SLIDER] = rng.uniform(0, scene.slider_range)
     obs[S.DRAWER] = rng.uniform(0, scene.drawer_range)
@@ -123,7 +133,7 @@ def random_scene_obs(scene: SceneSpec, rng: np.random.Generator, max_tries: int 
     for _ in range(max_tries):
         placed = []
         for color in COLORS:
-            surface = RANDOM_SURFACES[rng.integers(len(RANDOM_SURFACES))]
+            surface = RANDOM_SURFACES[rng.choice(len(RANDOM_SURFACES), p=probs)]
             (x0, x1), (y0, y1), z = surface_box(scene, surface, obs[S.DRAWER])
             r = _footprint_radius(scene, color)
             if surface != "table":  # keep the whole block inside the compartment or drawer

@@ -24,6 +24,7 @@ SUBSTEPS = PHYSICS_HZ // CONTROL_HZ
 REL_POS_SCALE = 0.02
 REL_ORN_SCALE = 0.05
 BUTTON_PRESSED = 0.01
+BUTTON_RELEASED = 0.006
 SWITCH_ON = 0.044
 ACTION_MODES = ("absolute", "relative")
 CONTACT_DISTANCE = 0.002  # m: shapes this close count as touching (a block set down on a surface)
@@ -180,10 +181,12 @@ class DeskWorld:
         self.robot.command(ArmCommand(self.target_pos, quat, gripper_open=a[6] > 0))
         for _ in range(SUBSTEPS):
             self.p.stepSimulation()
-            pressed = self.joint("button") > BUTTON_PRESSED
-            if pressed and not self._button_was_pressed:
+            q = self.joint("button")
+            if not self._button_was_pressed and q > BUTTON_PRESSED:  # a new press toggles the LED
                 self.led_on = not self.led_on
-            self._button_was_pressed = pressed
+                self._button_was_pressed = True
+            elif self._button_was_pressed and q < BUTTON_RELEASED:  # hysteresis: a jitter is not a press
+                self._button_was_pressed = False
         self.bulb_on = self.joint("switch") > SWITCH_ON
         self._show_lights()
         self._check_physics()
