@@ -32,7 +32,7 @@ PRESETS = {
                     tasks=TASKS),
     # for tests: a few tasks, one recording each
     "tiny": dict(train_scenes=("A",), val_scenes=("D",), per_task=1, val_per_task=1, extra_tasks=0,
-                 tasks=("open_drawer", "lift_red_block_table", "turn_on_led", "move_slider_left")),
+                 tasks=("open_drawer", "turn_on_led")),
 }
 
 
@@ -274,6 +274,24 @@ def parse_args(argv=None) -> tuple[argparse.Namespace, Settings]:
     return args, settings
 
 
+def _write_summary(out: Path, summary: dict, workers: int, command: str) -> None:
+    """out/summary.json: totals over every run that built this data set (generation time adds up)."""
+    from sim.cache import atomic_write_text
+
+    path = out / "summary.json"
+    old = json.loads(path.read_text()) if path.is_file() else {"seconds": 0.0}
+    frames = windows = 0
+    for split in ("training", "validation"):
+        m = out / split / "manifest.json"
+        if m.is_file():
+            man = json.loads(m.read_text())
+            frames += int(man["next_frame"])
+            windows += sum(len(r["windows"]) for r in man["recordings"])
+    size = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
+    atomic_write_text(path, json.dumps({"command": command.strip(), "workers": workers, "frames": frames, "windows": windows,
+                                        "bytes": size, "seconds": old["seconds"] + summary["seconds"]}, indent=1) + "\n")
+
+
 def main(argv=None) -> int:
     import hashlib
 
@@ -287,6 +305,7 @@ def main(argv=None) -> int:
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    _write_summary(out, summary, args.workers, "python -m sim.collect " + " ".join(argv if argv is not None else sys.argv[1:]))
     print(f"{out}: {summary['new_recordings']} new recordings of {summary['recordings']} "
           f"({summary['new_frames']} frames, {summary['new_windows']} windows) in {summary['seconds']:.0f} s")
     return 0

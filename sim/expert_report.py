@@ -1,0 +1,224 @@
+"""python -m sim.expert_report: how good are the scripted experts, and do their recordings replay?
+
+For every scene and task it runs focus recordings (as sim.collect does, without images) until
+each task has been attempted at least --attempts times, then replays every successful window's
+recorded actions (relative and absolute) from its first frame and asks the oracle again. Results
+stream to a JSONL file (resumable: a rerun skips finished recordings) and end in a Markdown report
+with a figure; with --dataset it also reports that data set's size and generation time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from sim.tasks import TASKS
+
+GOAL_SUCCESS = 0.95
+GOAL_REPLAY = 0.99
+
+
+def run_one(scene: str, focus: str, rep: int, seed: int, world=None) -> dict:
+    from sim.play import record_session
+    from sim.replay import replay_recording_window
+    from sim.world import DeskWorld
+
+    world = world or DeskWorld(scene)
+    rng = np.random.default_rng(np.random.SeedSequence([seed, ord(scene[0]), TASKS.index(focus), rep, 7]))
+    t0 = time.perf_counter()
+    rec = record_session(world, rng, focus, extra_tasks=0, render=False)
+    seconds = time.perf_counter() - t0
+    windows = []
+    for w in rec.windows:
+        rel = replay_recording_window(world, rec, w, "relative")[0]
+        ab = replay_recording_window(world, rec, w, "absolute")[0]
+        windows.append({"task": w.task, "length": w.end - w.start + 1, "replay_relative": rel, "replay_absolute": ab})
+    return {"key": f"{scene}-{focus}-{rep}", "scene": scene, "focus": focus, "rep": rep, "seconds": seconds,
+            "attempts": [list(a) for a in rec.attempts], "windows": windows}
+
+
+def _worker(args):
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    from sim.world import DeskWorld
+
+    scene, jobs, seed = args
+    world = DeskWorld(scene)
+    return [run_one(scene, focus, rep, seed, world) for focus, rep in jobs]
+
+
+def load_rows(path: Path) -> list[dict]:
+    rows = []
+    if path.is_file():
+        for line in path.read_text().splitlines():
+            try:
+                rows.append(json.loads(line))
+            except json.JSONDecodeError:  # a line cut by a kill: dropped, and redone
+                pass
+    return rows
+
+
+def summarise(rows: list[dict], scenes: list[str]) -> dict:
+    att = defaultdict(lambda: [0, 0])
+    lens = defaultdict(list)
+    replay = defaultdict(lambda: [0, 0, 0])
+    reasons = defaultdict(lambda: defaultdict(int))
+    for r in rows:
+        for task, ok, why in r["attempts"]:
+            if why.startswith("no start state"):
+                continue  # the task was never tried: no start state drawn for it
+            att[(task, r["scene"])][0] += int(ok)
+            att[(task, r["scene"])][1] += 1
+            if not ok:
+                reasons[(task, r["scene"])][why] += 1
+        for w in r["windows"]:
+            lens[(w["task"], r["scene"])].append(w["length"])
+            replay[w["task"]][0] += int(w["replay_relative"])
+            replay[w["task"]][1] += int(w["replay_absolute"])
+            replay[w["task"]][2] += 1
+    return {"attempts": att, "lengths": lens, "replay": replay, "reasons": reasons, "scenes": scenes}
+
+
+def report(s: dict, command: str, dataset: Path | None, seconds: float) -> str:
+    scenes = s["scenes"]
+    lines = ["# Scripted experts", "", f"Command: `{command}`", "",
+             "Each cell: successes / attempts of the task's expert (attempted as the focus of a recording or as a lead-in "
+             "to one, e.g. a lift before a place), over seeded random start states. Goal: at least "
+             f"{GOAL_SUCCESS:.0%} in every cell. Lengths are the annotated windows' frames (median / max).", "",
+             "| task | " + " | ".join(scenes) + " | length (median / max) |", "|---|" + "---|" * len(scenes) + "---|"]
+    below = []
+    for t in TASKS:
+        cells = []
+        for sc in scenes:
+            ok, n = s["attempts"].get((t, sc), [0, 0])
+            cells.append(f"{ok}/{n}" + (" **" + f"{ok / n:.0%}" + "**" if n and ok / n < GOAL_SUCCESS else ""))
+            if n and ok / n < GOAL_SUCCESS:
+                why = ", ".join(f"{k} x{v}" for k, v in s["reasons"][(t, sc)].items())
+                below.append(f"- {t} in {sc}: {ok}/{n} ({why})")
+        allens = [x for sc in scenes for x in s["lengths"].get((t, sc), [])]
+        ln = f"{int(np.median(allens))} / {max(allens)}" if allens else "-"
+        lines.append(f"| {t} | " + " | ".join(cells) + f" | {ln} |")
+    total_ok = sum(v[0] for v in s["attempts"].values())
+    total_n = sum(v[1] for v in s["attempts"].values())
+    lines += ["", f"All attempts: {total_ok}/{total_n} ({total_ok / max(total_n, 1):.1%}).", ""]
+    lines += (["Below the goal:", *below, ""] if below else ["Every task meets the goal in every scene.", ""])
+    rel = sum(v[0] for v in s["replay"].values())
+    ab = sum(v[1] for v in s["replay"].values())
+    n = sum(v[2] for v in s["replay"].values())
+    lines += ["## Replay consistency", "",
+              "Every successful window replayed from its recorded first frame with its recorded actions "
+              "(`rel_actions` in relative mode, `actions` in absolute mode), judged by the oracle again "
+              f"(30 extra steps of holding still allowed). Goal: at least {GOAL_REPLAY:.0%}.", "",
+              f"- relative: {rel}/{n} ({rel / max(n, 1):.1%})", f"- absolute: {ab}/{n} ({ab / max(n, 1):.1%})", "",
+              "![replay consistency per task](experts_replay.png)", ""]
+    if dataset is not None:
+        summ = dataset / "summary.json"
+        if summ.is_file():
+            d = json.loads(summ.read_text())
+            lines += ["## The default data set", "", f"`{d['command']}`: {d['frames']} frames, {d['windows']} annotated windows, "
+                      f"{d['bytes'] / 1e9:.2f} GB on disk, generated in {d['seconds'] / 60:.1f} minutes "
+                      f"with {d['workers']} workers on this machine.", ""]
+    lines += [f"Recording time of these runs (physics only, no images): {seconds / 60:.1f} minutes.", ""]
+    return "\n".join(lines)
+
+
+def figure(s: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    tasks = [t for t in TASKS if s["replay"].get(t, [0, 0, 0])[2]]
+    rel = [s["replay"][t][0] / s["replay"][t][2] for t in tasks]
+    ab = [s["replay"][t][1] / s["replay"][t][2] for t in tasks]
+    fig, ax = plt.subplots(figsize=(11, 4.2))
+    x = np.arange(len(tasks))
+    ax.bar(x - 0.2, rel, 0.4, label="relative (rel_actions)")
+    ax.bar(x + 0.2, ab, 0.4, label="absolute (actions)")
+    ax.axhline(GOAL_REPLAY, color="k", ls="--", lw=0.8, label=f"goal {GOAL_REPLAY:.0%}")
+    ax.set_xticks(x, tasks, rotation=75, fontsize=7)
+    ax.set_ylim(0, 1.05)
+    ax.set_ylabel("replayed windows judged successful")
+    ax.legend(loc="lower left", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    from sim.scene_spec import load_scene
+
+    ap = argparse.ArgumentParser(prog="python -m sim.expert_report", description=__doc__.splitlines()[0])
+    ap.add_argument("--scenes", default="A,B,C,D")
+    ap.add_argument("--attempts", type=int, default=20, help="focus recordings per task and scene (default 20)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
+    ap.add_argument("--work", default="runs/expert_report", help="folder for the resumable JSONL of results")
+    ap.add_argument("--out", default="results/experts.md")
+    ap.add_argument("--dataset", help="a data set made by sim.collect, to report its size and generation time")
+    args = ap.parse_args(argv)
+    scenes = [s.strip() for s in args.scenes.split(",") if s.strip()]
+    for sc in scenes:
+        try:
+            load_scene(sc)
+        except (ValueError, FileNotFoundError) as e:
+            ap.error(str(e))
+    if args.attempts < 1:
+        ap.error(f"--attempts must be >= 1, got {args.attempts}")
+    work = Path(args.work)
+    work.mkdir(parents=True, exist_ok=True)
+    rows_path = work / f"rows_seed{args.seed}.jsonl"
+    rows = load_rows(rows_path)
+    done = {r["key"] for r in rows}
+    t0 = time.perf_counter()
+    from tqdm import tqdm
+
+    todo = [(sc, focus, rep) for rep in range(args.attempts) for sc in scenes for focus in TASKS
+            if f"{sc}-{focus}-{rep}" not in done]
+    # batches of one scene each, so a worker builds each world once per batch
+    batches = []
+    for sc in scenes:
+        jobs = [(f, r) for s_, f, r in todo if s_ == sc]
+        for i in range(0, len(jobs), 17):
+            batches.append((sc, jobs[i:i + 17], args.seed))
+    bar = tqdm(total=len(todo), desc="expert recordings", unit="rec")
+    with open(rows_path, "a") as fh:
+        def write(batch_rows):
+            for row in batch_rows:
+                fh.write(json.dumps(row) + "\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+            rows.extend(batch_rows)
+            bar.update(len(batch_rows))
+
+        if args.workers <= 1:
+            for b in batches:
+                write(_worker(b))
+        else:
+            import multiprocessing as mp
+
+            with mp.get_context("spawn").Pool(args.workers) as pool:
+                for batch_rows in pool.imap_unordered(_worker, batches):
+                    write(batch_rows)
+    bar.close()
+    s = summarise(rows, scenes)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    figure(s, out.with_name("experts_replay.png"))
+    total_seconds = sum(r["seconds"] for r in rows)
+    command = "python -m sim.expert_report " + " ".join(argv if argv is not None else sys.argv[1:])
+    from sim.cache import atomic_write_text
+
+    atomic_write_text(out, report(s, command.strip(), Path(args.dataset) if args.dataset else None, total_seconds))
+    print(f"wrote {out} ({len(rows)} recordings; {time.perf_counter() - t0:.0f} s this run)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

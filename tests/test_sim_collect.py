@@ -1,0 +1,208 @@
+"""Demonstrations: the generator, the CALVIN-layout writer and reader, resuming, replay, bad input."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sim import collect
+from sim.dataset import CalvinSplit, CorruptFrame, SplitWriter, frame_path, open_dataset
+from sim.play import Frame, Recording, Window
+
+
+def _settings(**over) -> collect.Settings:
+    p = dict(collect.PRESETS["tiny"])
+    p.update(over)
+    return collect.Settings(seed=0, instructions="test", **p)
+
+
+@pytest.fixture(scope="session")
+def instructions():
+    return collect.load_instructions(collect.default_instructions_path(), collect.PRESETS["default"]["tasks"])
+
+
+@pytest.fixture(scope="session")
+def tiny(tmp_path_factory, instructions):
+    """The tiny preset, generated once per test run: scene A for training, D for validation."""
+    out = tmp_path_factory.mktemp("data") / "tiny"
+    summary = collect.collect(out, _settings(), workers=1, instructions=instructions, embed=True)
+    return out, summary
+
+
+def test_tiny_data_set_has_calvin_layout(tiny):
+    out, summary = tiny
+    assert summary["new_recordings"] == 4
+    for split in ("training", "validation"):
+        d = out / split
+        ids = np.load(d / "ep_start_end_ids.npy")
+        assert ids.ndim == 2 and ids.shape[1] == 2 and (ids[:, 1] >= ids[:, 0]).all()
+        ann = np.load(d / "lang_annotations" / "auto_lang_ann.npy", allow_pickle=True).item()
+        n = len(ann["language"]["task"])
+        assert n >= 2 and len(ann["language"]["ann"]) == n and len(ann["info"]["indx"]) == n
+        assert ann["language"]["emb"].shape == (n, 1, 384) and ann["language"]["emb"].dtype == np.float32
+        assert all(isinstance(a, str) and a for a in ann["language"]["ann"])
+        for s, e in ann["info"]["indx"]:
+            assert any(lo <= s <= e <= hi for lo, hi in ids)
+        scene_info = np.load(d / "scene_info.npy", allow_pickle=True).item()
+        assert list(scene_info) == (["A"] if split == "training" else ["D"])
+        z = np.load(frame_path(d, int(ids[0, 0])))
+        shapes = {k: z[k].shape for k in z.files}
+        assert shapes == {"actions": (7,), "rel_actions": (7,), "robot_obs": (15,), "scene_obs": (24,),
+                          "rgb_static": (200, 200, 3), "rgb_gripper": (84, 84, 3)}
+        assert z["rgb_static"].dtype == np.uint8
+
+
+def test_no_scene_d_frame_in_training(tiny):
+    out, _ = tiny
+    train = CalvinSplit(out / "training")
+    assert "D" not in train.scene_info and {w.scene for w in train.windows} == {"A"}
+    manifest = json.loads((out / "training" / "manifest.json").read_text())
+    assert {r["scene"] for r in manifest["recordings"]} == {"A"}
+
+
+def test_instructions_come_from_the_train_set(tiny, instructions):
+    out, _ = tiny
+    for split in open_dataset(out).values():
+        for w in split.windows:
+            assert w.instruction in instructions[w.task]
+
+
+def test_reader_gives_windows_by_task_and_scene_and_frames_lazily(tiny):
+    out, _ = tiny
+    val = open_dataset(out)["validation"]
+    (w,) = val.windows_for(task="open_drawer", scene="D")
+    frames = list(val.window_frames(w, keys=("scene_obs",), stride=4))
+    assert len(frames) == len(range(w.start, w.end + 1, 4))
+    assert frames[-1]["scene_obs"][1] > frames[0]["scene_obs"][1]  # the drawer opened
+    assert val.tasks() == ["open_drawer", "turn_on_led"]
+
+
+def test_actions_follow_calvin_definitions(tiny):
+    out, _ = tiny
+    split = CalvinSplit(out / "training")
+    w = split.windows[0]
+    a, b = split.frame(w.start + 5), split.frame(w.start + 6)
+    np.testing.assert_allclose(a["actions"][:6], b["robot_obs"][:6])
+    expected = np.clip(b["robot_obs"][:3] - a["robot_obs"][:3], -0.02, 0.02) / 0.02
+    np.testing.assert_allclose(a["rel_actions"][:3], expected)
+    assert a["actions"][6] == a["rel_actions"][6] and a["actions"][6] in (-1.0, 1.0)
+
+
+def test_recorded_windows_replay_as_successes(tiny):
+    from sim.replay import replay_window
+    from sim.world import DeskWorld
+
+    out, _ = tiny
+    worlds = {}
+    for split in open_dataset(out).values():
+        for w in split.windows:
+            world = worlds.setdefault(w.scene, DeskWorld(w.scene))
+            assert replay_window(world, split, w, "relative")[0], (w.task, w.scene)
+    for world in worlds.values():
+        world.close()
+
+
+def test_rerun_resumes_without_duplicates_and_cleans_a_killed_commit(tiny, instructions):
+    out, _ = tiny
+    train = out / "training"
+    before = json.loads((train / "manifest.json").read_text())
+    # what a kill in the middle of a commit leaves: a staged recording and a frame past the end
+    (train / ".staging" / "A-x-0").mkdir(parents=True)
+    stray = frame_path(train, before["next_frame"])
+    stray.write_bytes(b"half")
+    summary = collect.collect(out, _settings(), workers=1, instructions=instructions, embed=False)
+    assert summary["new_recordings"] == 0
+    assert not stray.exists() and not (train / ".staging").exists()
+    assert json.loads((train / "manifest.json").read_text()) == before
+
+
+def test_generation_is_deterministic_and_resumable(tmp_path, instructions):
+    settings = _settings(tasks=("turn_on_led",), val_per_task=0, per_task=2)
+    full = tmp_path / "full"
+    collect.collect(full, settings, workers=1, instructions=instructions, embed=False)
+    part = tmp_path / "part"
+    one = _settings(tasks=("turn_on_led",), val_per_task=0, per_task=2)
+    # a run killed after its first recording: simulate by committing only the first unit
+    units = collect.units(one)
+    writer = SplitWriter(part / "training", one.as_dict())
+    result = collect.run_unit((one, units[0], str(part / "training" / ".staging" / units[0].key), instructions))
+    collect._commit(writer, result, part / "training" / ".staging" / units[0].key)
+    SplitWriter(part / "validation", one.as_dict())
+    collect.collect(part, one, workers=1, instructions=instructions, embed=False)
+    a, b = CalvinSplit(full / "training"), CalvinSplit(part / "training")
+    assert [(w.task, w.start, w.end, w.instruction) for w in a.windows] == [(w.task, w.start, w.end, w.instruction) for w in b.windows]
+    assert len(a) == len(b) > 0
+    for i in (0, len(a) - 1):
+        np.testing.assert_array_equal(a.frame(i)["robot_obs"], b.frame(i)["robot_obs"])
+        np.testing.assert_array_equal(a.frame(i)["rgb_static"], b.frame(i)["rgb_static"])
+
+
+def test_writer_reader_round_trip(tmp_path):
+    rng = np.random.default_rng(0)
+    frames = [Frame(rng.normal(size=15), rng.normal(size=24), 1.0 if i < 3 else -1.0,
+                    rng.integers(0, 255, (200, 200, 3), dtype=np.uint8), rng.integers(0, 255, (84, 84, 3), dtype=np.uint8))
+              for i in range(6)]
+    rec = Recording(scene="B", frames=frames, windows=[Window("open_drawer", 1, 4)])
+    w = SplitWriter(tmp_path / "training", {"s": 1})
+    w.add("k0", rec, {"open_drawer": "pull the drawer open"})
+    w.add("k0", rec, {"open_drawer": "pull the drawer open"})  # committed once only
+    split = CalvinSplit(tmp_path / "training")
+    assert len(split) == 6 and split.scene_info == {"B": [0, 5]}
+    (win,) = split.windows
+    assert (win.task, win.start, win.end, win.instruction, win.scene) == ("open_drawer", 1, 4, "pull the drawer open", "B")
+    got = split.frame(2)
+    np.testing.assert_array_equal(got["robot_obs"], frames[2].robot_obs)
+    np.testing.assert_array_equal(got["rgb_gripper"], frames[2].rgb_gripper)
+    np.testing.assert_array_equal(got["actions"][:6], frames[3].robot_obs[:6])
+
+
+def test_corrupt_or_missing_frame_is_a_clear_error(tmp_path):
+    rec = Recording(scene="A", frames=[Frame(np.zeros(15), np.zeros(24), 1.0, np.zeros((200, 200, 3), np.uint8),
+                                             np.zeros((84, 84, 3), np.uint8)) for _ in range(3)],
+                    windows=[Window("turn_on_led", 0, 2)])
+    SplitWriter(tmp_path / "training", {"s": 1}).add("k", rec, {"turn_on_led": "press the button"})
+    split = CalvinSplit(tmp_path / "training")
+    path = frame_path(tmp_path / "training", 1)
+    path.write_bytes(path.read_bytes()[:100])
+    with pytest.raises(CorruptFrame, match=r"episode_0000001.npz is corrupt or truncated"):
+        split.frame(1)
+    path.unlink()
+    with pytest.raises(CorruptFrame, match=r"episode_0000001.npz is missing"):
+        split.frame(1)
+
+
+def test_refuses_a_foreign_or_differently_made_out_folder(tmp_path, instructions):
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    (foreign / "notes.txt").write_text("mine")
+    with pytest.raises(ValueError, match="holds something other than a data set"):
+        collect.collect(foreign, _settings(), workers=1, instructions=instructions, embed=False)
+    assert (foreign / "notes.txt").read_text() == "mine"
+    other = tmp_path / "other"
+    SplitWriter(other / "training", {**_settings(per_task=5).as_dict()})
+    with pytest.raises(ValueError, match="made with other settings"):
+        collect.collect(other, _settings(), workers=1, instructions=instructions, embed=False)
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--tasks", "fly_away"], "unknown task 'fly_away'"),
+    (["--scenes", "Q"], "unknown scene 'Q'; choose one of: A, B, C, D"),
+    (["--scenes", "A,D"], r"in both training and validation"),
+    (["--preset", "huge"], "unknown preset 'huge'; choose one of: default, tiny"),
+])
+def test_cli_rejects_bad_input(tmp_path, capsys, argv, message):
+    with pytest.raises(SystemExit) as e:
+        collect.main(["--out", str(tmp_path / "x"), *argv])
+    assert e.value.code == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
+
+
+def test_reader_rejects_a_folder_that_is_not_a_split(tmp_path):
+    with pytest.raises(FileNotFoundError, match="not a CALVIN-layout split"):
+        CalvinSplit(tmp_path)
+    with pytest.raises(FileNotFoundError, match="neither training/ nor validation/"):
+        open_dataset(tmp_path)
