@@ -454,6 +454,20 @@ def plan_switch(world, rng, want_on: bool) -> list[Waypoint] | None:
             Waypoint(knob + d * axis + [0, -0.04, 0.05], g, OPEN)]
 
 
+_REACH = {}
+
+
+def plan_reachable(world, plan: list[Waypoint]) -> bool:
+    """Whether IK reaches every waypoint of ``plan`` (from the robot's current joints)."""
+    from sim.reach import ReachChecker
+
+    checker = _REACH.get(id(world))
+    if checker is None:
+        checker = _REACH[id(world)] = ReachChecker()
+    joints = world.robot.arm_joints()
+    return all(checker.reachable(wp.pos, wp.yaw, joints) for wp in plan)
+
+
 def plan(task: str, world, rng: np.random.Generator) -> list[Waypoint] | None:
     """The expert's waypoints for ``task`` from the world's current state, or None if infeasible."""
     check_task(task)

@@ -79,7 +79,7 @@ def run_task(world: DeskWorld, task: str, rng: np.random.Generator, recorder: Re
     """
     for _ in range(PLAN_DRAWS):  # plans are randomised (distances, yaws): a few draws before giving up
         plan = experts.plan(task, world, rng)
-        if plan is not None:
+        if plan is not None and experts.plan_reachable(world, plan):
             break
     else:
         return None, None, "infeasible"
@@ -101,7 +101,9 @@ def run_task(world: DeskWorld, task: str, rng: np.random.Generator, recorder: Re
     except PhysicsBlowUp as e:
         return False, None, f"physics blow-up: {e}"
     if not done_at:
-        return False, None, "oracle: not done"
+        st = world.snapshot()
+        touching = {c: sorted(v) for c, v in st.contacts.items()}
+        return False, None, f"oracle: not done (joints {np.round(st.scene_obs[:6], 3).tolist()}, contacts {touching})"
     return True, done_at[0], ""
 
 
@@ -134,7 +136,8 @@ START_TRIES = 200
 
 
 def _feasible(task: str, world: DeskWorld, rng: np.random.Generator) -> bool:
-    return experts.plan(task, world, np.random.default_rng(rng.integers(2**31))) is not None
+    plan = experts.plan(task, world, np.random.default_rng(rng.integers(2**31)))
+    return plan is not None and experts.plan_reachable(world, plan)
 
 
 def _feasible_lifts(world: DeskWorld, rng: np.random.Generator) -> list[str]:
