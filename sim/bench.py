@@ -30,15 +30,16 @@ def _actions(n: int, seed: int) -> np.ndarray:
     return a
 
 
-def _time(fn, n: int) -> float:
-    t0 = time.perf_counter()
+def _time(fn, n: int) -> tuple[float, float]:
+    """(wall seconds, CPU seconds of this process) per call."""
+    t0, c0 = time.perf_counter(), time.process_time()
     for i in range(n):
         fn(i)
-    return (time.perf_counter() - t0) / n
+    return (time.perf_counter() - t0) / n, (time.process_time() - c0) / n
 
 
-def measure(steps: int, seed: int, scene: str = "D") -> dict[str, float]:
-    """Seconds per call of each part, in one process."""
+def measure(steps: int, seed: int, scene: str = "D") -> dict[str, tuple[float, float]]:
+    """(wall, CPU) seconds per call of each part, in one process."""
     import gymnasium as gym
 
     import sim  # noqa: F401
@@ -66,7 +67,7 @@ def measure(steps: int, seed: int, scene: str = "D") -> dict[str, float]:
 def _worker(args):
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     steps, seed = args
-    return measure(steps, seed)["physics_and_renders"]
+    return measure(steps, seed)["physics_and_renders"][0]
 
 
 def parallel_steps_per_s(processes: int, steps: int, seed: int) -> float:
@@ -99,16 +100,21 @@ def report(parts: dict[str, float], parallel: dict[int, float], command: str) ->
         f"load average at start {os.getloadavg()[0]:.2f}. One process, scene D, seeded random relative actions, "
         "CPU renderer (ER_TINY_RENDERER).",
         "",
-        "| what | ms per call | calls per second |",
-        "|---|---|---|",
+        "Wall time is what a user waits; CPU time is this process's own cost, which other load on a shared "
+        "machine inflates less.",
+        "",
+        "| what | ms per call (wall) | ms per call (CPU) | calls per second (wall) | calls per second (CPU) |",
+        "|---|---|---|---|---|",
     ]
     for label, key in rows:
-        lines.append(f"| {label} | {parts[key] * 1000:.2f} | {1.0 / parts[key]:.1f} |")
-    sps = 1.0 / parts["physics_and_renders"]
-    ratio = parts["render_static_direct"] / parts["render_static"]
+        wall, cpu = parts[key]
+        lines.append(f"| {label} | {wall * 1000:.2f} | {cpu * 1000:.2f} | {1.0 / wall:.1f} | {1.0 / cpu:.1f} |")
+    sps = 1.0 / parts["physics_and_renders"][0]
+    sps_cpu = 1.0 / parts["physics_and_renders"][1]
+    ratio = parts["render_static_direct"][0] / parts["render_static"][0]
     lines += [
         "",
-        f"Control steps per second with both cameras, one process: **{sps:.1f}** "
+        f"Control steps per second with both cameras, one process: **{sps:.1f}** wall-clock ({sps_cpu:.1f} by CPU time) "
         f"(goal: at least {GOAL_STEPS_PER_S:.0f}; calvin_env here: about {CALVIN_ENV_STEPS_PER_S:.0f}, "
         f"so {sps / CALVIN_ENV_STEPS_PER_S:.1f}x). The composite static render is {ratio:.1f}x faster than a direct render "
         "of the same image (both measured in this run).",
@@ -142,7 +148,7 @@ def main(argv: list[str] | None = None) -> int:
         out = Path(args.out)
         atomic_write_text(out, text)
         atomic_write_text(out.with_suffix(".json"), json.dumps(
-            {"seconds_per_call": parts, "parallel_steps_per_s": {str(k): v[0] for k, v in parallel.items()},
+            {"seconds_per_call_wall_cpu": parts, "parallel_steps_per_s": {str(k): v[0] for k, v in parallel.items()},
              "command": command.strip()}, indent=2) + "\n")
     return 0
 

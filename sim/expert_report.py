@@ -69,10 +69,14 @@ def summarise(rows: list[dict], scenes: list[str]) -> dict:
     lens = defaultdict(list)
     replay = defaultdict(lambda: [0, 0, 0])
     reasons = defaultdict(lambda: defaultdict(int))
+    dead_ends = defaultdict(int)
     for r in rows:
         for task, ok, why in r["attempts"]:
-            if why.startswith("no start state"):
-                continue  # the task was never tried: no start state drawn for it
+            if why.startswith(("no start state", "infeasible after")):
+                # never tried: no start state was drawn for it, or its lead-in (a lift) left a state
+                # the focus cannot be done from (e.g. both shelf compartments taken)
+                dead_ends[(task, r["scene"])] += 1
+                continue
             att[(task, r["scene"])][0] += int(ok)
             att[(task, r["scene"])][1] += 1
             if not ok:
@@ -82,7 +86,8 @@ def summarise(rows: list[dict], scenes: list[str]) -> dict:
             replay[w["task"]][0] += int(w["replay_relative"])
             replay[w["task"]][1] += int(w["replay_absolute"])
             replay[w["task"]][2] += 1
-    return {"attempts": att, "lengths": lens, "replay": replay, "reasons": reasons, "scenes": scenes}
+    return {"attempts": att, "lengths": lens, "replay": replay, "reasons": reasons, "scenes": scenes,
+            "dead_ends": dead_ends}
 
 
 def report(s: dict, command: str, dataset: Path | None, seconds: float) -> str:
@@ -108,6 +113,9 @@ def report(s: dict, command: str, dataset: Path | None, seconds: float) -> str:
     total_n = sum(v[1] for v in s["attempts"].values())
     lines += ["", f"All attempts: {total_ok}/{total_n} ({total_ok / max(total_n, 1):.1%}).", ""]
     lines += (["Below the goal:", *below, ""] if below else ["Every task meets the goal in every scene.", ""])
+    if s["dead_ends"]:
+        lines += ["Recordings whose focus was never attempted (not counted above): "
+                  + ", ".join(f"{t} in {sc} x{n}" for (t, sc), n in sorted(s["dead_ends"].items())) + ".", ""]
     rel = sum(v[0] for v in s["replay"].values())
     ab = sum(v[1] for v in s["replay"].values())
     n = sum(v[2] for v in s["replay"].values())

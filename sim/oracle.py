@@ -22,11 +22,21 @@ def _pose(state: WorldState, color: str) -> np.ndarray:
     return state.scene_obs[S.block_slice(color)]
 
 
-def _relative_rotation_deg(start_euler: np.ndarray, end_euler: np.ndarray) -> np.ndarray:
-    from scipy.spatial.transform import Rotation as R
+def rotation_matrix(euler: np.ndarray) -> np.ndarray:
+    """Rotation matrix of extrinsic x-y-z Euler angles (PyBullet's convention): Rz @ Ry @ Rx."""
+    (cx, cy, cz), (sx, sy, sz) = np.cos(euler), np.sin(euler)
+    return np.array([[cz * cy, cz * sy * sx - sz * cx, cz * sy * cx + sz * sx],
+                     [sz * cy, sz * sy * sx + cz * cx, sz * sy * cx - cz * sx],
+                     [-sy, cy * sx, cy * cx]])
 
-    rel = R.from_euler("xyz", end_euler) * R.from_euler("xyz", start_euler).inv()
-    return rel.as_euler("xyz", degrees=True)
+
+def _relative_rotation_deg(start_euler: np.ndarray, end_euler: np.ndarray) -> np.ndarray:
+    """Extrinsic xyz Euler angles (degrees) of end * start^-1, as CALVIN computes with scipy."""
+    r = rotation_matrix(end_euler) @ rotation_matrix(start_euler).T
+    pitch = -np.arcsin(np.clip(r[2, 0], -1.0, 1.0))
+    roll = np.arctan2(r[2, 1], r[2, 2])
+    yaw = np.arctan2(r[1, 0], r[0, 0])
+    return np.degrees([roll, pitch, yaw])
 
 
 def _non_robot(contacts: frozenset[str]) -> frozenset[str]:

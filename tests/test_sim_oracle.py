@@ -137,3 +137,13 @@ def test_unknown_task_is_a_clear_error(world_d):
     st = snapshot(world_d, base_scene_obs(world_d))
     with pytest.raises(ValueError, match="unknown task 'open_the_drawer'.*open_drawer"):
         oracle.is_success("open_the_drawer", st, st)
+
+
+def test_relative_rotation_matches_scipy():
+    from scipy.spatial.transform import Rotation as R
+
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        a, b = rng.uniform(-np.pi, np.pi, 3) * [0.3, 0.3, 1], rng.uniform(-np.pi, np.pi, 3) * [0.3, 0.3, 1]
+        ref = (R.from_euler("xyz", b) * R.from_euler("xyz", a).inv()).as_euler("xyz", degrees=True)
+        np.testing.assert_allclose(oracle._relative_rotation_deg(a, b), ref, atol=1e-6)
