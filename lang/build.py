@@ -7,9 +7,8 @@ of everything that changes the result, so a changed instruction file or setting 
 router and an evaluation never refits an existing one. Folders are built under a temporary
 name and renamed into place, so a reader never sees half a router.
 
-Building (fine-tuned): cross-validate on the train phrasings to calibrate the rejection
-threshold (each fold fine-tunes on the other folds), fine-tune on all train phrasings, embed
-them, fit K-Means and the Hungarian mapping. Raw: the same without fine-tuning.
+Building: calibrate the in-domain gate with the base encoder (lang.gate), fine-tune on all
+train phrasings (unless raw), embed them, fit K-Means and the Hungarian mapping.
 """
 
 from __future__ import annotations
@@ -24,14 +23,12 @@ import tempfile
 import time
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
-from typing import Callable, Mapping
+from typing import Callable, Mapping, Sequence
 
-import numpy as np
-
-from lang.crossval import cross_validate
-from lang.encoders import DEFAULT_ENCODER, TextEncoder, encoder_identity, load_encoder, resolve_encoder
+from lang.encoders import DEFAULT_ENCODER, ENCODERS, TextEncoder, encoder_identity, load_encoder, resolve_encoder
 from lang.finetune import FinetuneConfig, finetune
-from lang.instructions import TRAIN_PATH, fingerprint, flatten, load_instructions, validate
+from lang.gate import InDomainGate, calibrate_threshold, fold_ids, leave_fold_out_scores, nearest_similarity
+from lang.instructions import OOD_TRAIN_PATH, TRAIN_PATH, fingerprint, flatten, load_instructions, load_ood, validate
 from lang.router import FORMAT_VERSION, InstructionRouter
 
 CACHE_ENV = "SEARCH_POLICY_CACHE"
@@ -46,19 +43,18 @@ def default_cache_dir() -> Path:
 
 @dataclass(frozen=True)
 class RouterSettings:
-    """Everything besides encoder and instructions that changes a fitted router."""
+    """Everything besides encoder and instruction sets that changes a fitted router."""
 
-    finetune: FinetuneConfig | None = FinetuneConfig()  # None: the raw encoder
-    seed: int = 0  # K-Means and fold split
+    finetune: FinetuneConfig | None = FinetuneConfig()  # None: route with the raw encoder
+    seed: int = 0  # K-Means and the gate's fold split
     n_init: int = 10  # K-Means restarts
-    calibration_folds: int = 3  # CV folds for the rejection threshold
-    reject_quantile: float = 0.01  # threshold = this quantile of held-out in-domain confidences
+    gate_folds: int = 3  # leave-fold-out in-domain scores for the gate's threshold
 
     def __post_init__(self) -> None:
-        if not 0 <= self.reject_quantile < 0.5:
-            raise ValueError(f"reject_quantile must be in [0, 0.5), got {self.reject_quantile}")
         if self.n_init < 1:
             raise ValueError(f"n_init must be >= 1, got {self.n_init}")
+        if self.gate_folds < 2:
+            raise ValueError(f"gate_folds must be >= 2, got {self.gate_folds}")
 
     def as_dict(self) -> dict:
         d = asdict(self)
@@ -66,20 +62,24 @@ class RouterSettings:
         return d
 
 
-def cache_key(encoder_identity: str, instructions: Mapping[str, list[str]], settings: RouterSettings) -> str:
-    """SHA-256 over encoder identity, instruction set and settings (and the on-disk format)."""
+def cache_key(encoder_identity: str, instructions: Mapping[str, list[str]], settings: RouterSettings,
+              ood_train: Sequence[str] = ()) -> str:
+    """SHA-256 over encoder identity, instruction sets and settings (and the on-disk format)."""
     material = {"format": FORMAT_VERSION, "encoder": encoder_identity, "instructions": fingerprint(instructions),
-                "settings": settings.as_dict()}
+                "ood_train": fingerprint({"ood": list(ood_train)}), "settings": settings.as_dict()}
     return hashlib.sha256(json.dumps(material, sort_keys=True).encode()).hexdigest()
 
 
 def router_dir(encoder_name: str, encoder_id: str, instructions: Mapping[str, list[str]],
-               settings: RouterSettings, cache_dir: str | Path | None = None) -> Path:
-    """Where the router for these inputs lives (whether or not it has been built)."""
+               settings: RouterSettings, cache_dir: str | Path | None = None,
+               ood_train: Sequence[str] | None = None) -> Path:
+    """Where the router for these inputs lives (whether or not it has been built); ``ood_train``
+    defaults to the shipped ood_train.json."""
+    ood_train = load_ood(OOD_TRAIN_PATH) if ood_train is None else ood_train
     root = Path(cache_dir).expanduser() if cache_dir is not None else default_cache_dir()
     slug = re.sub(r"[^A-Za-z0-9_.-]+", "_", encoder_name)[:40] or "encoder"
     kind = "raw" if settings.finetune is None else "ft"
-    return root / "lang" / "routers" / f"{slug}-{kind}-{cache_key(encoder_id, instructions, settings)[:20]}"
+    return root / "lang" / "routers" / f"{slug}-{kind}-{cache_key(encoder_id, instructions, settings, ood_train)[:20]}"
 
 
 def resolve_settings(finetune: bool, settings: RouterSettings | None) -> RouterSettings:
@@ -96,39 +96,46 @@ def _stderr(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
-def build_router(encoder: TextEncoder, instructions: Mapping[str, list[str]], settings: RouterSettings,
-                 folder: Path, log: Callable[[str], None] = _stderr) -> InstructionRouter:
+def build_router(encoder: TextEncoder, instructions: Mapping[str, list[str]], ood_train: Sequence[str],
+                 settings: RouterSettings, folder: Path, log: Callable[[str], None] = _stderr) -> InstructionRouter:
     """Fit a router and write it (with its fine-tuned encoder, if any) into ``folder``."""
     t_start = time.perf_counter()
-    log(f"  calibrating the threshold: {settings.calibration_folds}-fold cross-validation on the train phrasings")
-    cv = cross_validate(instructions, encoder=encoder, finetune_config=settings.finetune,
-                        n_folds=settings.calibration_folds, seed=settings.seed, n_init=settings.n_init, log=log)
-    threshold = float(np.quantile(cv.heldout_conf, settings.reject_quantile))
+    texts, labels = flatten(instructions)
+    base_ref = encoder.name if encoder.name in ENCODERS and encoder.path == resolve_encoder(encoder.name)[1] \
+        else str(encoder.path)
+    # the gate: base encoder, nearest train phrasing, threshold from train-side data only
+    t0 = time.perf_counter()
+    base_emb = encoder.encode(texts)
+    base_encode_s = time.perf_counter() - t0
+    in_scores = leave_fold_out_scores(base_emb, fold_ids(instructions, settings.gate_folds, settings.seed))
+    ood_scores = nearest_similarity(encoder.encode(list(ood_train)), base_emb)
+    calibration = calibrate_threshold(in_scores, ood_scores)
+    gate = InDomainGate(base_emb, calibration["threshold"])
+    log(f"  gate threshold {gate.threshold:.4f} (in-domain min {calibration['in_domain_min']:.4f}, "
+        f"out-of-domain max {calibration['ood_max']:.4f})")
     ft_info = None
     if settings.finetune is None:
-        final_encoder, ref = encoder, str(encoder.path) if encoder.name != DEFAULT_ENCODER else encoder.name
+        final_encoder, ref, emb, encode_s = encoder, base_ref, base_emb, base_encode_s
     else:
-        log("  fine-tuning on all train phrasings")
+        log(f"  fine-tuning on {len(texts)} train phrasings ({settings.finetune.loss}, lr {settings.finetune.lr:g}, "
+            f"{settings.finetune.epochs:g} epochs)")
         ft_info = finetune(instructions, folder / "encoder", encoder=encoder, config=settings.finetune)
         final_encoder, ref = load_encoder(folder / "encoder"), "./encoder"
-    texts, labels = flatten(instructions)
+        t0 = time.perf_counter()
+        emb = final_encoder.encode(texts)
+        encode_s = time.perf_counter() - t0
     t0 = time.perf_counter()
-    emb = final_encoder.encode(texts)
-    encode_s = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    router = InstructionRouter.fit(emb, labels, tasks=list(instructions), encoder_ref=ref, threshold=threshold,
-                                   seed=settings.seed, n_init=settings.n_init, encoder=final_encoder)
+    router = InstructionRouter.fit(emb, labels, tasks=list(instructions), encoder_ref=ref, gate=gate,
+                                   gate_encoder_ref=base_ref, seed=settings.seed, n_init=settings.n_init,
+                                   encoder=final_encoder)
     fit_s = time.perf_counter() - t0
     router.info.update({
         "encoder": encoder.identity,
         "finetuned": settings.finetune is not None,
         "settings": settings.as_dict(),
         "instructions_sha256": fingerprint(instructions),
-        "calibration": {"reject_quantile": settings.reject_quantile, "threshold": threshold,
-                        "heldout_n": int(len(cv.heldout_conf)), "heldout_accuracy": cv.mean("heldout_accuracy"),
-                        "heldout_conf_min": float(cv.heldout_conf.min()),
-                        "heldout_conf_median": float(np.median(cv.heldout_conf)),
-                        "heldout_rejected": float(np.mean(cv.heldout_conf < threshold)), "folds": cv.folds},
+        "n_ood_train": len(ood_train),
+        "gate_calibration": calibration,
         "finetune": ft_info,
         "encode_train_seconds": round(encode_s, 3),
         "kmeans_fit_seconds": round(fit_s, 3),
@@ -143,6 +150,7 @@ def get_router(
     finetune: bool = True,
     *,
     instructions: str | os.PathLike | Mapping[str, list[str]] = TRAIN_PATH,
+    ood_train: str | os.PathLike | Sequence[str] = OOD_TRAIN_PATH,
     settings: RouterSettings | None = None,
     cache_dir: str | Path | None = None,
     rebuild: bool = False,
@@ -150,6 +158,7 @@ def get_router(
 ) -> InstructionRouter:
     """The router for ``encoder`` (name or folder) on the train ``instructions``, fine-tuned or
     raw: loaded from the cache, or built there on first use (with a progress message).
+    ``ood_train`` (a JSON list file, or the sentences) calibrates the unknown-instruction gate.
 
     ``settings`` defaults to ``RouterSettings()`` (fine-tuning with the selected defaults); when
     ``finetune`` is False its fine-tuning config is ignored. Within one process the same router
@@ -159,12 +168,13 @@ def get_router(
         train = validate(instructions, source="<instructions>", min_per_task=2)
     else:
         train = load_instructions(instructions, min_per_task=2)
+    ood = load_ood(ood_train) if isinstance(ood_train, (str, os.PathLike)) else list(ood_train)
     settings = resolve_settings(finetune, settings)
     if isinstance(encoder, TextEncoder):
         name, enc_id = encoder.name, encoder.identity
     else:
         name, enc_id = resolve_encoder(encoder)[0], encoder_identity(encoder)
-    folder = router_dir(name, enc_id, train, settings, cache_dir)
+    folder = router_dir(name, enc_id, train, settings, cache_dir, ood)
     memo_key = str(folder)
     if not rebuild and memo_key in _MEMO:
         return _MEMO[memo_key]
@@ -177,7 +187,7 @@ def get_router(
         folder.parent.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(prefix=f".tmp-{folder.name}-", dir=folder.parent))
         try:
-            router = build_router(enc, train, settings, tmp, log=log)
+            router = build_router(enc, train, ood, settings, tmp, log=log)
             try:
                 os.rename(tmp, folder)
             except OSError:  # another process finished first: keep its router
@@ -186,7 +196,7 @@ def get_router(
         finally:
             if tmp.exists():
                 shutil.rmtree(tmp, ignore_errors=True)
-        log(f"lang: router built in {router.info['build_seconds']} s, threshold {router.threshold:.4f}")
+        log(f"lang: router built in {router.info['build_seconds']} s")
     router = InstructionRouter.load(folder)
     if isinstance(encoder, TextEncoder) and settings.finetune is None:
         router.encoder = encoder

@@ -13,7 +13,7 @@ import random
 import tempfile
 import time
 from dataclasses import dataclass, field
-from typing import Mapping
+from typing import Mapping, Sequence
 
 import numpy as np
 
@@ -52,6 +52,8 @@ class CrossValResult:
     folds: list[dict] = field(default_factory=list)
     heldout_conf: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
     heldout_correct: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
+    heldout_errors: list[dict] = field(default_factory=list)  # misrouted held-out train phrasings
+    ood_conf: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))  # per fold, pooled
 
     def mean(self, key: str) -> float:
         return float(np.mean([f[key] for f in self.folds]))
@@ -69,12 +71,16 @@ def cross_validate(
     n_folds: int = 3,
     seed: int = 0,
     n_init: int = 10,
+    ood_texts: Sequence[str] = (),
     log=None,
 ) -> CrossValResult:
-    """Run the fold loop (see the module docstring). ``finetune_config=None``: raw encoder."""
+    """Run the fold loop (see the module docstring). ``finetune_config=None``: raw encoder.
+
+    ``ood_texts`` (out-of-domain train sentences) are routed by every fold's router too; their
+    confidences are pooled into ``ood_conf``."""
     base = encoder if isinstance(encoder, TextEncoder) else load_encoder(encoder)
     res = CrossValResult()
-    confs, corrects = [], []
+    confs, corrects, oconfs = [], [], []
     for f, (rest, held) in enumerate(split_folds(instructions, n_folds, seed)):
         t0 = time.perf_counter()
         with tempfile.TemporaryDirectory(prefix="lang-cv-") as tmp:
@@ -86,6 +92,7 @@ def cross_validate(
             texts, labels = flatten(rest)
             htexts, hlabels = flatten(held)
             emb, hemb = enc.encode(texts), enc.encode(htexts)
+            oemb = enc.encode(list(ood_texts))
         router = InstructionRouter.fit(emb, labels, tasks=list(instructions), seed=seed, n_init=n_init)
         cluster_ids, _ = nearest_centroid(emb, router.centroids)
         scores = clustering_scores(emb, cluster_ids, labels)
@@ -94,10 +101,16 @@ def cross_validate(
                "seconds": time.perf_counter() - t0}
         res.folds.append(row)
         confs.append(conf)
+        if len(oemb):
+            oconfs.append(router.assign(oemb)[1])
         corrects.append(np.array([p == t for p, t in zip(pred, hlabels)]))
+        res.heldout_errors += [{"fold": f, "instruction": x, "task": t, "routed": p, "confidence": round(float(c), 4)}
+                               for x, t, p, c in zip(htexts, hlabels, pred, conf) if p != t]
         if log:
             log(f"  fold {f + 1}/{n_folds}: held-out acc {row['heldout_accuracy']:.3f}, ARI {row['ari']:.3f}, "
                 f"{row['seconds']:.1f} s")
     res.heldout_conf = np.concatenate(confs)
     res.heldout_correct = np.concatenate(corrects)
+    if oconfs:
+        res.ood_conf = np.concatenate(oconfs)
     return res

@@ -6,7 +6,10 @@ Uses sentence-transformers' ``SentenceTransformerTrainer`` with one of three los
   triplet in a batch; batches grouped by label so each holds several phrasings of few tasks.
 - ``batch_hard_soft_margin``: the same data, the hardest positive / negative per anchor.
 - ``mnrl``: (phrasing, other phrasing of the same task) pairs, MultipleNegativesRankingLoss
-  with in-batch negatives.
+  with in-batch negatives; batches only avoid repeated texts, so two pairs of one task can
+  meet in a batch and then count as each other's negatives.
+- ``mnrl_distinct``: the same pairs and loss, but every batch holds at most one pair per task,
+  so every in-batch negative really is another task.
 
 The default settings were picked by cross-validation on the train phrasings only
 (``python -m lang.select``; see results/lang/finetune_selection.md).
@@ -17,6 +20,8 @@ CLI: ``python -m lang.finetune --out DIR [--encoder minilm|PATH] [--epochs 3] [-
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import json
 import random
 import sys
@@ -31,7 +36,7 @@ import numpy as np
 from lang.encoders import DEFAULT_ENCODER, TextEncoder, load_encoder, set_offline
 from lang.instructions import TRAIN_PATH, fingerprint, load_instructions
 
-LOSSES = ("batch_all_triplet", "batch_hard_soft_margin", "mnrl")
+LOSSES = ("batch_all_triplet", "batch_hard_soft_margin", "mnrl", "mnrl_distinct")
 
 
 @dataclass(frozen=True)
@@ -80,29 +85,82 @@ def _require_training_libs() -> None:
 
 
 def _dataset(instructions: Mapping[str, list[str]], cfg: FinetuneConfig):
+    """(datasets.Dataset, task index of each row)."""
     from datasets import Dataset
 
     tasks = list(instructions)
-    if cfg.loss == "mnrl":
+    if cfg.loss.startswith("mnrl"):
+        # each phrasing is an anchor once; its positive is the next one in a seeded shuffle of its task
         rng = random.Random(cfg.seed)
-        anchors, positives = [], []
-        for t in tasks:
-            ps = list(instructions[t])
-            if len(ps) < 2:
+        anchors, positives, rows = [], [], []
+        for ti, t in enumerate(tasks):
+            perm = list(instructions[t])
+            if len(perm) < 2:
                 continue
-            perm = ps[:]
             rng.shuffle(perm)
             for i, p in enumerate(perm):
                 anchors.append(p)
                 positives.append(perm[(i + 1) % len(perm)])
-        return Dataset.from_dict({"anchor": anchors, "positive": positives})
+                rows.append(ti)
+        return Dataset.from_dict({"anchor": anchors, "positive": positives}), rows
     texts = [p for t in tasks for p in instructions[t]]
     labels = [i for i, t in enumerate(tasks) for _ in instructions[t]]
-    return Dataset.from_dict({"sentence": texts, "label": labels})
+    return Dataset.from_dict({"sentence": texts, "label": labels}), labels
+
+
+def _distinct_task_batches(row_tasks: list[int], batch_size: int, rng: np.random.Generator | None) -> list[list[int]]:
+    """Batches holding at most one row per task: each batch takes one row from each of the
+    ``batch_size`` tasks with the most rows left (ties in random order). The number of batches
+    depends only on the counts, so ``__len__`` can be computed without a generator."""
+    by_task: dict[int, list[int]] = {}
+    for i, t in enumerate(row_tasks):
+        by_task.setdefault(t, []).append(i)
+    if rng is not None:
+        for rows in by_task.values():
+            rng.shuffle(rows)
+    batches = []
+    while any(by_task.values()):
+        live = [t for t, rows in by_task.items() if rows]
+        order = rng.permutation(len(live)) if rng is not None else np.arange(len(live))
+        ranked = sorted((live[j] for j in order), key=lambda t: -len(by_task[t]))  # stable: keeps random ties
+        batches.append([by_task[t].pop() for t in ranked[:batch_size]])
+    return batches
+
+
+def _samplers():
+    """(BatchSamplers, DefaultBatchSampler) across sentence-transformers versions."""
+    try:  # sentence-transformers >= 6
+        from sentence_transformers.base.sampler import BatchSamplers, DefaultBatchSampler
+    except ImportError:  # pragma: no cover - older releases
+        from sentence_transformers.sampler import DefaultBatchSampler
+        from sentence_transformers.training_args import BatchSamplers
+    return BatchSamplers, DefaultBatchSampler
+
+
+def _distinct_task_sampler(row_tasks: list[int]):
+    """A batch-sampler factory for the trainer (``batch_sampler=`` accepts a callable)."""
+    DefaultBatchSampler = _samplers()[1]
+
+    class DistinctTaskBatchSampler(DefaultBatchSampler):
+        def __iter__(self):
+            rng = np.random.default_rng([self.seed, self.epoch])
+            yield from _distinct_task_batches(row_tasks, self.batch_size, rng)
+
+        def __len__(self) -> int:
+            return len(_distinct_task_batches(row_tasks, self.batch_size, None))
+
+    def make(dataset, batch_size, drop_last, valid_label_columns=None, generator=None, seed=0):
+        return DistinctTaskBatchSampler(dataset, batch_size=batch_size, drop_last=drop_last,
+                                        valid_label_columns=valid_label_columns, generator=generator, seed=seed)
+
+    return make
 
 
 def _loss(model, cfg: FinetuneConfig):
-    from sentence_transformers import losses
+    try:  # sentence-transformers >= 5.x
+        from sentence_transformers.sentence_transformer import losses
+    except ImportError:  # pragma: no cover - older releases
+        from sentence_transformers import losses
 
     if cfg.loss == "batch_all_triplet":
         return losses.BatchAllTripletLoss(model, margin=cfg.margin)
@@ -127,14 +185,12 @@ def finetune(
     """
     _require_training_libs()
     set_offline()
-    base = encoder if isinstance(encoder, TextEncoder) else load_encoder(encoder)
-    # Train a fresh copy so the caller's encoder is left untouched.
-    fresh = load_encoder(base.path)
-    model = fresh.model
+    # Train a fresh copy, so that a caller's loaded encoder is left untouched.
+    base = load_encoder(encoder.path if isinstance(encoder, TextEncoder) else encoder)
+    model = base.model
 
     import torch
     from sentence_transformers import SentenceTransformerTrainer, SentenceTransformerTrainingArguments
-    from sentence_transformers.base.sampler import BatchSamplers
     from transformers import set_seed
     from transformers.utils import logging as hf_logging
 
@@ -143,8 +199,19 @@ def finetune(
     torch.manual_seed(config.seed)
     np.random.seed(config.seed)
 
-    dataset = _dataset(instructions, config)
-    sampler = BatchSamplers.NO_DUPLICATES if config.loss == "mnrl" else BatchSamplers.GROUP_BY_LABEL
+    BatchSamplers = _samplers()[0]
+    dataset, row_tasks = _dataset(instructions, config)
+    if config.loss == "mnrl_distinct":
+        sampler = _distinct_task_sampler(row_tasks)
+    elif config.loss == "mnrl":
+        sampler = BatchSamplers.NO_DUPLICATES
+    else:
+        sampler = BatchSamplers.GROUP_BY_LABEL
+    import transformers
+
+    # transformers 5 takes the warmup share as a float warmup_steps; 4 calls it warmup_ratio
+    warmup = ({"warmup_steps": float(config.warmup_ratio)} if int(transformers.__version__.split(".")[0]) >= 5
+              else {"warmup_ratio": config.warmup_ratio})
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="lang-finetune-") as tmp:
         args = SentenceTransformerTrainingArguments(
@@ -152,7 +219,7 @@ def finetune(
             num_train_epochs=config.epochs,
             per_device_train_batch_size=config.batch_size,
             learning_rate=config.lr,
-            warmup_ratio=config.warmup_ratio,
+            **warmup,
             seed=config.seed,
             data_seed=config.seed,
             batch_sampler=sampler,
@@ -165,7 +232,10 @@ def finetune(
             dataloader_num_workers=0,
             disable_tqdm=not progress,
         )
-        trainer = SentenceTransformerTrainer(model=model, args=args, train_dataset=dataset, loss=_loss(model, config))
+        quiet = contextlib.nullcontext() if progress else contextlib.redirect_stderr(io.StringIO())
+        with quiet:  # the trainer draws a "Computing widget examples" bar for the model card
+            trainer = SentenceTransformerTrainer(model=model, args=args, train_dataset=dataset,
+                                                 loss=_loss(model, config))
         if not progress:
             from transformers.trainer_callback import PrinterCallback
 
@@ -178,7 +248,7 @@ def finetune(
     model.save(str(out_dir))
     info = {
         "config": asdict(config),
-        "base_encoder": base.identity,
+        "base_encoder": encoder.identity if isinstance(encoder, TextEncoder) else base.identity,
         "instructions_sha256": fingerprint(instructions),
         "n_phrasings": sum(len(v) for v in instructions.values()),
         "n_tasks": len(instructions),

@@ -19,7 +19,8 @@ from typing import Iterable, Mapping
 DATA_DIR = Path(__file__).resolve().parent / "data"
 TRAIN_PATH = DATA_DIR / "train.json"
 TEST_PATH = DATA_DIR / "test.json"
-OOD_PATH = DATA_DIR / "ood.json"
+OOD_PATH = DATA_DIR / "ood.json"  # out-of-domain probes: reporting only
+OOD_TRAIN_PATH = DATA_DIR / "ood_train.json"  # out-of-domain sentences that calibrate the gate
 
 MIN_TRAIN_PER_TASK = 10
 MIN_TEST_PER_TASK = 3
@@ -106,7 +107,8 @@ def load_test(path: str | Path = TEST_PATH) -> InstructionSet:
 
 
 def load_ood(path: str | Path = OOD_PATH) -> list[str]:
-    """Out-of-domain probe sentences: a JSON list of non-empty strings."""
+    """Out-of-domain sentences (``ood.json`` probes or ``ood_train.json``): a JSON list of
+    non-empty strings."""
     path = Path(path)
     if not path.is_file():
         raise InstructionSetError(f"out-of-domain file not found: {path}")

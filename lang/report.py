@@ -3,7 +3,7 @@
 For each encoder, raw and fine-tuned: K-Means (k = number of tasks) on the train embeddings and
 its silhouette / ARI / NMI against the task labels, routing accuracy on train and on the
 held-out test set (a rejected "unknown" counts as wrong), the calibrated rejection threshold and
-the share of out-of-domain probes it rejects, encode / fit / fine-tune times, and PCA plots of
+the share of out-of-domain probes its gate rejects, encode / fit / fine-tune times, and PCA plots of
 train and test embeddings coloured by task. Writes ``clustering.md``, ``clustering.json`` and
 ``pca_<encoder>_<raw|finetuned>.png`` into ``--out`` (default results/lang), beside the paper's
 numbers (GTE-base fine-tuned: silhouette 0.943, ARI 1.0, NMI 1.0).
@@ -23,7 +23,7 @@ import numpy as np
 
 from lang.build import RouterSettings, get_router
 from lang.encoders import DEFAULT_ENCODER
-from lang.instructions import OOD_PATH, TEST_PATH, TRAIN_PATH, check_disjoint, flatten, load_instructions, load_ood
+from lang.instructions import OOD_PATH, OOD_TRAIN_PATH, TEST_PATH, TRAIN_PATH, check_disjoint, flatten, load_instructions, load_ood, normalize
 from lang.metrics import accuracy, clustering_scores
 from lang.router import UNKNOWN, nearest_centroid
 
@@ -31,40 +31,45 @@ PAPER = {"silhouette": 0.943, "ari": 1.0, "nmi": 1.0}
 
 
 def evaluate(router, train: dict, test: dict, ood: list[str]) -> tuple[dict, dict]:
-    """Numbers for one router, and the embeddings (for plots)."""
-    enc = router.get_encoder()
+    """Numbers for one router, and the routing-space embeddings (for plots)."""
+    enc, gate_enc = router.get_encoder(), router.get_gate_encoder()
     texts, labels = flatten(train)
     ttexts, tlabels = flatten(test)
     t0 = time.perf_counter()
     emb = enc.encode(texts)
     enc_s = time.perf_counter() - t0
     temb, oemb = enc.encode(ttexts), enc.encode(ood)
+    if gate_enc is enc:
+        gate = (emb, temb, oemb)
+    else:
+        gate = (gate_enc.encode(texts), gate_enc.encode(ttexts), gate_enc.encode(ood))
     ids, _ = nearest_centroid(emb, router.centroids)
     tids, _ = nearest_centroid(temb, router.centroids)
-    train_routed = router.route_embeddings(emb)
-    test_routed = router.route_embeddings(temb)
-    ood_routed = router.route_embeddings(oemb)
-    test_pred_nothr, test_conf = router.assign(temb)
+    train_routes = router.route_embeddings(emb, gate[0])
+    test_routes = router.route_embeddings(temb, gate[1])
+    ood_routes = router.route_embeddings(oemb, gate[2])
     info = router.info
     row = {
         "encoder": info.get("encoder"),
         "finetuned": info.get("finetuned"),
         "train": {"n": len(texts), **clustering_scores(emb, ids, labels),
-                  "routing_accuracy": accuracy([t for t, _ in train_routed], labels)},
+                  "routing_accuracy": accuracy([r.task for r in train_routes], labels)},
         "test": {"n": len(ttexts), **{k: v for k, v in clustering_scores(temb, tids, tlabels).items()
                                       if k in ("ari", "nmi")},
-                 "routing_accuracy": accuracy([t for t, _ in test_routed], tlabels),
-                 "routing_accuracy_no_threshold": accuracy(test_pred_nothr, tlabels),
-                 "rejected": float(np.mean([t == UNKNOWN for t, _ in test_routed])),
-                 "conf_min": float(test_conf.min()),
-                 "errors": [{"instruction": x, "task": y, "routed": p, "confidence": round(c, 4)}
-                            for x, y, (p, c) in zip(ttexts, tlabels, test_routed) if p != y]},
-        "ood": {"n": len(ood), "rejected": float(np.mean([t == UNKNOWN for t, _ in ood_routed])),
-                "conf_max": float(max(c for _, c in ood_routed)),
-                "accepted": [{"instruction": x, "routed": p, "confidence": round(c, 4)}
-                             for x, (p, c) in zip(ood, ood_routed) if p != UNKNOWN]},
+                 "routing_accuracy": accuracy([r.task for r in test_routes], tlabels),
+                 "routing_accuracy_no_gate": accuracy([r.cluster_task for r in test_routes], tlabels),
+                 "rejected": float(np.mean([r.task == UNKNOWN for r in test_routes])),
+                 "confidence_min": float(min(r.confidence for r in test_routes)),
+                 "errors": [{"instruction": x, "task": y, "routed": r.task, "cluster_task": r.cluster_task,
+                             "confidence": round(r.confidence, 4)}
+                            for x, y, r in zip(ttexts, tlabels, test_routes) if r.task != y]},
+        "ood": {"n": len(ood), "rejected": float(np.mean([r.task == UNKNOWN for r in ood_routes])),
+                "confidence_max": float(max(r.confidence for r in ood_routes)),
+                "cluster_similarity_max": float(max(r.cluster_similarity for r in ood_routes)),
+                "accepted": [{"instruction": x, "routed": r.task, "confidence": round(r.confidence, 4)}
+                             for x, r in zip(ood, ood_routes) if r.task != UNKNOWN]},
         "threshold": router.threshold,
-        "calibration": {k: v for k, v in info.get("calibration", {}).items() if k != "folds"},
+        "gate_calibration": info.get("gate_calibration", {}),
         "times": {"encode_train_seconds": round(enc_s, 3), "encode_ms_per_sentence": round(1000 * enc_s / len(texts), 3),
                   "kmeans_fit_seconds": info.get("kmeans_fit_seconds"), "router_build_seconds": info.get("build_seconds"),
                   "finetune_seconds": (info.get("finetune") or {}).get("train_seconds")},
@@ -110,45 +115,54 @@ def _f(x) -> str:
 
 def write_markdown(rows: list[dict], command: str, out: Path, meta: dict) -> None:
     L = ["# Instruction clustering and routing", "", f"Command: `{command}`  ", f"Machine: {meta['machine']}, "
-         f"torch threads 1. Train {meta['n_train']} phrasings, test {meta['n_test']} (held out, never fitted or tuned "
-         f"on), {meta['n_ood']} out-of-domain probes, {meta['n_tasks']} tasks, K-Means k = {meta['n_tasks']}.", "",
-         "Train: K-Means on the train embeddings, scored against the task labels. Test: routing accuracy of held-out "
-         "phrasings (an `unknown` counts as wrong). OOD rejected: share of unrelated sentences routed to `unknown`. "
-         "Silhouette: of the K-Means clusters, Euclidean (scikit-learn's default; cosine in the JSON).", "",
-         "| encoder | silhouette | ARI | NMI | train routing acc | test routing acc | test acc, no threshold | "
-         "threshold | OOD rejected |", "|---|---|---|---|---|---|---|---|---|"]
+         f"torch threads 1. Train {meta['n_train']} phrasings, test {meta['n_test']} (held out: never fitted or tuned "
+         f"on), {meta['n_ood']} out-of-domain probes (reporting only), {meta['n_tasks']} tasks, K-Means "
+         f"k = {meta['n_tasks']}.", "",
+         "Silhouette / ARI / NMI: K-Means on the train embeddings against the task labels (silhouette Euclidean, "
+         "scikit-learn's default). Routing accuracy: an `unknown` counts as wrong; 'no gate' ignores the unknown "
+         "gate. OOD rejected: share of the probe sentences answered `unknown`.", "",
+         "| encoder | silhouette | ARI | NMI | train routing acc | test routing acc | test acc, no gate | "
+         "test rejected | OOD rejected |", "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         L.append(f"| {r['name']} | {_f(r['train']['silhouette'])} | {_f(r['train']['ari'])} | {_f(r['train']['nmi'])} | "
                  f"{_f(r['train']['routing_accuracy'])} | {_f(r['test']['routing_accuracy'])} | "
-                 f"{_f(r['test']['routing_accuracy_no_threshold'])} | {r['threshold']:.4f} | {_f(r['ood']['rejected'])} |")
-    L.append(f"| paper (GTE-base, fine-tuned) | {PAPER['silhouette']} | {PAPER['ari']} | {PAPER['nmi']} | | | | | |")
-    L += ["", "## Calibration and times", "",
-          "The threshold is the q-quantile of held-out confidences in cross-validation over the train phrasings "
-          "(each fold fine-tuned and clustered without its held-out part); the test set plays no part.", "",
-          "| encoder | q | CV held-out acc | CV held-out rejected | test rejected | max OOD confidence | "
-          "fine-tune s | router build s | K-Means fit s | encode ms / sentence |", "|---|---|---|---|---|---|---|---|---|---|"]
+                 f"{_f(r['test']['routing_accuracy_no_gate'])} | {_f(r['test']['rejected'])} | "
+                 f"{_f(r['ood']['rejected'])} |")
+    L.append(f"| paper (GTE-base, fine-tuned) | {PAPER['silhouette']} | {PAPER['ari']} | {PAPER['nmi']} | | 1.0 | | | |")
+    L += ["", "## The unknown gate, and times", "",
+          "Gate score: cosine of the base (not fine-tuned) encoder's embedding to the nearest train phrasing. Threshold: "
+          "minimises in-domain rejections + out-of-domain acceptances on train-side data only (leave-fold-out train "
+          "phrasings vs ood_train.json); see lang/gate.py.", "",
+          "| encoder | threshold | calib. in-domain min | calib. OOD-train max | test conf min | probe OOD conf max | "
+          "probe OOD max centroid cos | fine-tune s | router build s | K-Means fit s | encode ms / sentence |",
+          "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        c, t = r["calibration"], r["times"]
+        c, t = r["gate_calibration"], r["times"]
         ft = "n/a" if t["finetune_seconds"] is None else f"{t['finetune_seconds']:.1f}"
-        L.append(f"| {r['name']} | {c.get('reject_quantile')} | {_f(c.get('heldout_accuracy'))} | "
-                 f"{_f(c.get('heldout_rejected'))} | {_f(r['test']['rejected'])} | {r['ood']['conf_max']:.4f} | {ft} | "
-                 f"{t['router_build_seconds']} | {t['kmeans_fit_seconds']} | {t['encode_ms_per_sentence']} |")
+        L.append(f"| {r['name']} | {r['threshold']:.4f} | {_f(c.get('in_domain_min'))} | {_f(c.get('ood_max'))} | "
+                 f"{r['test']['confidence_min']:.3f} | {r['ood']['confidence_max']:.3f} | "
+                 f"{r['ood']['cluster_similarity_max']:.3f} | {ft} | {t['router_build_seconds']} | "
+                 f"{t['kmeans_fit_seconds']} | {t['encode_ms_per_sentence']} |")
     for r in rows:
         if r["finetune"]:
-            L += ["", f"Fine-tuning of {r['name']}: `{json.dumps(r['finetune'])}` (chosen by "
-                  "cross-validation on train only, see finetune_selection.md)."]
+            L += ["", f"Fine-tuning of {r['name']}: `{json.dumps(r['finetune'])}`, chosen by cross-validation on "
+                  "the train phrasings only (finetune_selection.md)."]
             break
     L += ["", "## Misrouted test phrasings and accepted OOD probes", ""]
     for r in rows:
         L.append(f"**{r['name']}**: {len(r['test']['errors'])} of {r['test']['n']} test phrasings misrouted, "
                  f"{len(r['ood']['accepted'])} of {r['ood']['n']} OOD probes accepted.")
         L.append("")
-        for e in r["test"]["errors"][:40]:
-            L.append(f"- \"{e['instruction']}\" ({e['task']}) -> {e['routed']} ({e['confidence']:.3f})")
+        errs = r["test"]["errors"]
+        for e in errs[:25]:
+            L.append(f"- \"{e['instruction']}\" ({e['task']}) -> {e['routed']} (gate {e['confidence']:.3f})")
+        if len(errs) > 25:
+            L.append(f"- ... {len(errs) - 25} more in clustering.json")
         for e in r["ood"]["accepted"][:20]:
-            L.append(f"- OOD \"{e['instruction']}\" -> {e['routed']} ({e['confidence']:.3f})")
+            L.append(f"- OOD \"{e['instruction']}\" -> {e['routed']} (gate {e['confidence']:.3f})")
         L.append("")
-    L += ["## Plots", "", "PCA of the train embeddings (axes fitted on train), train and test phrasings coloured by task:", ""]
+    L += ["## Plots", "", "PCA of the routing-space embeddings (axes fitted on train); train and test phrasings "
+          "coloured by task:", ""]
     for r in rows:
         L.append(f"- {r['name']}: [{r['plot']}]({r['plot']})")
     (out / "clustering.md").write_text("\n".join(L) + "\n")
@@ -161,7 +175,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--variants", default="raw,finetuned", help="comma list of raw, finetuned (default both)")
     p.add_argument("--train", default=str(TRAIN_PATH))
     p.add_argument("--test", default=str(TEST_PATH))
-    p.add_argument("--ood", default=str(OOD_PATH))
+    p.add_argument("--ood", default=str(OOD_PATH), help="out-of-domain probes (reporting only)")
+    p.add_argument("--ood-train", default=str(OOD_TRAIN_PATH), help="out-of-domain sentences that calibrate the gate")
     p.add_argument("--out", default="results/lang")
     p.add_argument("--cache-dir", default=None)
     p.add_argument("--rebuild", action="store_true", help="refit routers even if cached (times then are this run's)")
@@ -176,13 +191,16 @@ def main(argv: list[str] | None = None) -> int:
     test = load_instructions(a.test, min_per_task=1, tasks=list(train))
     check_disjoint(train, test)
     ood = load_ood(a.ood)
+    overlap = {normalize(x) for x in ood} & {normalize(x) for x in load_ood(a.ood_train)}
+    if overlap:
+        p.error(f"the OOD probes and the gate's OOD train sentences overlap: {sorted(overlap)[:5]}")
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     rows = []
     for enc in a.encoder or [DEFAULT_ENCODER]:
         for v in variants:
-            router = get_router(enc, v == "finetuned", instructions=train, settings=RouterSettings(seed=a.seed),
-                                cache_dir=a.cache_dir, rebuild=a.rebuild)
+            router = get_router(enc, v == "finetuned", instructions=train, ood_train=a.ood_train,
+                                settings=RouterSettings(seed=a.seed), cache_dir=a.cache_dir, rebuild=a.rebuild)
             row, emb = evaluate(router, train, test, ood)
             short = Path(enc).name if enc != DEFAULT_ENCODER else enc
             row["name"] = f"{short} {'fine-tuned' if v == 'finetuned' else 'raw'}"

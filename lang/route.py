@@ -1,9 +1,12 @@
 """Route instructions to tasks: ``python -m lang.route [OPTIONS] [INSTRUCTION ...]``.
 
 Reads instructions from the arguments, or one per line from standard input, and prints one
-line per instruction: the task name (or ``unknown``), a tab, the confidence (cosine similarity
-to the K-Means centroid, 4 decimals). A blank input line prints ``unknown<TAB>0.0000`` so that
-output lines stay aligned with input lines. Progress messages go to standard error.
+line per instruction: the task name (or ``unknown``), a tab, the confidence (4 decimals: the
+gate score, cosine similarity of the base encoder's embedding to the nearest train phrasing;
+below the router's calibrated threshold the answer is ``unknown``). ``--details`` adds the
+K-Means cluster's task and the cosine to its centroid. A blank input line prints
+``unknown<TAB>0.0000`` so that output lines stay aligned with input lines. Progress messages
+go to standard error.
 
     echo "open the drawer" | python -m lang.route
     python -m lang.route --raw "turn on the green led" "make me a sandwich"
@@ -17,7 +20,7 @@ import sys
 from lang.build import RouterSettings, get_router
 from lang.encoders import DEFAULT_ENCODER, ENCODERS, EncoderError
 from lang.instructions import TRAIN_PATH, InstructionSetError
-from lang.router import UNKNOWN
+from lang.router import UNKNOWN, Route
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -34,6 +37,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--cache-dir", default=None, help="router cache (default $SEARCH_POLICY_CACHE or ~/.cache/search-policy)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--rebuild", action="store_true", help="refit the router even if it is cached")
+    p.add_argument("--details", action="store_true", help="also print the cluster's task and centroid cosine")
     a = p.parse_args(argv)
 
     try:
@@ -44,10 +48,11 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     lines = a.instructions if a.instructions else [line.rstrip("\n") for line in sys.stdin]
     texts = [t for t in lines if t.strip()]
-    routed = iter(router.route_batch(texts) if texts else [])
+    routed = iter(router.route_details(texts) if texts else [])
     for t in lines:
-        task, conf = next(routed) if t.strip() else (UNKNOWN, 0.0)
-        print(f"{task}\t{conf:.4f}")
+        r = next(routed) if t.strip() else Route(UNKNOWN, 0.0, UNKNOWN, 0.0)
+        extra = f"\t{r.cluster_task}\t{r.cluster_similarity:.4f}" if a.details else ""
+        print(f"{r.task}\t{r.confidence:.4f}{extra}")
     sys.stdout.flush()
     return 0
 

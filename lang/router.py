@@ -1,15 +1,16 @@
-"""The instruction router: K-Means over train embeddings, clusters mapped to tasks.
+"""The instruction router: K-Means over train embeddings, clusters mapped to tasks, and an
+in-domain gate that answers "unknown" for instructions about something else.
 
 ``InstructionRouter.fit`` runs K-Means with k = number of tasks on the train embeddings and
 maps clusters one-to-one to tasks by a Hungarian assignment on the train labels (the mapping
-that agrees with the most train phrasings). ``route`` embeds an instruction, takes its K-Means
-cluster (nearest centroid) and returns ``(task, confidence)``; confidence is the cosine
-similarity between the embedding and that cluster's centroid direction. Below the calibrated
-``threshold`` the answer is ``("unknown", confidence)``.
+that agrees with the most train phrasings). Routing embeds an instruction, takes its K-Means
+cluster (nearest centroid) and that cluster's task. The gate (lang.gate) scores the
+instruction with the base encoder against the train phrasings; below its calibrated threshold
+the answer is ``unknown``. ``route`` returns ``(task or "unknown", confidence)`` where the
+confidence is that gate score (cosine similarity to the nearest train phrasing, base encoder).
 
-A router is saved as a folder: ``router.json`` (tasks, mapping, threshold, settings, encoder
-reference) and ``centroids.npy``; the encoder is a registered name or a folder (a fine-tuned
-model is kept inside the router folder as ``encoder/``).
+Saved as a folder: ``router.json`` (tasks, mapping, threshold, settings, encoder references),
+``centroids.npy`` and ``gate_refs.npy``; a fine-tuned encoder lives inside as ``encoder/``.
 """
 
 from __future__ import annotations
@@ -22,9 +23,10 @@ from typing import Any, Sequence
 import numpy as np
 
 from lang.encoders import TextEncoder, load_encoder
+from lang.gate import InDomainGate
 
 UNKNOWN = "unknown"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 
 
 def fit_kmeans(embeddings: np.ndarray, k: int, *, seed: int = 0, n_init: int = 10) -> tuple[np.ndarray, np.ndarray]:
@@ -60,17 +62,34 @@ def nearest_centroid(embeddings: np.ndarray, centroids: np.ndarray) -> tuple[np.
     return ids, conf.astype(np.float32)
 
 
+@dataclass(frozen=True)
+class Route:
+    """One routing decision, with the numbers behind it."""
+
+    task: str  # task name, or "unknown" when the gate rejects the instruction
+    confidence: float  # gate score: cosine to the nearest train phrasing (base encoder)
+    cluster_task: str  # the K-Means cluster's task, even when rejected
+    cluster_similarity: float  # cosine to that cluster's centroid (routing encoder)
+
+
 @dataclass
 class InstructionRouter:
     """Routes instructions to task names (see the module docstring)."""
 
     tasks: list[str]
-    centroids: np.ndarray  # (k, d) float32, K-Means centroids in embedding space
+    centroids: np.ndarray  # (k, d) float32, K-Means centroids in the routing encoder's space
     cluster_to_task: np.ndarray  # (k,) int, index into tasks
-    threshold: float  # confidence below which an instruction is "unknown"
-    encoder_ref: str  # registered name or folder of the encoder
+    encoder_ref: str  # routing encoder: registered name or folder
+    gate: InDomainGate | None = None  # None: nothing is rejected, confidence = cluster similarity
+    gate_encoder_ref: str | None = None  # base encoder of the gate (None: the routing encoder)
     info: dict[str, Any] = field(default_factory=dict)
     encoder: TextEncoder | None = field(default=None, repr=False)
+    gate_encoder: TextEncoder | None = field(default=None, repr=False)
+
+    @property
+    def threshold(self) -> float:
+        """Gate scores below this are rejected as unknown (-inf without a gate)."""
+        return self.gate.threshold if self.gate is not None else float("-inf")
 
     # ------------------------------------------------------------------ fitting
     @classmethod
@@ -81,7 +100,8 @@ class InstructionRouter:
         *,
         tasks: Sequence[str] | None = None,
         encoder_ref: str = "",
-        threshold: float = -1.0,
+        gate: InDomainGate | None = None,
+        gate_encoder_ref: str | None = None,
         seed: int = 0,
         n_init: int = 10,
         encoder: TextEncoder | None = None,
@@ -97,27 +117,40 @@ class InstructionRouter:
         centroids, cluster_ids = fit_kmeans(np.asarray(embeddings, dtype=np.float32), k, seed=seed, n_init=n_init)
         mapping = hungarian_mapping(cluster_ids, task_ids, k)
         info = {"seed": seed, "n_init": n_init, "k": k, "n_train": int(len(labels))}
-        return cls(tasks, centroids, mapping, float(threshold), encoder_ref, info, encoder)
+        return cls(tasks, centroids, mapping, encoder_ref, gate, gate_encoder_ref, info, encoder)
 
     # ------------------------------------------------------------------ routing
     def assign(self, embeddings: np.ndarray) -> tuple[list[str], np.ndarray]:
-        """Task names (ignoring the threshold) and confidences for precomputed embeddings."""
-        ids, conf = nearest_centroid(np.asarray(embeddings, dtype=np.float32), self.centroids)
-        return [self.tasks[self.cluster_to_task[i]] for i in ids], conf
+        """Cluster task names (no gate) and cosine to the centroid, for routing-space embeddings."""
+        ids, sim = nearest_centroid(np.asarray(embeddings, dtype=np.float32), self.centroids)
+        return [self.tasks[self.cluster_to_task[i]] for i in ids], sim
 
-    def route_embeddings(self, embeddings: np.ndarray) -> list[tuple[str, float]]:
-        """(task or "unknown", confidence) for precomputed embeddings."""
-        names, conf = self.assign(embeddings)
-        return [(n if c >= self.threshold else UNKNOWN, float(c)) for n, c in zip(names, conf)]
+    def route_embeddings(self, embeddings: np.ndarray, gate_embeddings: np.ndarray | None = None) -> list[Route]:
+        """Routes for precomputed embeddings (routing space; gate space if it differs)."""
+        names, sim = self.assign(embeddings)
+        if self.gate is None:
+            return [Route(n, float(s), n, float(s)) for n, s in zip(names, sim)]
+        score = self.gate.score(embeddings if gate_embeddings is None else gate_embeddings)
+        return [Route(n if g >= self.gate.threshold else UNKNOWN, float(g), n, float(s))
+                for n, g, s in zip(names, score, sim)]
+
+    def route_details(self, instructions: Sequence[str]) -> list[Route]:
+        """A :class:`Route` per instruction."""
+        if isinstance(instructions, str):
+            raise TypeError("expected a list of instructions, not a single string")
+        texts = list(instructions)
+        emb = self.get_encoder().encode(texts)
+        gate_emb = None
+        if self.gate is not None and self.gate_encoder_ref not in (None, self.encoder_ref):
+            gate_emb = self.get_gate_encoder().encode(texts)
+        return self.route_embeddings(emb, gate_emb)
 
     def route_batch(self, instructions: Sequence[str]) -> list[tuple[str, float]]:
         """(task or "unknown", confidence) for each instruction."""
-        if isinstance(instructions, str):
-            raise TypeError("route_batch() takes a list of strings; use route() for one")
-        return self.route_embeddings(self.get_encoder().encode(list(instructions)))
+        return [(r.task, r.confidence) for r in self.route_details(instructions)]
 
     def route(self, instruction: str) -> tuple[str, float]:
-        """(task name or "unknown", confidence in [-1, 1]) for one instruction."""
+        """(task name or "unknown", confidence) for one instruction."""
         return self.route_batch([instruction])[0]
 
     def get_encoder(self) -> TextEncoder:
@@ -125,25 +158,35 @@ class InstructionRouter:
             self.encoder = load_encoder(self.encoder_ref)
         return self.encoder
 
+    def get_gate_encoder(self) -> TextEncoder:
+        if self.gate_encoder_ref in (None, self.encoder_ref):
+            return self.get_encoder()
+        if self.gate_encoder is None:
+            self.gate_encoder = load_encoder(self.gate_encoder_ref)
+        return self.gate_encoder
+
     # ------------------------------------------------------------------ storage
     def save(self, folder: str | Path) -> None:
-        """Write router.json and centroids.npy into ``folder`` (the encoder is not copied)."""
+        """Write router.json, centroids.npy and gate_refs.npy into ``folder`` (encoders are not copied)."""
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
         np.save(folder / "centroids.npy", self.centroids)
+        if self.gate is not None:
+            np.save(folder / "gate_refs.npy", self.gate.refs)
         meta = {
             "format_version": FORMAT_VERSION,
             "tasks": self.tasks,
             "cluster_to_task": [int(i) for i in self.cluster_to_task],
-            "threshold": self.threshold,
             "encoder_ref": self.encoder_ref,
+            "gate_threshold": None if self.gate is None else self.gate.threshold,
+            "gate_encoder_ref": self.gate_encoder_ref,
             "info": self.info,
         }
         (folder / "router.json").write_text(json.dumps(meta, indent=2) + "\n")
 
     @classmethod
     def load(cls, folder: str | Path) -> "InstructionRouter":
-        """Read a router saved by :meth:`save`. A relative encoder_ref is relative to ``folder``."""
+        """Read a router saved by :meth:`save`. An encoder_ref starting with ./ is inside ``folder``."""
         folder = Path(folder)
         meta_path = folder / "router.json"
         if not meta_path.is_file():
@@ -151,15 +194,19 @@ class InstructionRouter:
         meta = json.loads(meta_path.read_text())
         if meta.get("format_version") != FORMAT_VERSION:
             raise ValueError(f"{meta_path}: format_version {meta.get('format_version')} != {FORMAT_VERSION}")
-        ref = meta["encoder_ref"]
-        if ref.startswith("./"):
-            ref = str((folder / ref).resolve())
-        centroids = np.load(folder / "centroids.npy")
+
+        def ref(r: str | None) -> str | None:
+            return str((folder / r).resolve()) if r is not None and r.startswith("./") else r
+
+        gate = None
+        if meta["gate_threshold"] is not None:
+            gate = InDomainGate(np.load(folder / "gate_refs.npy").astype(np.float32), float(meta["gate_threshold"]))
         return cls(
             tasks=list(meta["tasks"]),
-            centroids=centroids.astype(np.float32),
+            centroids=np.load(folder / "centroids.npy").astype(np.float32),
             cluster_to_task=np.asarray(meta["cluster_to_task"], dtype=np.int64),
-            threshold=float(meta["threshold"]),
-            encoder_ref=ref,
+            encoder_ref=ref(meta["encoder_ref"]),
+            gate=gate,
+            gate_encoder_ref=ref(meta["gate_encoder_ref"]),
             info=dict(meta.get("info", {})),
         )

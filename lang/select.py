@@ -19,21 +19,24 @@ import time
 from dataclasses import asdict
 from pathlib import Path
 
+import numpy as np
+
 from lang.crossval import cross_validate
 from lang.encoders import DEFAULT_ENCODER, load_encoder
 from lang.finetune import FinetuneConfig
-from lang.instructions import TRAIN_PATH, fingerprint, load_train
+from lang.instructions import OOD_TRAIN_PATH, TRAIN_PATH, fingerprint, load_ood, load_train
 
 CANDIDATES: tuple[FinetuneConfig, ...] = (
     FinetuneConfig(loss="batch_all_triplet", lr=2e-5),  # the trainer's default learning rate
     FinetuneConfig(loss="batch_all_triplet", lr=2e-4),
     FinetuneConfig(loss="batch_all_triplet", lr=5e-4),
-    FinetuneConfig(loss="batch_all_triplet", lr=1e-3),
     FinetuneConfig(loss="batch_all_triplet", lr=5e-4, epochs=6),
-    FinetuneConfig(loss="batch_hard_soft_margin", lr=2e-4),
     FinetuneConfig(loss="batch_hard_soft_margin", lr=1e-3),
     FinetuneConfig(loss="mnrl", lr=2e-4),
+    FinetuneConfig(loss="mnrl", lr=5e-4),
     FinetuneConfig(loss="mnrl", lr=1e-3),
+    FinetuneConfig(loss="mnrl_distinct", lr=2e-4),
+    FinetuneConfig(loss="mnrl_distinct", lr=5e-4),
 )
 
 
@@ -59,9 +62,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default="results/lang", help="folder for finetune_selection.md / .json")
     p.add_argument("--limit", type=int, default=None, help="run only the first N candidates (for a quick look)")
     a = p.parse_args(argv)
+    if a.limit is not None and a.limit < 1:
+        p.error(f"--limit must be >= 1, got {a.limit}")
     command = "python -m lang.select " + " ".join(shlex.quote(x) for x in (argv if argv is not None else sys.argv[1:]))
 
     train = load_train(a.instructions)
+    ood = load_ood(OOD_TRAIN_PATH)
     encoder = load_encoder(a.encoder)
     candidates: list[FinetuneConfig | None] = [None, *CANDIDATES[: a.limit]]
     rows = []
@@ -69,9 +75,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"[{i + 1}/{len(candidates)}] {_label(cfg)}", file=sys.stderr, flush=True)
         t0 = time.perf_counter()
         cv = cross_validate(train, encoder=encoder, finetune_config=cfg, n_folds=a.folds, seed=a.seed,
-                            log=lambda m: print(m, file=sys.stderr, flush=True))
-        rows.append({"label": _label(cfg), "config": None if cfg is None else asdict(cfg), "cv": cv.summary(),
-                     "folds": cv.folds, "seconds": round(time.perf_counter() - t0, 1)})
+                            ood_texts=ood, log=lambda m: print(m, file=sys.stderr, flush=True))
+        q01 = float(np.quantile(cv.heldout_conf, 0.01))
+        summary = cv.summary() | {"heldout_cos_q01": q01, "ood_cos_max": float(cv.ood_conf.max()),
+                                  "ood_over_q01": float(np.mean(cv.ood_conf >= q01))}
+        rows.append({"label": _label(cfg), "config": None if cfg is None else asdict(cfg), "cv": summary,
+                     "folds": cv.folds, "heldout_errors": cv.heldout_errors,
+                     "seconds": round(time.perf_counter() - t0, 1)})
     tuned = [r for r in rows if r["config"] is not None]
     best = min(tuned, key=rank_key)
     out = Path(a.out)
@@ -85,20 +95,29 @@ def main(argv: list[str] | None = None) -> int:
         "",
         f"Command: `{command}`  ",
         f"Encoder: `{encoder.identity}`; train set `{Path(a.instructions).name}` "
-        f"(sha256 {fingerprint(train)[:12]}), {a.folds}-fold CV per task, seed {a.seed}. The test set is not read.",
+        f"(sha256 {fingerprint(train)[:12]}, {sum(map(len, train.values()))} phrasings), {a.folds}-fold CV per task, "
+        f"seed {a.seed}. The test set is not read.",
         "",
         "Each fold: fine-tune on the other folds, fit K-Means (k = 34) on them, route the held-out fold.",
-        "ARI / NMI / silhouette are of K-Means on the fold's own train part; all numbers are fold means.",
+        "ARI / NMI / silhouette (Euclidean) are of K-Means on the fold's own train part; all numbers are fold means.",
+        "The last two columns use the fold routers' cosine to the nearest centroid: its 1 % quantile over held-out",
+        f"train phrasings, and the share of the {len(ood)} out-of-domain train sentences (ood_train.json) scoring at",
+        "least that much, i.e. how badly that cosine would tell unrelated sentences from real ones.",
         "",
-        "| setting | held-out routing acc | ARI | NMI | silhouette | fine-tune s / fold |",
-        "|---|---|---|---|---|---|",
+        "| setting | held-out routing acc | ARI | NMI | silhouette | fine-tune s / fold | held-out cos 1 % q | "
+        "OOD-train >= it |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         s = r["cv"]
         mark = " **(chosen)**" if r is best else ""
         lines.append(f"| {r['label']}{mark} | {s['heldout_accuracy']:.3f} | {s['ari']:.3f} | {s['nmi']:.3f} | "
-                     f"{s['silhouette']:.3f} | {s['finetune_seconds']:.1f} |")
-    lines += ["", f"Chosen: {best['label']} (highest held-out accuracy, then ARI, then time).", ""]
+                     f"{s['silhouette']:.3f} | {s['finetune_seconds']:.1f} | {s['heldout_cos_q01']:.3f} | "
+                     f"{s['ood_over_q01']:.2f} |")
+    lines += ["", f"Chosen: {best['label']} (highest held-out accuracy, then ARI, then time).", "",
+              f"Held-out train phrasings the chosen setting misroutes ({len(best['heldout_errors'])}):", ""]
+    lines += [f"- \"{e['instruction']}\" ({e['task']}) -> {e['routed']}" for e in best["heldout_errors"]]
+    lines.append("")
     (out / "finetune_selection.md").write_text("\n".join(lines))
     print("\n".join(lines))
     return 0

@@ -14,6 +14,7 @@ import lang.build as build
 from lang.build import RouterSettings, get_router, router_dir
 from lang.encoders import load_encoder
 from lang.instructions import flatten
+from lang.gate import InDomainGate
 from lang.router import UNKNOWN, InstructionRouter, hungarian_mapping, nearest_centroid
 
 TINY = {
@@ -23,7 +24,7 @@ TINY = {
     "lift_red_block_table": ["pick up the red block", "lift the red block from the table",
                              "grab the red cube and lift it", "raise the red block off the desk"],
 }
-RAW = RouterSettings(finetune=None, calibration_folds=2)
+RAW = RouterSettings(finetune=None, gate_folds=2)
 
 
 @pytest.fixture(scope="module")
@@ -68,19 +69,21 @@ def test_fit_needs_enough_points_and_known_labels(minilm):
         InstructionRouter.fit(emb, ["a", "z"], tasks=["a", "b"])
 
 
-def test_get_router_calibrates_a_threshold_that_rejects_unrelated_instructions(minilm, tmp_path):
+def test_get_router_calibrates_a_gate_that_rejects_unrelated_instructions(minilm, tmp_path):
     messages = []
     router = get_router(minilm, finetune=False, instructions=TINY, settings=RAW, cache_dir=tmp_path,
                         log=messages.append)
     assert any("building the raw minilm router" in m for m in messages)
-    cal = router.info["calibration"]
-    assert cal["threshold"] == router.threshold and cal["heldout_n"] == 12
-    assert cal["heldout_conf_min"] <= router.threshold <= cal["heldout_conf_median"]
+    cal = router.info["gate_calibration"]
+    assert cal["threshold"] == router.threshold and cal["n_in_domain"] == 12 and cal["n_ood"] == 40
+    assert cal["ood_max"] < router.threshold < cal["in_domain_min"]  # this tiny set separates cleanly
     texts, labels = flatten(TINY)
     assert [t for t, _ in router.route_batch(texts)] == labels
     task, conf = router.route("make me a sandwich")
     assert task == UNKNOWN and conf < router.threshold
     assert router.route("what is the weather like today")[0] == UNKNOWN
+    (detail,) = router.route_details(["make me a sandwich"])
+    assert detail.task == UNKNOWN and detail.cluster_task in TINY  # the cluster is still reported
 
 
 def test_cache_hit_loads_without_refitting(minilm, tmp_path, monkeypatch):
@@ -111,10 +114,11 @@ def test_cache_key_changes_with_instructions_and_settings(minilm, tmp_path):
     base = router_dir("minilm", minilm.identity, TINY, RAW, tmp_path)
     changed = {**TINY, "open_drawer": [*TINY["open_drawer"], "open up the drawer"]}
     assert router_dir("minilm", minilm.identity, changed, RAW, tmp_path) != base
-    assert router_dir("minilm", minilm.identity, TINY, RouterSettings(finetune=None, calibration_folds=2, seed=1),
+    assert router_dir("minilm", minilm.identity, TINY, RouterSettings(finetune=None, gate_folds=2, seed=1),
                       tmp_path) != base
     assert router_dir("minilm", "minilm:another-model", TINY, RAW, tmp_path) != base
-    assert router_dir("minilm", minilm.identity, TINY, RouterSettings(calibration_folds=2), tmp_path) != base
+    assert router_dir("minilm", minilm.identity, TINY, RouterSettings(gate_folds=2), tmp_path) != base
+    assert router_dir("minilm", minilm.identity, TINY, RAW, tmp_path, ood_train=["play music"]) != base
     assert base.parent == tmp_path / "lang" / "routers" and base.name.startswith("minilm-raw-")
     # a changed set builds a second router next to the first
     get_router(minilm, finetune=False, instructions=TINY, settings=RAW, cache_dir=tmp_path, log=lambda m: None)
@@ -140,19 +144,30 @@ def test_same_seed_same_router(minilm, tmp_path):
 
 def test_save_load_round_trip(minilm, tmp_path):
     texts, labels = flatten(TINY)
-    router = InstructionRouter.fit(minilm.encode(texts), labels, encoder_ref="minilm", threshold=0.5, encoder=minilm)
+    emb = minilm.encode(texts)
+    router = InstructionRouter.fit(emb, labels, encoder_ref="minilm", gate=InDomainGate(emb, 0.5), encoder=minilm)
     router.save(tmp_path / "r")
     meta = json.loads((tmp_path / "r" / "router.json").read_text())
-    assert meta["tasks"] == list(TINY) and meta["encoder_ref"] == "minilm"
+    assert meta["tasks"] == list(TINY) and meta["encoder_ref"] == "minilm" and meta["gate_threshold"] == 0.5
     loaded = InstructionRouter.load(tmp_path / "r")
     assert loaded.threshold == 0.5
-    assert loaded.route_batch(texts) == router.route_batch(texts)
+    np.testing.assert_array_equal(loaded.gate.refs, emb)
+    probes = [*texts, "make me a sandwich"]
+    assert loaded.route_batch(probes) == router.route_batch(probes)
+    assert loaded.route("make me a sandwich")[0] == UNKNOWN
     with pytest.raises(FileNotFoundError, match="no router at"):
         InstructionRouter.load(tmp_path / "missing")
 
 
+def test_without_a_gate_nothing_is_rejected(minilm):
+    texts, labels = flatten(TINY)
+    router = InstructionRouter.fit(minilm.encode(texts), labels, encoder=minilm)
+    task, conf = router.route("make me a sandwich")
+    assert task in TINY and router.threshold == float("-inf")
+
+
 def test_settings_are_validated():
-    with pytest.raises(ValueError, match="reject_quantile"):
-        RouterSettings(reject_quantile=0.7)
+    with pytest.raises(ValueError, match="gate_folds"):
+        RouterSettings(gate_folds=1)
     with pytest.raises(ValueError, match="n_init"):
         RouterSettings(n_init=0)

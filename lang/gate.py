@@ -1,0 +1,87 @@
+"""The in-domain gate: is an instruction about this desk at all?
+
+A fine-tuned encoder is trained only to tell the tasks apart, and it loses the sense of what
+is unrelated: measured on the train data, out-of-domain sentences reach cosine 0.9 and more to
+a fine-tuned K-Means centroid, as high as real phrasings (results/lang/finetune_selection.md).
+So the gate scores an instruction with the *base* (not fine-tuned) encoder, as its cosine
+similarity to the nearest train phrasing, and rejects it below a threshold.
+
+The threshold is calibrated on train-side data only: in-domain scores are leave-fold-out (each
+train phrasing against the phrasings of the other folds, as a new phrasing would be), and
+out-of-domain scores come from ``ood_train.json``, a list of unrelated sentences kept apart
+from the ``ood.json`` probes that the report uses. The threshold minimises false rejections
+plus false acceptances, in the middle of the widest gap among the best.
+"""
+
+from __future__ import annotations
+
+import random
+from dataclasses import dataclass
+from typing import Mapping
+
+import numpy as np
+
+
+def nearest_similarity(emb: np.ndarray, refs: np.ndarray) -> np.ndarray:
+    """Cosine of each (unit) row of ``emb`` to its nearest (unit) row of ``refs``."""
+    if len(refs) == 0:
+        raise ValueError("the gate needs at least one reference phrasing")
+    return (np.asarray(emb, np.float32) @ np.asarray(refs, np.float32).T).max(axis=1)
+
+
+def fold_ids(instructions: Mapping[str, list[str]], n_folds: int, seed: int = 0) -> np.ndarray:
+    """A fold index for every phrasing (task by task, as lang.instructions.flatten orders them):
+    each task's phrasings are shuffled (seeded) and dealt round-robin into the folds."""
+    if n_folds < 2:
+        raise ValueError(f"n_folds must be >= 2, got {n_folds}")
+    rng = random.Random(seed)
+    out = []
+    for ps in instructions.values():
+        order = list(range(len(ps)))
+        rng.shuffle(order)
+        f = np.empty(len(ps), dtype=np.int64)
+        for rank, i in enumerate(order):
+            f[i] = rank % n_folds
+        out.append(f)
+    return np.concatenate(out)
+
+
+def leave_fold_out_scores(emb: np.ndarray, folds: np.ndarray) -> np.ndarray:
+    """Each row's nearest-phrasing similarity among the rows of the other folds."""
+    sims = np.asarray(emb, np.float32) @ np.asarray(emb, np.float32).T
+    sims[folds[:, None] == folds[None, :]] = -np.inf
+    return sims.max(axis=1)
+
+
+def calibrate_threshold(in_scores: np.ndarray, ood_scores: np.ndarray) -> dict:
+    """Threshold minimising (share of in-domain rejected) + (share of OOD accepted).
+
+    Candidates are the midpoints between neighbouring scores (and just below / above all of
+    them); among equally good ones the midpoint of the widest gap wins. Returns the threshold
+    with the rates it gives on the calibration data.
+    """
+    in_scores, ood_scores = np.asarray(in_scores, float), np.asarray(ood_scores, float)
+    if not len(in_scores) or not len(ood_scores):
+        raise ValueError("calibration needs in-domain and out-of-domain scores")
+    values = np.unique(np.concatenate([in_scores, ood_scores]))
+    cands = np.concatenate([[values[0] - 1e-3], (values[:-1] + values[1:]) / 2, [values[-1] + 1e-3]])
+    gaps = np.concatenate([[0.0], values[1:] - values[:-1], [0.0]])
+    frr = (in_scores[None, :] < cands[:, None]).mean(axis=1)
+    far = (ood_scores[None, :] >= cands[:, None]).mean(axis=1)
+    cost = frr + far
+    best = np.flatnonzero(np.isclose(cost, cost.min()))
+    i = best[np.argmax(gaps[best])]
+    return {"threshold": float(cands[i]), "in_domain_rejected": float(frr[i]), "ood_accepted": float(far[i]),
+            "gap": float(gaps[i]), "in_domain_min": float(in_scores.min()), "ood_max": float(ood_scores.max()),
+            "n_in_domain": int(len(in_scores)), "n_ood": int(len(ood_scores))}
+
+
+@dataclass
+class InDomainGate:
+    """Reference embeddings (base encoder, unit rows) and the calibrated threshold."""
+
+    refs: np.ndarray
+    threshold: float
+
+    def score(self, emb: np.ndarray) -> np.ndarray:
+        return nearest_similarity(emb, self.refs)

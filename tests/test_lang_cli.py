@@ -1,0 +1,94 @@
+"""``python -m lang.route`` and ``python -m lang.report`` end to end (subprocess / in-process)."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import lang.build as build
+from lang import report, route
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY = {
+    "open_drawer": ["open the drawer", "pull the drawer open", "pull out the drawer", "slide the drawer out"],
+    "turn_on_led": ["turn on the green led", "press the button to switch on the led", "make the led light up",
+                    "switch the green light on"],
+    "lift_red_block_table": ["pick up the red block", "lift the red block from the table",
+                             "grab the red cube and lift it", "raise the red block off the desk"],
+}
+LINE = re.compile(r"^(open_drawer|turn_on_led|lift_red_block_table|unknown)\t-?\d\.\d{4}$")
+
+
+def _route(args, tmp_path, stdin=None):
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "SEARCH_POLICY_CACHE": str(tmp_path / "cache")}
+    return subprocess.run([sys.executable, "-m", "lang.route", *args], input=stdin, capture_output=True, text=True,
+                          cwd=ROOT, env=env, timeout=300)
+
+
+@pytest.fixture
+def tiny_file(tmp_path):
+    path = tmp_path / "tiny.json"
+    path.write_text(json.dumps(TINY))
+    return path
+
+
+@pytest.mark.slow
+def test_route_cli_stdin_and_arguments(tiny_file, tmp_path):
+    stdin = "pull the drawer open\n\nswitch on the green led\nmake me a sandwich\n"
+    first = _route(["--raw", "--train", str(tiny_file)], tmp_path, stdin)
+    assert first.returncode == 0, first.stderr
+    lines = first.stdout.splitlines()
+    assert len(lines) == 4 and all(LINE.match(x) for x in lines), lines
+    assert [x.split("\t")[0] for x in lines] == ["open_drawer", "unknown", "turn_on_led", "unknown"]
+    assert lines[1] == "unknown\t0.0000"  # a blank line keeps the output aligned
+    assert "building the raw minilm router" in first.stderr
+
+
+def test_route_cli_arguments_use_the_cached_router(tiny_file, tmp_path, capsys):
+    args = ["--raw", "--train", str(tiny_file), "--cache-dir", str(tmp_path / "cache")]
+    build._MEMO.clear()
+    assert route.main([*args, "lift the red cube from the table", "open the drawer"]) == 0
+    out, err = capsys.readouterr()
+    assert [x.split("\t")[0] for x in out.splitlines()] == ["lift_red_block_table", "open_drawer"]
+    assert all(LINE.match(x) for x in out.splitlines()) and "building" in err
+    build._MEMO.clear()  # as a new process would: load from disk, build nothing
+    assert route.main([*args, "--details", "make me a sandwich"]) == 0
+    out, err = capsys.readouterr()
+    task, conf, cluster_task, cluster_sim = out.strip().split("\t")
+    assert task == "unknown" and cluster_task in TINY and float(conf) < 0.6 and "building" not in err
+    build._MEMO.clear()
+
+
+def test_route_cli_bad_encoder_is_a_clear_error(tmp_path):
+    res = _route(["--encoder", str(tmp_path / "nope"), "open the drawer"], tmp_path)
+    assert res.returncode == 2 and res.stdout == ""
+    assert f"no folder at {tmp_path / 'nope'}" in res.stderr and "choose one of: minilm" in res.stderr
+
+
+def test_report_writes_markdown_json_and_plots(tmp_path):
+    build._MEMO.clear()
+    train = tmp_path / "train.json"
+    train.write_text(json.dumps(TINY))
+    test = tmp_path / "test.json"
+    test.write_text(json.dumps({"open_drawer": ["open up the drawer"], "turn_on_led": ["switch the led on"],
+                                "lift_red_block_table": ["lift up the red cube"]}))
+    ood = tmp_path / "ood.json"
+    ood.write_text(json.dumps(["make me a sandwich", "tell me a joke"]))
+    out = tmp_path / "out"
+    assert report.main(["--variants", "raw", "--train", str(train), "--test", str(test), "--ood", str(ood),
+                        "--out", str(out), "--cache-dir", str(tmp_path / "cache")]) == 0
+    data = json.loads((out / "clustering.json").read_text())
+    (row,) = data["rows"]
+    assert row["name"] == "minilm raw" and row["train"]["n"] == 12 and row["test"]["n"] == 3
+    assert row["train"]["ari"] == 1.0 and row["test"]["routing_accuracy"] == 1.0 and row["ood"]["rejected"] == 1.0
+    assert 0 < row["train"]["silhouette"] <= 1
+    md = (out / "clustering.md").read_text()
+    assert "Command: `python -m lang.report --variants raw" in md and "| minilm raw |" in md and "0.943" in md
+    assert (out / "pca_minilm_raw.png").stat().st_size > 10_000
+    build._MEMO.clear()
