@@ -1,1 +1,21 @@
-"""segmenters package (see ARCHITECTURE in README)."""
+"""segmenters: binary masks of the object of interest, by swappable backends.
+
+    from segmenters import Query, get_segmenter
+    seg = get_segmenter("hsv")
+    mask = seg.segment(obs["rgb_static"], "static", Query.for_task("open_drawer", "pull the handle"))
+
+Backends by name (``list_segmenters()``): ``hsv`` (the paper's colour ranges and positional
+filters) and ``oracle`` (ground truth, privileged). Library modules never import the simulator;
+``segmenters.renders`` (data making), ``segmenters.bench`` and ``segmenters.hsv_fit`` do, lazily.
+See segmenters/README.md.
+"""
+
+from segmenters.base import NATIVE_SIZE, VIEWS, Option, Query, Requirements, Segmenter, check_image
+from segmenters.objects import BLOCK_FREE_TASKS, BLOCKS, OBJECTS, TASK_OBJECTS, primary_object, task_objects
+from segmenters.registry import describe, from_spec, get_segmenter, list_segmenters, register
+
+__all__ = [
+    "BLOCKS", "BLOCK_FREE_TASKS", "NATIVE_SIZE", "OBJECTS", "Option", "Query", "Requirements", "Segmenter",
+    "TASK_OBJECTS", "VIEWS", "check_image", "describe", "from_spec", "get_segmenter", "list_segmenters",
+    "primary_object", "register", "task_objects",
+]

@@ -1,0 +1,286 @@
+"""Rendered simulator states with ground truth, for tuning, benchmarking and testing segmenters.
+
+This is the one segmenters module that uses the simulator (imported inside functions), to make
+data: library code never imports it. Two kinds of state:
+
+- ``make_renders``: a fixed, seeded set per scene for mask quality. Each state is a random reset
+  (``sim.start_states.random_scene_obs``) with the robot's TCP put (by IK, pointing down, random
+  yaw) 10 to 28 cm above an object of interest, with a random sideways offset, so that the
+  gripper camera sees that object at varying sizes and positions, sometimes only in part. One
+  state in ten keeps the robot at the neutral pose. Aims cycle through ``AIMS``.
+- ``first_step_states``: first frames of the tasks that name no block, with the block the task
+  is about known, for measuring block-choice rules (segmenters.block_choice).
+
+Renders are cached as .npz under the project cache ($SEARCH_POLICY_CACHE or
+~/.cache/search-policy), keyed by the request and a hash of the simulator's source and scene
+files, and written atomically.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterable, Sequence
+
+import numpy as np
+
+from segmenters.objects import BLOCK_COLORS, BLOCKS, OBJECTS
+
+FORMAT = 1
+AIMS: tuple[str, ...] = (*OBJECTS, "neutral")
+ARRAYS = ("rgb_static", "seg_static", "rgb_gripper", "seg_gripper", "robot_obs", "scene_obs")
+FIRST_STEP_TASKS: tuple[str, ...] = ("place_in_slider", "place_in_drawer", "stack_block", "unstack_block",
+                                     "push_into_drawer")
+
+
+@dataclass
+class RenderSet:
+    """N rendered states: per-state labels and image arrays (both views, RGB and part ids)."""
+
+    scene: np.ndarray  # (N,) scene name
+    aim: np.ndarray  # (N,) what the gripper was aimed at (an object, "neutral", or a task's true block)
+    rgb_static: np.ndarray  # (N, 200, 200, 3) uint8
+    seg_static: np.ndarray  # (N, 200, 200) uint8 part ids (sim.parts.PART_IDS)
+    rgb_gripper: np.ndarray  # (N, 84, 84, 3) uint8
+    seg_gripper: np.ndarray  # (N, 84, 84) uint8
+    robot_obs: np.ndarray  # (N, 15)
+    scene_obs: np.ndarray  # (N, 24)
+
+    def __len__(self) -> int:
+        return len(self.scene)
+
+    def rgb(self, view: str) -> np.ndarray:
+        return self.rgb_static if view == "static" else self.rgb_gripper
+
+    def seg(self, view: str) -> np.ndarray:
+        return self.seg_static if view == "static" else self.seg_gripper
+
+    def digest(self) -> str:
+        """Hash of every array: two sets with one digest hold the same renders."""
+        h = hashlib.sha1()
+        for key in ("scene", "aim", *ARRAYS):
+            arr = np.ascontiguousarray(getattr(self, key))
+            h.update(f"{key}{arr.dtype}{arr.shape}".encode())
+            h.update(arr.tobytes())
+        return h.hexdigest()[:12]
+
+    def subset(self, index) -> "RenderSet":
+        return RenderSet(**{k: getattr(self, k)[index] for k in ("scene", "aim", *ARRAYS)})
+
+    @staticmethod
+    def concat(sets: Sequence["RenderSet"]) -> "RenderSet":
+        return RenderSet(**{k: np.concatenate([getattr(s, k) for s in sets]) for k in ("scene", "aim", *ARRAYS)})
+
+
+# --------------------------------------------------------------------------- robot poses
+def robot_obs_at(world, pos, yaw: float = 0.0, width: float = 0.08) -> tuple[np.ndarray, float]:
+    """robot_obs with the TCP at ``pos`` pointing down (joints from IK), gripper ``width``; and the
+    distance (m) by which the reached TCP misses ``pos``."""
+    from sim import state as S
+    from sim.robot import NEUTRAL_JOINTS, TCP_LINK
+
+    p, uid = world.p, world.robot.uid
+    quat = p.getQuaternionFromEuler([np.pi, 0.0, yaw])
+    for j, q in enumerate(NEUTRAL_JOINTS):
+        p.resetJointState(uid, j, q)
+    for _ in range(20):
+        q = p.calculateInverseKinematics(uid, TCP_LINK, list(pos), quat, maxNumIterations=200, residualThreshold=1e-6)
+        for j in range(7):
+            p.resetJointState(uid, j, q[j])
+    reached = np.array(p.getLinkState(uid, TCP_LINK, computeForwardKinematics=True)[4])
+    obs = world.neutral_robot_obs.copy()
+    obs[S.ARM_JOINTS] = q[:7]
+    obs[S.GRIPPER_WIDTH] = width
+    obs[S.GRIPPER_ACTION] = 1.0 if width > 0.07 else -1.0
+    return obs, float(np.linalg.norm(reached - np.asarray(pos)))
+
+
+def object_position(world, scene_obs: np.ndarray, name: str) -> np.ndarray:
+    """World position of an object of interest in the state ``scene_obs`` (set on ``world``)."""
+    from sim import state as S
+    from sim.parts import DESK_LINKS
+
+    if name in BLOCKS:
+        return np.asarray(scene_obs[S.block_slice(name[: -len("_block")])][:3], dtype=float)
+    return np.array(world.p.getLinkState(world.desk, DESK_LINKS[name], computeForwardKinematics=True)[4])
+
+
+def _render(world) -> dict[str, np.ndarray]:
+    st = world.render_static(segmentation=True)
+    gr = world.render_gripper(segmentation=True)
+    return {"rgb_static": st["rgb"], "seg_static": st["seg"], "rgb_gripper": gr["rgb"], "seg_gripper": gr["seg"],
+            "robot_obs": world.robot_obs(), "scene_obs": world.scene_obs()}
+
+
+def _stack(scene: str, aims: list[str], rows: list[dict]) -> RenderSet:
+    return RenderSet(scene=np.array([scene] * len(rows)), aim=np.array(aims),
+                     **{k: np.stack([r[k] for r in rows]) for k in ARRAYS})
+
+
+# --------------------------------------------------------------------- mask-quality set
+def make_renders(scene: str, n: int, seed: int) -> RenderSet:
+    """``n`` states of ``scene`` (see the module docstring); state i uses rng([seed, scene, i])."""
+    from sim.start_states import random_scene_obs
+    from sim.world import DeskWorld
+
+    world = DeskWorld(scene)
+    try:
+        rows, aims = [], []
+        for i in range(n):
+            rng = np.random.default_rng([seed, ord(scene[0]), i])
+            scene_obs = random_scene_obs(world.scene, rng)
+            aim = AIMS[i % len(AIMS)]
+            world.set_state(world.neutral_robot_obs, scene_obs)
+            robot_obs = world.neutral_robot_obs
+            if aim != "neutral":
+                target = object_position(world, scene_obs, aim)
+                pos = target + [rng.uniform(-0.06, 0.06), rng.uniform(-0.06, 0.06), rng.uniform(0.10, 0.28)]
+                robot_obs, _ = robot_obs_at(world, pos, yaw=rng.uniform(-np.pi / 2, np.pi / 2))
+            world.set_state(robot_obs, scene_obs)
+            rows.append(_render(world))
+            aims.append(aim)
+        return _stack(scene, aims, rows)
+    finally:
+        world.close()
+
+
+# ------------------------------------------------------------ first steps of block-free tasks
+def _block_on(scene_spec, color: str, surface_z: float) -> float:
+    return surface_z + scene_spec.block_extent(color)[2] / 2 + 1e-4
+
+
+def _free_robot(world, rng) -> np.ndarray:
+    """Neutral pose half of the time, else the TCP somewhere above the table, pointing down."""
+    if rng.random() < 0.5:
+        return world.neutral_robot_obs
+    (x0, x1), (y0, y1) = world.scene.table_box
+    pos = [rng.uniform(x0 - 0.1, x1), rng.uniform(y0 - 0.05, y1 + 0.1), rng.uniform(0.52, 0.68)]
+    return robot_obs_at(world, pos, yaw=rng.uniform(-np.pi / 2, np.pi / 2))[0]
+
+
+def _first_step(world, task: str, rng) -> tuple[np.ndarray, np.ndarray, str]:
+    """(robot_obs, scene_obs, true block) of a first frame of ``task``."""
+    from sim import state as S
+    from sim.desk import TABLE_TOP_Z
+    from sim.start_states import random_scene_obs
+
+    spec = world.scene
+    on_table = lambda obs, c: abs(obs[S.block_slice(c)][2] - _block_on(spec, c, TABLE_TOP_Z)) < 1e-3
+    for _ in range(1000):
+        scene_obs = random_scene_obs(spec, rng)
+        table = [c for c in BLOCK_COLORS if on_table(scene_obs, c)]
+        if task in ("place_in_slider", "place_in_drawer", "stack_block"):
+            # the robot holds one block (these tasks follow a lift in CALVIN's chains) above the table;
+            # stack_block needs another block on the table to stack onto
+            color = BLOCK_COLORS[rng.integers(3)]
+            if task == "stack_block" and not [c for c in table if c != color]:
+                continue
+            (x0, x1), (y0, y1) = spec.table_box
+            pos = [rng.uniform(x0, x1), rng.uniform(y0, y1 + 0.05), rng.uniform(0.50, 0.62)]
+            width = spec.block_extent(color)[1] - 0.001
+            robot_obs, miss = robot_obs_at(world, pos, yaw=0.0, width=width)
+            if miss > 0.01:
+                continue
+            scene_obs[S.block_slice(color)] = [*pos, 0.0, 0.0, 0.0]  # yaw 0: the fingers close along y
+            if task == "place_in_drawer":
+                scene_obs[S.DRAWER] = rng.uniform(0.12, spec.drawer_range)
+            return robot_obs, scene_obs, f"{color}_block"
+        if task == "unstack_block":
+            # one table block carries another; the top one is the task's block
+            if not table:
+                continue
+            bottom = table[rng.integers(len(table))]
+            top = [c for c in BLOCK_COLORS if c != bottom][rng.integers(2)]
+            pose = scene_obs[S.block_slice(bottom)]
+            z = TABLE_TOP_Z + spec.block_extent(bottom)[2] + spec.block_extent(top)[2] / 2 + 1e-4
+            scene_obs[S.block_slice(top)] = [pose[0], pose[1], z, 0.0, 0.0, pose[5] + rng.uniform(-0.4, 0.4)]
+            return _free_robot(world, rng), scene_obs, f"{top}_block"
+        if task == "push_into_drawer":
+            # the drawer open, exactly one block on the table (the one pushed in)
+            if len(table) != 1:
+                continue
+            scene_obs[S.DRAWER] = rng.uniform(0.12, spec.drawer_range)
+            return _free_robot(world, rng), scene_obs, f"{table[0]}_block"
+        raise ValueError(f"unknown first-step task {task!r}; choose one of: {', '.join(FIRST_STEP_TASKS)}")
+    raise RuntimeError(f"no first-step state for {task!r} in scene {spec.name} after 1000 tries")
+
+
+def first_step_states(scene: str, task: str, n: int, seed: int) -> RenderSet:
+    """``n`` rendered first frames of a block-free ``task``; ``aim`` holds the block the task is about.
+
+    Note: a block held or stacked this way is set kinematically (no physics step), as stored
+    demonstration frames are."""
+    from sim.world import DeskWorld
+
+    if task not in FIRST_STEP_TASKS:
+        raise ValueError(f"unknown first-step task {task!r}; choose one of: {', '.join(FIRST_STEP_TASKS)}")
+    world = DeskWorld(scene)
+    try:
+        rows, truth = [], []
+        for i in range(n):
+            rng = np.random.default_rng([seed, ord(scene[0]), FIRST_STEP_TASKS.index(task), i])
+            robot_obs, scene_obs, block = _first_step(world, task, rng)
+            world.set_state(robot_obs, scene_obs)
+            rows.append(_render(world))
+            truth.append(block)
+        return _stack(scene, truth, rows)
+    finally:
+        world.close()
+
+
+# ------------------------------------------------------------------------------ caching
+def sim_fingerprint() -> str:
+    """Hash of the simulator's Python sources and scene files: renders change only when these do."""
+    import sim
+
+    root = Path(sim.__file__).parent
+    h = hashlib.sha1()
+    for path in sorted([*root.glob("*.py"), *root.glob("scenes/*.json")]):
+        h.update(path.name.encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()[:12]
+
+
+def _cache_path(kind: str, request: tuple) -> Path:
+    from sim.cache import cache_dir
+
+    key = hashlib.sha1(repr((FORMAT, kind, request, sim_fingerprint())).encode()).hexdigest()[:16]
+    return cache_dir() / "segmentation" / f"{kind}-{key}.npz"
+
+
+def _cached(kind: str, request: tuple, make) -> RenderSet:
+    from sim.cache import atomic_write_bytes
+
+    path = _cache_path(kind, request)
+    if path.exists():
+        with np.load(path) as data:
+            return RenderSet(**{k: data[k] for k in data.files})
+    out = make()
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **{k: getattr(out, k) for k in ("scene", "aim", *ARRAYS)})
+    atomic_write_bytes(path, buf.getvalue())
+    return out
+
+
+def load_renders(scenes: Iterable[str], n: int, seed: int, cache: bool = True) -> RenderSet:
+    """The mask-quality set: ``n`` states per scene, from the cache when there."""
+    sets = []
+    for scene in scenes:
+        make = lambda scene=scene: make_renders(scene, n, seed)
+        sets.append(_cached("renders", (scene, n, seed), make) if cache else make())
+    return RenderSet.concat(sets)
+
+
+def load_first_steps(scenes: Iterable[str], tasks: Iterable[str], n: int, seed: int,
+                     cache: bool = True) -> dict[str, RenderSet]:
+    """task -> first-step states of that task, ``n`` per scene, from the cache when there."""
+    out = {}
+    for task in tasks:
+        sets = []
+        for scene in scenes:
+            make = lambda scene=scene, task=task: first_step_states(scene, task, n, seed)
+            sets.append(_cached("first-steps", (scene, task, n, seed), make) if cache else make())
+        out[task] = RenderSet.concat(sets)
+    return out

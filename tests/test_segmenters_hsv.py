@@ -1,0 +1,129 @@
+"""hsv on rendered scenes (A-C, and D held out), its parameter file, and its filters."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from segmenters import OBJECTS, Query, get_segmenter
+from segmenters.hsv import DEFAULT_PARAMS, HSVParams
+from segmenters.metrics import score_masks
+from segmenters.objects import SIM_PART_IDS
+
+# Macro mean IoU over objects (frames with the object in view) on this test's renders (10 states
+# per scene, seed 7) with segmenters/hsv_params.json, measured: A-C static 0.969, gripper 0.883;
+# D static 0.982, gripper 0.757. The floors leave a margin of about 0.1 (a few frames per object
+# here; results/segmentation.md has the benchmark's numbers on 80 states per scene).
+FLOORS = {("A-C", "static"): 0.87, ("A-C", "gripper"): 0.78, ("D", "static"): 0.88, ("D", "gripper"): 0.65}
+BLOCK_FLOOR = 0.99  # every block, either view, either group: measured 1.00
+
+
+@pytest.fixture(scope="module")
+def frames():
+    from segmenters.renders import load_renders
+
+    return load_renders(["A", "B", "C", "D"], 10, seed=7)
+
+
+def _scores(frames, scenes, view):
+    seg = get_segmenter("hsv")
+    sel = np.isin(frames.scene, scenes)
+    rgb, ids = frames.rgb(view)[sel], frames.seg(view)[sel]
+    return {obj: score_masks(seg.segment_batch(rgb, view, Query(obj)), ids == SIM_PART_IDS[obj])[0] for obj in OBJECTS}
+
+
+def _macro(scores):
+    vals = [s.iou for s in scores.values() if s.iou is not None]
+    return float(np.mean(vals))
+
+
+@pytest.mark.parametrize("group, scenes", [("A-C", ["A", "B", "C"]), ("D", ["D"])])
+@pytest.mark.parametrize("view", ["static", "gripper"])
+def test_hsv_iou_above_the_measured_floor(frames, group, scenes, view):
+    scores = _scores(frames, scenes, view)
+    assert _macro(scores) >= FLOORS[(group, view)], {o: s.iou for o, s in scores.items()}
+    for block in ("red_block", "blue_block", "pink_block"):
+        assert scores[block].iou >= BLOCK_FLOOR and scores[block].false_positive_rate in (0.0, None), block
+
+
+def test_params_file_errors_name_the_key(tmp_path):
+    data = json.loads(DEFAULT_PARAMS.read_text())
+    bad = json.loads(json.dumps(data))
+    del bad["objects"]["switch"]
+    with pytest.raises(ValueError, match="no rules for object 'switch'"):
+        HSVParams.from_dict(bad, "p.json")
+    bad = json.loads(json.dumps(data))
+    bad["objects"]["led"]["static"] = {"hsv": [[[0, 0, 0], [200, 255, 255]]]}
+    with pytest.raises(ValueError, match=r"p.json: objects.led.static.hsv: channel H range 0..200 must be integers "
+                                         r"with 0 <= low <= high <= 179"):
+        HSVParams.from_dict(bad, "p.json")
+    bad = json.loads(json.dumps(data))
+    bad["objects"]["button"]["gripper"] = {"hsv": [[[0, 0, 0], [9, 9, 9]]], "blur": 3}
+    with pytest.raises(ValueError, match="objects.button.gripper: unknown key.*blur; valid: hsv, rows, cols"):
+        HSVParams.from_dict(bad, "p.json")
+    bad = json.loads(json.dumps(data))
+    bad["objects"]["button"]["gripper"] = {"hsv": [[[0, 0, 0], [9, 9, 9]]], "rows": [0.6, 0.2]}
+    with pytest.raises(ValueError, match=r"rows: expected \[low, high\] fractions with 0 <= low < high <= 1"):
+        HSVParams.from_dict(bad, "p.json")
+    bad = json.loads(json.dumps(data))
+    bad["task_filters"] = {"open_door": {"static": {"rows": [0, 0.5]}}}
+    with pytest.raises(ValueError, match="task_filters has unknown task 'open_door'"):
+        HSVParams.from_dict(bad, "p.json")
+    path = tmp_path / "broken.json"
+    path.write_text("{not json")
+    with pytest.raises(ValueError, match="is not valid JSON"):
+        get_segmenter("hsv", params=str(path))
+
+
+def test_a_params_file_is_an_option(tmp_path):
+    """A copy with the red range emptied finds no red: the file, not the code, holds the numbers."""
+    data = json.loads(DEFAULT_PARAMS.read_text())
+    for view in ("static", "gripper"):
+        data["objects"]["red_block"][view] = {"hsv": [[[90, 0, 0], [90, 0, 0]]]}
+    path = tmp_path / "p.json"
+    path.write_text(json.dumps(data))
+    from segmenters.renders import load_renders
+
+    f = load_renders(["A"], 10, seed=7)
+    q = Query("red_block")
+    assert get_segmenter("hsv").segment_batch(f.rgb_static, "static", q).any()
+    seg = get_segmenter("hsv", params=str(path))
+    assert not seg.segment_batch(f.rgb_static, "static", q).any()
+    assert seg.identity()["params_digest"] != get_segmenter("hsv").identity()["params_digest"]
+
+
+def test_task_filter_keeps_only_the_table_for_push_into_drawer():
+    """A block in the open drawer is found for lift_*_drawer but filtered out for push_into_drawer."""
+    from sim import state as S
+    from sim.world import DeskWorld
+    from tests.sim_helpers import base_scene_obs, drawer_pose
+
+    w = DeskWorld("A")
+    try:
+        scene = base_scene_obs(w)
+        scene[S.DRAWER] = 0.2
+        scene[S.block_slice("blue")] = drawer_pose(w, "blue", 0.2)
+        w.set_state(w.neutral_robot_obs, scene)
+        rgb = w.render_static()["rgb"]
+    finally:
+        w.close()
+    seg = get_segmenter("hsv")
+    in_drawer = seg.segment(rgb, "static", Query("blue_block", task="lift_blue_block_drawer"))
+    assert in_drawer.sum() > 30
+    assert not seg.segment(rgb, "static", Query("blue_block", task="push_into_drawer")).any()
+    # the red block on the table stays for push_into_drawer; turning task filters off keeps the drawer block
+    assert seg.segment(rgb, "static", Query("red_block", task="push_into_drawer")).sum() > 30
+    loose = get_segmenter("hsv", task_filters=False)
+    assert np.array_equal(loose.segment(rgb, "static", Query("blue_block", task="push_into_drawer")), in_drawer)
+
+
+def test_positional_filters_separate_the_grey_handles(frames):
+    """Colour alone cannot tell the drawer handle from the slider handle and the switch (same grey)."""
+    f = frames.subset(frames.scene == "B")
+    q = Query("drawer_handle")
+    gt = f.seg_static == SIM_PART_IDS["drawer_handle"]
+    with_pos = score_masks(get_segmenter("hsv").segment_batch(f.rgb_static, "static", q), gt)[0]
+    colour_only = score_masks(get_segmenter("hsv", positional=False).segment_batch(f.rgb_static, "static", q), gt)[0]
+    assert with_pos.iou > 0.9 and colour_only.iou < with_pos.iou - 0.2
