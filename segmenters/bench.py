@@ -108,9 +108,10 @@ def _overlay(rgb: np.ndarray, mask: np.ndarray, color) -> np.ndarray:
     return out.astype(np.uint8)
 
 
-def pick_examples(renders, per_frame: dict, k_fp: int = 3) -> list[tuple[str, str, int, str]]:
+def pick_examples(renders, per_frame: dict, k_fail: int = 9, k_fp: int = 3) -> list[tuple[str, str, int, str]]:
     """(view, object, frame, kind) examples of typical failures: per object and view, the median
-    frame among those with IoU < 0.5 (else the worst frame); then false positives on absent frames."""
+    frame among those with IoU < 0.5 (else the worst frame, if under 0.95), the ``k_fail`` objects
+    and views with the most such frames; then the ``k_fp`` largest false positives on absent frames."""
     out = []
     for view in VIEWS:
         for obj in OBJECTS:
@@ -121,9 +122,10 @@ def pick_examples(renders, per_frame: dict, k_fp: int = 3) -> list[tuple[str, st
             bad = scored[ious[scored] < 0.5]
             if len(bad):
                 order = bad[np.argsort(ious[bad])]
-                out.append((view, obj, int(order[len(order) // 2]), "typical failure"))
+                out.append((len(bad), view, obj, int(order[len(order) // 2]), f"typical failure (1 of {len(bad)})"))
             elif ious[scored].min() < 0.95:
-                out.append((view, obj, int(scored[np.argmin(ious[scored])]), "worst frame"))
+                out.append((0, view, obj, int(scored[np.argmin(ious[scored])]), "worst frame"))
+    out = [x[1:] for x in sorted(out, key=lambda x: -x[0])[:k_fail]]
     fps = []
     for view in VIEWS:
         for obj in OBJECTS:
@@ -138,18 +140,18 @@ def pick_examples(renders, per_frame: dict, k_fp: int = 3) -> list[tuple[str, st
     return out
 
 
-def failure_figure(path: Path, label: str, renders, per_frame: dict, max_examples: int = 14) -> int:
+def failure_figure(path: Path, label: str, renders, per_frame: dict, max_examples: int = 12) -> int:
     """PNG of failure examples, two per row: image | ground truth | prediction. Returns the count."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    examples = pick_examples(renders, per_frame)[:max_examples]
+    examples = pick_examples(renders, per_frame, k_fail=max_examples - 3, k_fp=3)
     if not examples:
         return 0
     rows = (len(examples) + 1) // 2
-    fig, axes = plt.subplots(rows, 6, figsize=(13, 2.3 * rows), squeeze=False)
+    fig, axes = plt.subplots(rows, 6, figsize=(12, 2.2 * rows), squeeze=False)
     for ax in axes.flat:
         ax.axis("off")
     for k, (view, obj, i, kind) in enumerate(examples):
@@ -158,16 +160,16 @@ def failure_figure(path: Path, label: str, renders, per_frame: dict, max_example
         gt = renders.seg(view)[i] == SIM_PART_IDS[obj]
         iou = "" if np.isnan(ious[i]) else f" IoU {ious[i]:.2f}"
         ax = axes[k // 2, 3 * (k % 2):3 * (k % 2) + 3]
-        ax[0].imshow(rgb)
+        ax[0].imshow(rgb, interpolation="nearest")
         ax[0].set_title(f"{renders.scene[i]} {view} #{i}\n{kind}", fontsize=7)
-        ax[1].imshow(_overlay(rgb, gt, (0, 255, 0)))
+        ax[1].imshow(_overlay(rgb, gt, (0, 255, 0)), interpolation="nearest")
         ax[1].set_title(f"ground truth: {obj}", fontsize=7)
-        ax[2].imshow(_overlay(rgb, pred[i], (255, 0, 255)))
+        ax[2].imshow(_overlay(rgb, pred[i], (255, 0, 255)), interpolation="nearest")
         ax[2].set_title(f"{label}{iou}", fontsize=7)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=110)
+    fig.savefig(tmp, dpi=72)
     plt.close(fig)
     tmp.replace(path)
     return len(examples)
@@ -266,11 +268,12 @@ def render_report(results: list[dict], render_info: dict, stale: list[str]) -> s
             L.append("")
     figs = [r for r in results if r.get("figure")]
     if figs:
-        L += ["## Examples of failures", ""]
+        L += ["## Examples of failures", "",
+              "Each example: image | ground truth (green) | prediction (magenta). For the 9 (object, view) pairs "
+              "with the most frames under IoU 0.5, the median such frame (a typical failure, not the worst); then "
+              "the 3 largest masks on frames where the object is absent.", ""]
         for r in figs:
-            L += [f"{r['label']}: `{r['figure']}` (image | ground truth in green | prediction in magenta; per object "
-                  f"and view the median frame among those with IoU < 0.5, then the largest false positives)", "",
-                  f"![{r['label']} failures]({r['figure']})", ""]
+            L += [f"{r['label']}: `{r['figure']}`", "", f"![{r['label']} failures]({r['figure']})", ""]
     if stale:
         L += ["## Not shown", "", "JSON records made on another render set (re-run their command to refresh): "
               + ", ".join(stale), ""]

@@ -294,7 +294,7 @@ class HSVSegmenter(Segmenter):
     options = (
         Option("params", str, "default", "JSON file of HSV ranges and filters per object and view "
                                          "('default': segmenters/hsv_params.json)"),
-        Option("positional", bool, True, "apply the positional (rectangle) filters; false: colour only"),
+        Option("positional", bool, True, "apply the rectangles (positional and task filters); false: no rectangle"),
         Option("context", bool, True, "apply the surrounding-pixel (context) filters"),
         Option("task_filters", bool, True, "apply the per-task rectangles (e.g. push_into_drawer) to blocks"),
     )

@@ -238,7 +238,8 @@ def format_params(d: dict) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m segmenters.hsv_fit", description=__doc__.split("\n")[0])
-    ap.add_argument("--params", default=str(DEFAULT_PARAMS), help="HSV parameter file (default: segmenters/hsv_params.json)")
+    ap.add_argument("--params", default=str(DEFAULT_PARAMS),
+                    help="HSV parameter file (default: segmenters/hsv_params.json)")
     ap.add_argument("--scenes", default=",".join(TRAIN_SCENES), help="training scenes, comma-separated (not D)")
     ap.add_argument("--n", type=int, default=60, help="states per scene (default: %(default)s)")
     ap.add_argument("--seed", type=int, default=1, help="render seed (default: %(default)s; the benchmark uses 0)")

@@ -43,7 +43,11 @@ def _macro(scores):
 @pytest.mark.parametrize("view", ["static", "gripper"])
 def test_hsv_iou_above_the_measured_floor(frames, group, scenes, view):
     scores = _scores(frames, scenes, view)
-    assert _macro(scores) >= FLOORS[(group, view)], {o: s.iou for o, s in scores.items()}
+    assert _macro(scores) >= FLOORS[(group, view)], (
+        f"hsv IoU {_macro(scores):.3f} < floor {FLOORS[(group, view)]} ({group}, {view}); per object: "
+        f"{ {o: s.iou for o, s in scores.items()} }. If the simulator's look changed, re-fit: python -m "
+        f"segmenters.hsv_fit --search --write segmenters/hsv_params.json, re-run the benchmark and re-measure "
+        f"these floors (segmenters/README.md)")
     for block in ("red_block", "blue_block", "pink_block"):
         assert scores[block].iou >= BLOCK_FLOOR and scores[block].false_positive_rate in (0.0, None), block
 

@@ -39,7 +39,7 @@ def test_unknown_option_lists_the_valid_ones():
 
 
 def test_bad_option_values_are_named():
-    with pytest.raises(ValueError, match="option positional must be a bool, got str 'maybe'|option positional='maybe' is not a bool"):
+    with pytest.raises(ValueError, match="hsv: option positional='maybe' is not a bool"):
         get_segmenter("hsv", positional="maybe")
     with pytest.raises(ValueError, match="option dilate must be a int, got float 1.5"):
         get_segmenter("oracle", dilate=1.5)
@@ -95,7 +95,8 @@ def test_empty_mask_when_the_object_is_not_in_view(name):
         scene[S.block_slice("pink")] = [1.5, 1.5, 0.02, 0, 0, 0]
         w.set_state(w.neutral_robot_obs, scene)
         seg = get_segmenter(name)
-        for view, out in (("static", w.render_static(segmentation=True)), ("gripper", w.render_gripper(segmentation=True))):
+        views = (("static", w.render_static(segmentation=True)), ("gripper", w.render_gripper(segmentation=True)))
+        for view, out in views:
             mask = seg.segment(out["rgb"], view, Query("pink_block"), {"seg": out["seg"]})
             assert mask.shape == out["seg"].shape and not mask.any()
         red = seg.segment(w.render_static(segmentation=True)["rgb"], "static", Query("red_block"),
@@ -141,7 +142,8 @@ def test_oracle_needs_its_ground_truth_extras():
     img = np.zeros((84, 84, 3), np.uint8)
     with pytest.raises(ValueError, match=r"segmenter 'oracle' needs extras 'seg'.*got none"):
         seg.segment(img, "gripper", Query("button"))
-    with pytest.raises(ValueError, match=r"extras\['seg'\] must have shape \(84, 84\) to match the image, got \(200, 200\)"):
+    with pytest.raises(ValueError, match=r"extras\['seg'\] must have shape \(84, 84\) to match the image, "
+                                         r"got \(200, 200\)"):
         seg.segment(img, "gripper", Query("button"), {"seg": np.zeros((200, 200), np.uint8)})
 
 
