@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from sim import state as S
-from sim.desk import (CABINET_Y, DRAWER_HANDLE_Y, SHELF_TOP_Z, SHELF_Y, SLIDER_HANDLE, SWITCH_AXIS, SWITCH_KNOB,
+from sim.desk import (CABINET_Y, DRAWER_HANDLE_Y, SHELF_TOP_Z, SHELF_Y, SLIDER_HANDLE, SWITCH_AXIS, SWITCH_KNOB, SWITCH_ROD,
                       TABLE_TOP_Z)
 from sim.scene_spec import COLORS
 
@@ -38,7 +38,8 @@ def desk_boxes(world, scene_obs: np.ndarray) -> list[Box]:
         ((-0.5, 0.5), (0.11 + y0, 0.14 + y0), (TABLE_TOP_Z, 0.70)),  # back wall
         ((sc.switch_x - 0.05, sc.switch_x + 0.05), (SHELF_Y - 0.06, SHELF_Y + 0.06), (TABLE_TOP_Z, 0.58)),  # housing
         ((sc.switch_x - 0.035, sc.switch_x + 0.035), (SHELF_Y - 0.035, SHELF_Y + 0.035), (0.58, 0.65)),  # bulb
-        ((knob[0] - 0.012, knob[0] + 0.012), (knob[1] - 0.012, knob[1] + 0.1), (knob[2] - 0.012, knob[2] + 0.012)),
+        ((knob[0] - 0.012, knob[0] + 0.012), (knob[1] - 0.012, knob[1] + 0.012 + SWITCH_ROD),
+         (knob[2] - 0.012, knob[2] + 0.012)),  # switch knob and its rod
         ((sc.button_x - 0.03, sc.button_x + 0.03), (-0.15, -0.09), (TABLE_TOP_Z, 0.47 - q_button)),  # button
         ((sc.button_x - 0.016, sc.button_x + 0.016), (0.118 + y0, 0.15 + y0), (0.614, 0.646)),  # LED
         ((-0.5, 0.5), (-0.24, 0.17), (0.40, TABLE_TOP_Z)),  # table top

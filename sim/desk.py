@@ -33,10 +33,11 @@ DRAWER_HANDLE_Y = DRAWER_ORIGIN[0] + DRAWER_HANDLE_OFFSET  # bar centre at q = 0
 DRAWER_HOOK_Y = DRAWER_HANDLE_Y + 0.028  # between bar and front panel, where closed fingers pull from
 DRAWER_HANDLE_Z = DRAWER_ORIGIN[1] + 0.05
 SLIDER_HANDLE = (0.17 - 0.10, -0.045 + 0.03, 0.532)  # (x offset from slider_x, y, z); it moves by -q in x
-SWITCH_KNOB = (-0.08, 0.52)  # (y, z) at joint value 0
+SWITCH_KNOB = (-0.08, 0.50)  # (y, z) at joint value 0
+SWITCH_ROD = 0.14  # length of the rod from the knob into the housing
 
 # Joint axes in the link frame and what they do.
-SWITCH_AXIS = (0.0, 0.5, 0.866)
+SWITCH_AXIS = (0.0, -0.5, 0.866)  # up and toward the robot (CALVIN: up and back; ours must stay in reach)
 SWITCH_RANGE = 0.088
 BUTTON_RANGE = 0.02
 JOINT_FRICTION_FORCE = 4.0
@@ -157,7 +158,8 @@ def build_desk(client, scene: SceneSpec, visible: frozenset[str] = ALL_PARTS) ->
     slider_handle = _Link(p).box((0, 0, 0), (0.01, 0.015, 0.045), HANDLE_RGBA)
     button = _Link(p).cylinder((0, 0, 0), 0.03, 0.03, OFF_RGBA)
     # the switch: a knob on a rod that comes out of the housing; it slides up and back
-    switch = _Link(p).box((0, 0, 0), (0.012, 0.012, 0.012), HANDLE_RGBA).box((0, 0.056, 0), (0.006, 0.044, 0.006), HANDLE_RGBA)
+    switch = _Link(p).box((0, 0, 0), (0.012, 0.012, 0.012), HANDLE_RGBA).box(
+        (0, 0.012 + SWITCH_ROD / 2, 0), (0.006, SWITCH_ROD / 2, 0.006), HANDLE_RGBA)
     led = _Link(p).sphere((0, 0, 0), 0.016, OFF_RGBA)
     bulb = _Link(p).sphere((0, 0, 0), 0.035, OFF_RGBA)
 
@@ -170,7 +172,7 @@ def build_desk(client, scene: SceneSpec, visible: frozenset[str] = ALL_PARTS) ->
         ("slider", slider, 0, (sx + 0.17, -0.025 + CABINET_Y, 0.52), prismatic, (-1, 0, 0)),
         ("slider_handle", slider_handle, 4, (-0.10, -0.02, 0.012), fixed, (0, 0, 1)),
         ("button", button, 0, (bx, -0.12, 0.455), prismatic, (0, 0, -1)),
-        ("switch", switch, 0, (swx, -0.11 + CABINET_Y, 0.52), prismatic, SWITCH_AXIS),
+        ("switch", switch, 0, (swx, SWITCH_KNOB[0], SWITCH_KNOB[1]), prismatic, SWITCH_AXIS),
         ("led", led, 0, (bx, 0.104 + CABINET_Y, 0.63), fixed, (0, 0, 1)),
         ("lightbulb", bulb, 0, (swx, SHELF_Y, 0.615), fixed, (0, 0, 1)),
     ]

@@ -189,12 +189,14 @@ def main(argv=None) -> int:
 
     todo = [(sc, focus, rep) for rep in range(args.attempts) for sc in scenes for focus in TASKS
             if f"{sc}-{focus}-{rep}" not in done]
-    # batches of one scene each, so a worker builds each world once per batch
+    # batches of one scene each (a worker builds its world once per batch), repetition by
+    # repetition, so that a partial run still covers every task and scene
     batches = []
-    for sc in scenes:
-        jobs = [(f, r) for s_, f, r in todo if s_ == sc]
-        for i in range(0, len(jobs), 17):
-            batches.append((sc, jobs[i:i + 17], args.seed))
+    for rep in range(args.attempts):
+        for sc in scenes:
+            jobs = [(f, r) for s_, f, r in todo if s_ == sc and r == rep]
+            for i in range(0, len(jobs), 17):
+                batches.append((sc, jobs[i:i + 17], args.seed))
     bar = tqdm(total=len(todo), desc="expert recordings", unit="rec")
     with open(rows_path, "a") as fh:
         def write(batch_rows):

@@ -24,6 +24,7 @@ from sim.tasks import check_task
 
 OPEN, CLOSE = 1.0, -1.0
 TRAVEL_Z = 0.63  # above everything on the desk but the back wall
+SETTLE_STEPS = 3
 BLOCKS = frozenset(f"{c}_block" for c in COLORS)
 
 
@@ -100,6 +101,10 @@ class Executor:
             self.gripper = wp.gripper
             for _ in range(wp.wait):
                 self.act(self.target, self.yaw, wp.gripper)
+        # come to rest, so that what follows (the next task's window) starts from a still robot,
+        # as a replay from its first frame does
+        for _ in range(SETTLE_STEPS):
+            self.act(self.target, self.yaw, self.gripper)
 
 
 # ---------------------------------------------------------------- world facts
@@ -325,11 +330,13 @@ def plan_push(world, rng, color: str, direction: str) -> list[Waypoint] | None:
     s = 1.0 if direction == "right" else -1.0
     z = TABLE_TOP_Z + 0.014
     start = np.array([pos[0] - s * (half_x + 0.025), pos[1], z])
-    dist = rng.uniform(0.13, 0.16)
+    # the oracle wants 0.1 m; a block that turns while pushed moves less than the fingers
+    room = (0.36 - pos[0]) if s > 0 else (pos[0] + 0.40)
+    if room < 0.15:
+        return None
+    dist = rng.uniform(0.15, min(0.18, room))
     end = np.array([start[0] + s * (dist + 0.02), pos[1], z])
     block_end = pos[0] + s * dist
-    if not -0.40 <= block_end <= 0.36:
-        return None
     if not _corridor_free(world, state, color, pos, np.array([block_end, pos[1]])):
         return None
     g = _along_x(float(world.robot_obs()[5]))[0]
@@ -446,12 +453,14 @@ def plan_switch(world, rng, want_on: bool) -> list[Waypoint] | None:
     if abs(d) < 0.05:
         return None
     g = _along_x(float(world.robot_obs()[5]))[0]
-    return [_up(world, OPEN), Waypoint(np.array([knob[0], knob[1], TRAVEL_Z]), g, OPEN),
+    above = knob[2] + 0.07  # the far switch is out of reach at travel height
+    end = knob + d * axis
+    return [_up(world, OPEN, above), Waypoint(np.array([knob[0], knob[1], above]), g, OPEN),
             Waypoint(knob, g, OPEN, speed=0.6),
             Waypoint(knob, g, CLOSE, wait=4),
-            Waypoint(knob + d * axis, g, CLOSE, speed=0.4),
-            Waypoint(knob + d * axis, g, OPEN, wait=3),
-            Waypoint(knob + d * axis + [0, -0.04, 0.05], g, OPEN)]
+            Waypoint(end, g, CLOSE, speed=0.4),
+            Waypoint(end, g, OPEN, wait=3),
+            Waypoint(end + [0, -0.04, 0.04], g, OPEN)]
 
 
 _REACH = {}

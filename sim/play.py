@@ -1,8 +1,8 @@
 """Play: continuous recordings in which scripted experts do one task after another.
 
 As in CALVIN, a recording is continuous (no reset between tasks) and each successful task is an
-annotated window inside it, from the frame where its expert starts to the first frame where the
-oracle judges it done. Tasks with preconditions are reached the way play reaches them: a place or
+annotated window inside it, from the frame where its expert starts to the frame where the expert
+has finished and come to rest (the oracle judged the task done at some frame in between). Tasks with preconditions are reached the way play reaches them: a place or
 stack window starts where a lift left the block in the hand, unstack follows a stack, lifting
 from the drawer follows opening it. A failed task ends the recording at the end of the last
 successful window, so every kept frame belongs to a demonstration the oracle accepted.
@@ -22,7 +22,7 @@ from sim.world import DeskWorld, PhysicsBlowUp
 
 HOLDING_TASKS = ("place_in_slider", "place_in_drawer", "stack_block")
 MAX_TASK_STEPS = 320
-PLAN_DRAWS = 5
+PLAN_DRAWS = 20
 
 
 @dataclass
@@ -40,7 +40,7 @@ class Frame:
 class Window:
     task: str
     start: int  # frame index in the recording, inclusive
-    end: int  # first frame where the task is done, inclusive
+    end: int  # the frame after the expert's last action, inclusive
 
 
 @dataclass
@@ -120,7 +120,7 @@ def random_start(world: DeskWorld, rng: np.random.Generator) -> None:
     tcp = world.robot_obs()[S.TCP_POS]
     target = tcp + rng.uniform([-0.08, -0.06, -0.04], [0.08, 0.06, 0.06])
     yaw = float(rng.uniform(np.pi / 2 - 0.5, np.pi / 2 + 0.5))
-    for _ in range(12):
+    for _ in range(20):  # there and at rest
         world.step(np.array([*target, np.pi, 0.0, yaw, 1.0]), "absolute")
 
 
@@ -210,8 +210,11 @@ def record_session(world: DeskWorld, rng: np.random.Generator, focus: str, extra
         rec.attempts.append((task, bool(success), why))
         if not success:
             break
-        rec.windows.append(Window(task, start, done))
-        keep = done + 1
+        # the window runs to the end of the expert's motion (the robot at rest again), not just to
+        # the first frame the oracle accepts: a replay of it then does not end on a knife edge
+        end = len(recorder.frames)  # the frame after the expert's last action
+        rec.windows.append(Window(task, start, end))
+        keep = end + 1
     recorder.capture(recorder.frames[-1].gripper_action if recorder.frames else 1.0)
     rec.frames = recorder.frames[:keep] if rec.windows else []
     return rec
