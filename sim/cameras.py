@@ -103,21 +103,20 @@ class CompositeStaticCamera:
     """
 
     def __init__(self, world) -> None:
-        import pybullet as pb
-        from pybullet_utils import bullet_client
+        from sim.bullet import new_client
 
         from sim.desk import ALL_PARTS, STATIC_PARTS, build_desk
         from sim.robot import BASE_POSITION, low_poly_urdf
 
         self.world = world
-        bg = bullet_client.BulletClient(connection_mode=pb.DIRECT)
+        bg = new_client()
         handles = build_desk(bg, world.scene, visible=STATIC_PARTS)
         bg_view = static_view(bg)
         background = Renderer(bg, STATIC, {handles.plane: PART_IDS["background"]}, handles.desk)
         self._bg = background.render(bg_view, segmentation=True)
         bg.disconnect()
 
-        self.p = dyn = bullet_client.BulletClient(connection_mode=pb.DIRECT)
+        self.p = dyn = new_client()
         handles = build_desk(dyn, world.scene, visible=ALL_PARTS - STATIC_PARTS)
         self._desk, self._blocks = handles.desk, handles.blocks
         self._robot = dyn.loadURDF(str(low_poly_urdf()), BASE_POSITION, useFixedBase=True,

@@ -10,8 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from sim import state as S
-from sim.desk import (CABINET_Y, DRAWER_HANDLE_Y, SHELF_TOP_Z, SHELF_Y, SLIDER_HANDLE, SWITCH_AXIS, SWITCH_KNOB, SWITCH_ROD,
-                      TABLE_TOP_Z)
+from sim.desk import CABINET_Y, DRAWER_HANDLE_Y, SHELF_TOP_Z, SHELF_Y, SLIDER_HANDLE, SWITCH_AXIS, SWITCH_KNOB, SWITCH_ROD, TABLE_TOP_Z
 from sim.scene_spec import COLORS
 
 HAND_HALF_ALONG = 0.105  # half the hand's length along the finger axis

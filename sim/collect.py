@@ -158,7 +158,7 @@ def collect(out: Path, settings: Settings, workers: int, instructions: dict[str,
     """Generate (or resume) the data set in ``out``; return a summary."""
     from tqdm import tqdm
 
-    from sim.dataset import SplitWriter, frame_path
+    from sim.dataset import SplitWriter
 
     fingerprint = settings.as_dict()
     if out.exists() and any(out.iterdir()) and not any((out / s / "manifest.json").is_file() for s in ("training", "validation")):

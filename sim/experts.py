@@ -17,8 +17,20 @@ import numpy as np
 
 from sim import state as S
 from sim.clearance import hand_clear
-from sim.desk import (DRAWER_FLOOR_Z, DRAWER_HANDLE_Y, DRAWER_HANDLE_Z, DRAWER_HOOK_Y, SHELF_TOP_Z, SHELF_Y,
-                      SLIDER_HANDLE, SWITCH_AXIS, SWITCH_KNOB, SWITCH_RANGE, TABLE_TOP_Z, drawer_box)
+from sim.desk import (
+    DRAWER_FLOOR_Z,
+    DRAWER_HANDLE_Y,
+    DRAWER_HANDLE_Z,
+    DRAWER_HOOK_Y,
+    SHELF_TOP_Z,
+    SHELF_Y,
+    SLIDER_HANDLE,
+    SWITCH_AXIS,
+    SWITCH_KNOB,
+    SWITCH_RANGE,
+    TABLE_TOP_Z,
+    drawer_box,
+)
 from sim.scene_spec import COLORS
 from sim.tasks import check_task
 
@@ -156,6 +168,15 @@ def _up(world, gripper, z: float = TRAVEL_Z) -> Waypoint:
 
 
 # ---------------------------------------------------------------- the experts
+def _grasp(world, pos: np.ndarray, z: float, g: float, pre: float = 0.05) -> list[Waypoint]:
+    """Up, over the block at travel height, down (slowly at the end) and close the fingers."""
+    x, y = pos[0], pos[1]
+    return [_up(world, OPEN), Waypoint(np.array([x, y, TRAVEL_Z]), g, OPEN),
+            Waypoint(np.array([x, y, z + pre]), g, OPEN),
+            Waypoint(np.array([x, y, z]), g, OPEN, speed=0.5),
+            Waypoint(np.array([x, y, z]), g, CLOSE, wait=6)]
+
+
 def plan_lift(world, rng, color: str, where: str) -> list[Waypoint] | None:
     state = world.snapshot()
     surface = {"table": "table", "slider": "slider_shelf", "drawer": "drawer"}[where]
@@ -170,11 +191,7 @@ def plan_lift(world, rng, color: str, where: str) -> list[Waypoint] | None:
     if g is None:
         return None
     rise = rng.uniform(0.08, 0.12)
-    return [_up(world, OPEN), Waypoint(np.array([pos[0], pos[1], TRAVEL_Z]), g, OPEN),
-            Waypoint(np.array([pos[0], pos[1], z + 0.05]), g, OPEN),
-            Waypoint(np.array([pos[0], pos[1], z]), g, OPEN, speed=0.5),
-            Waypoint(np.array([pos[0], pos[1], z]), g, CLOSE, wait=6),
-            Waypoint(np.array([pos[0], pos[1], z + rise]), g, CLOSE, speed=0.7, wait=2)]
+    return _grasp(world, pos, z, g) + [Waypoint(np.array([pos[0], pos[1], z + rise]), g, CLOSE, speed=0.7, wait=2)]
 
 
 def _compartment_free(world, side: str, state) -> bool:
@@ -273,11 +290,8 @@ def plan_unstack(world, rng) -> list[Waypoint] | None:
     g = feasible_grasp(world, color, float(world.robot_obs()[5]), z)
     if g is None:
         return None
-    return [_up(world, OPEN), Waypoint(np.array([pos[0], pos[1], TRAVEL_Z]), g, OPEN),
-            Waypoint(np.array([pos[0], pos[1], z + 0.04]), g, OPEN),
-            Waypoint(np.array([pos[0], pos[1], z]), g, OPEN, speed=0.5),
-            Waypoint(np.array([pos[0], pos[1], z]), g, CLOSE, wait=6),
-            Waypoint(np.array([pos[0], pos[1], z + rng.uniform(0.06, 0.1)]), g, CLOSE, speed=0.6, wait=2)]
+    return _grasp(world, pos, z, g, pre=0.04) + [
+        Waypoint(np.array([pos[0], pos[1], z + rng.uniform(0.06, 0.1)]), g, CLOSE, speed=0.6, wait=2)]
 
 
 def plan_rotate(world, rng, color: str, direction: str) -> list[Waypoint] | None:
@@ -294,11 +308,8 @@ def plan_rotate(world, rng, color: str, direction: str) -> list[Waypoint] | None
         for turn in rng.permutation(np.deg2rad([120, 135, 105, 150, 90])):
             end = g + sign * turn
             if hand_clear(world, pos[0], pos[1], z, end, ignore=(color,)):
-                lift = TRAVEL_Z
-                return [_up(world, OPEN), Waypoint(np.array([pos[0], pos[1], TRAVEL_Z]), g, OPEN),
-                        Waypoint(np.array([pos[0], pos[1], z + 0.05]), g, OPEN),
-                        Waypoint(np.array([pos[0], pos[1], z]), g, OPEN, speed=0.5),
-                        Waypoint(np.array([pos[0], pos[1], z]), g, CLOSE, wait=6),
+                lift = TRAVEL_Z  # turn in the air, clear of the door and the other blocks
+                return _grasp(world, pos, z, g) + [
                         Waypoint(np.array([pos[0], pos[1], lift]), g, CLOSE, speed=0.7),
                         Waypoint(np.array([pos[0], pos[1], lift]), float(end), CLOSE),
                         Waypoint(np.array([pos[0], pos[1], z + 0.004]), float(end), CLOSE, speed=0.5, wait=2),

@@ -2,10 +2,12 @@
 
 As in CALVIN, a recording is continuous (no reset between tasks) and each successful task is an
 annotated window inside it, from the frame where its expert starts to the frame where the expert
-has finished and come to rest (the oracle judged the task done at some frame in between). Tasks with preconditions are reached the way play reaches them: a place or
-stack window starts where a lift left the block in the hand, unstack follows a stack, lifting
-from the drawer follows opening it. A failed task ends the recording at the end of the last
-successful window, so every kept frame belongs to a demonstration the oracle accepted.
+has finished and come to rest (the oracle judged the task done at some frame in between). Tasks
+with preconditions are reached the way play reaches them: a place or stack window starts where a
+lift left the block in the hand, and an unstack follows a lift and a stack. A start state is
+drawn (rejection sampling) so that the focus task, or its lead-in, can be done from it. A failed
+task ends the recording at the end of the last successful window, so every kept frame belongs
+to a demonstration the oracle accepted.
 """
 
 from __future__ import annotations

@@ -9,10 +9,9 @@ from sim.robot import BASE_POSITION, NEUTRAL_JOINTS, TCP_LINK, low_poly_urdf
 
 class ReachChecker:
     def __init__(self) -> None:
-        import pybullet as pb
-        from pybullet_utils import bullet_client
+        from sim.bullet import new_client
 
-        self.p = bullet_client.BulletClient(connection_mode=pb.DIRECT)
+        self.p = new_client()
         self.uid = self.p.loadURDF(str(low_poly_urdf()), BASE_POSITION, useFixedBase=True)
         info = [self.p.getJointInfo(self.uid, j) for j in range(7)]
         self.lower = np.array([i[8] for i in info])

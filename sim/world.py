@@ -59,11 +59,10 @@ class DeskWorld:
     """A scene in its own PyBullet client (DIRECT, CPU renderer); several may live in one process."""
 
     def __init__(self, scene: str | SceneSpec = "A") -> None:
-        import pybullet as pb
-        from pybullet_utils import bullet_client
+        from sim.bullet import new_client
 
         self.scene = load_scene(scene)
-        self.p = p = bullet_client.BulletClient(connection_mode=pb.DIRECT)
+        self.p = p = new_client()
         p.setTimeStep(1.0 / PHYSICS_HZ)
         p.setGravity(0, 0, -9.81)
         p.setPhysicsEngineParameter(numSolverIterations=50, deterministicOverlappingPairs=1)
