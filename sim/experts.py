@@ -238,8 +238,13 @@ def plan_place(world, rng, where: str) -> list[Waypoint] | None:
         if q < 0.18:
             return None
         (x0, x1), (y0, y1) = drawer_box(world.scene, q)
-        target = np.array([world.scene.drawer_x + rng.uniform(-0.03, 0.03), y0 + 0.075 + rng.uniform(-0.015, 0.015),
-                           DRAWER_FLOOR_Z + half])
+        # a few spots in the drawer's front half: another block may already be there
+        for _ in range(12):
+            target = np.array([world.scene.drawer_x + rng.uniform(-0.03, 0.03), y0 + rng.uniform(0.035, 0.13),
+                               DRAWER_FLOOR_Z + half])
+            if hand_clear(world, target[0], target[1], target[2], yaw, ignore=(color,)):
+                return _release(world, rng, color, target, yaw)
+        return None
     if not hand_clear(world, target[0], target[1], target[2], yaw, ignore=(color,)):
         return None
     return _release(world, rng, color, target, yaw)
@@ -255,8 +260,10 @@ def plan_stack(world, rng) -> list[Waypoint] | None:
         pos, base_yaw = block_pose(world, str(base))
         top = pos[2] + world.scene.block_extent(str(base))[2] / 2 + world.scene.block_extent(color)[2] / 2
         yaw_now = float(world.robot_obs()[5])
-        # align the held block with the base: the finger axis across the base's short side
-        for g in _nearest([float((base_yaw + k * np.pi + np.pi) % (2 * np.pi) - np.pi) for k in (0, 1)], yaw_now):
+        # preferably aligned with the base (the finger axis across its short side), else across it
+        aligned = _nearest([float((base_yaw + k * np.pi + np.pi) % (2 * np.pi) - np.pi) for k in (0, 1)], yaw_now)
+        across = _nearest([float((base_yaw + np.pi / 2 + k * np.pi + np.pi) % (2 * np.pi) - np.pi) for k in (0, 1)], yaw_now)
+        for g in aligned + across:
             if hand_clear(world, pos[0], pos[1], top, g, ignore=(color, str(base))):
                 return _release(world, rng, color, np.array([pos[0], pos[1], top]), g)
     return None

@@ -112,13 +112,13 @@ def run_task(world: DeskWorld, task: str, rng: np.random.Generator, recorder: Re
 PLAY_SURFACE_WEIGHTS = {"table": 0.55, "slider_left": 0.15, "slider_right": 0.15, "drawer": 0.15}
 
 
-def random_start(world: DeskWorld, rng: np.random.Generator) -> None:
+def random_start(world: DeskWorld, rng: np.random.Generator, surface_weights: dict[str, float] | None = None) -> None:
     """A random scene with the robot near the neutral pose (moved there by unrecorded steps).
 
     Blocks go on the table more often than in CALVIN's uniform reset, so that tasks needing two
     blocks on the table (stack) are reachable in play.
     """
-    world.set_state(world.neutral_robot_obs, random_scene_obs(world.scene, rng, PLAY_SURFACE_WEIGHTS))
+    world.set_state(world.neutral_robot_obs, random_scene_obs(world.scene, rng, surface_weights or PLAY_SURFACE_WEIGHTS))
     tcp = world.robot_obs()[S.TCP_POS]
     target = tcp + rng.uniform([-0.08, -0.06, -0.04], [0.08, 0.06, 0.06])
     yaw = float(rng.uniform(np.pi / 2 - 0.5, np.pi / 2 + 0.5))
@@ -152,7 +152,10 @@ def _start_ok(focus: str, world: DeskWorld, rng: np.random.Generator) -> bool:
     if lead is None:
         return _feasible(focus, world, rng)
     state = world.snapshot()
-    if focus == "place_in_drawer" and state.scene_obs[S.DRAWER] < 0.18:
+    if focus == "place_in_drawer" and (state.scene_obs[S.DRAWER] < 0.18
+                                       or any("drawer" in state.contacts[c] for c in ("red", "blue", "pink"))):
+        return False  # closed, or a block already takes the drawer's front half
+    if focus == "place_in_slider" and not any(experts._compartment_free(world, s, state) for s in ("left", "right")):
         return False
     if focus in ("stack_block", "unstack_block"):  # a block to lift and another on the table to stack on
         on_table = [c for c in ("red", "blue", "pink") if state.contacts[c] == {"table"}]
@@ -160,10 +163,19 @@ def _start_ok(focus: str, world: DeskWorld, rng: np.random.Generator) -> bool:
     return bool(_feasible_lifts(world, rng))
 
 
+def _surface_weights(focus: str) -> dict[str, float]:
+    """Where random starts put blocks: mostly where the focus task needs one."""
+    if focus.startswith("lift_") and focus.endswith("_drawer"):
+        return {"table": 0.2, "slider_left": 0.05, "slider_right": 0.05, "drawer": 0.7}
+    if focus.startswith("lift_") and focus.endswith("_slider"):
+        return {"table": 0.2, "slider_left": 0.4, "slider_right": 0.4, "drawer": 0.0}
+    return PLAY_SURFACE_WEIGHTS
+
+
 def start_for(focus: str, world: DeskWorld, rng: np.random.Generator) -> bool:
     """Draw random starts until one suits ``focus`` (rejection sampling); False if none did."""
     for _ in range(START_TRIES):
-        random_start(world, rng)
+        random_start(world, rng, _surface_weights(focus))
         if _start_ok(focus, world, rng):
             return True
     return False
