@@ -150,8 +150,12 @@ def _candidates(gt: np.ndarray, rule: dict, context_hsv) -> dict[str, list]:
     for k, key in enumerate(("area", "aspect", "elongation")):
         p = np.percentile(shapes[:, k], [0, 1, 5, 95, 99, 100])
         digits = 5 if key == "area" else 2
-        los = [0.0, round(p[0] * 0.8, digits), round(p[1], digits), round(p[2], digits)]
-        his = [round(p[5] * 1.25, digits), round(p[4], digits), round(p[3], digits)]
+        # lows round down and highs up, so that a bound at a percentile keeps the blobs at it
+        # (a rounded-down 99th percentile once dropped every switch of scene A)
+        down = lambda v: round(float(np.floor(v * 10 ** digits)) / 10 ** digits, digits)
+        up = lambda v: round(float(np.ceil(v * 10 ** digits - 1e-9)) / 10 ** digits, digits)
+        los = [0.0, down(p[0] * 0.8), down(p[1]), down(p[2])]
+        his = [up(p[5] * 1.25), up(p[4]), up(p[3])]
         out[key] += [None] + [[a, b] for a in los for b in his if a <= b]
     out["context"] += [None] + [{"hsv": context_hsv, "ring": r, "min_fraction": f}
                                 for r in CONTEXT_RINGS for f in CONTEXT_FRACTIONS]

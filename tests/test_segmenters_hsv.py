@@ -13,10 +13,11 @@ from segmenters.metrics import score_masks
 from segmenters.objects import SIM_PART_IDS
 
 # Macro mean IoU over objects (frames with the object in view) on this test's renders (10 states
-# per scene, seed 7) with segmenters/hsv_params.json, measured: A-C static 0.969, gripper 0.883;
-# D static 0.982, gripper 0.757. The floors leave a margin of about 0.1 (a few frames per object
-# here; results/segmentation.md has the benchmark's numbers on 80 states per scene).
-FLOORS = {("A-C", "static"): 0.87, ("A-C", "gripper"): 0.78, ("D", "static"): 0.88, ("D", "gripper"): 0.65}
+# per scene, seed 7) with segmenters/hsv_params.json, measured after the switch redesign (knob on a
+# longer rod, sliding up and toward the robot): A-C static 0.971, gripper 0.904; D static 0.982,
+# gripper 0.740. The floors leave a margin of about 0.1 (a few frames per object here;
+# results/segmentation.md has the benchmark's numbers on 80 states per scene).
+FLOORS = {("A-C", "static"): 0.87, ("A-C", "gripper"): 0.80, ("D", "static"): 0.88, ("D", "gripper"): 0.64}
 BLOCK_FLOOR = 0.99  # every block, either view, either group: measured 1.00
 
 
