@@ -2,7 +2,7 @@
 
     from lang import get_router
     router = get_router()                # fine-tuned MiniLM, built on first use, then cached
-    task, confidence = router.route("pull the drawer open")   # -> ("open_drawer", 0.9...)
+    task, confidence = router.route("pull the drawer open")   # -> ("open_drawer", 1.0)
 
 See lang/README.md. Heavy libraries (torch, sentence-transformers, scikit-learn) load lazily.
 """

@@ -46,7 +46,7 @@ class FinetuneConfig:
     # defaults: the best of lang.select's candidates (results/lang/finetune_selection.md)
     loss: str = "mnrl_distinct"
     epochs: float = 3.0
-    lr: float = 5e-4
+    lr: float = 2e-4
     batch_size: int = 32
     margin: float = 0.5  # BatchAllTripletLoss margin (Euclidean, on unit vectors: 0..2)
     warmup_ratio: float = 0.1

@@ -1,8 +1,9 @@
 """The in-domain gate: is an instruction about this desk at all?
 
 A fine-tuned encoder is trained only to tell the tasks apart, and it loses the sense of what
-is unrelated: measured on the train data, out-of-domain sentences reach cosine 0.9 and more to
-a fine-tuned K-Means centroid, as high as real phrasings (results/lang/finetune_selection.md).
+is unrelated: in cross-validation on the train data, out-of-domain sentences reach cosine 0.74
+to 0.94 to a fine-tuned K-Means centroid, above the 1 % quantile of real held-out phrasings
+(results/lang/finetune_selection.md; raw MiniLM: 0.56 against 0.68).
 So the gate scores an instruction with the *base* (not fine-tuned) encoder, as its cosine
 similarity to the nearest train phrasing, and rejects it below a threshold.
 

@@ -182,7 +182,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rebuild", action="store_true", help="refit routers even if cached (times then are this run's)")
     p.add_argument("--seed", type=int, default=0)
     a = p.parse_args(argv)
-    command = "python -m lang.report " + " ".join(shlex.quote(x) for x in (argv if argv is not None else sys.argv[1:]))
+    command = " ".join(["python -m lang.report", *(shlex.quote(x) for x in (argv if argv is not None else sys.argv[1:]))])
     variants = [v.strip() for v in a.variants.split(",") if v.strip()]
     bad = sorted(set(variants) - {"raw", "finetuned"})
     if bad:

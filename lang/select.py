@@ -28,15 +28,14 @@ from lang.instructions import OOD_TRAIN_PATH, TRAIN_PATH, fingerprint, load_ood,
 
 CANDIDATES: tuple[FinetuneConfig, ...] = (
     FinetuneConfig(loss="batch_all_triplet", lr=2e-5),  # the trainer's default learning rate
-    FinetuneConfig(loss="batch_all_triplet", lr=2e-4),
     FinetuneConfig(loss="batch_all_triplet", lr=5e-4),
     FinetuneConfig(loss="batch_all_triplet", lr=5e-4, epochs=6),
     FinetuneConfig(loss="batch_hard_soft_margin", lr=1e-3),
     FinetuneConfig(loss="mnrl", lr=2e-4),
     FinetuneConfig(loss="mnrl", lr=5e-4),
-    FinetuneConfig(loss="mnrl", lr=1e-3),
     FinetuneConfig(loss="mnrl_distinct", lr=2e-4),
     FinetuneConfig(loss="mnrl_distinct", lr=5e-4),
+    FinetuneConfig(loss="mnrl_distinct", lr=1e-3),
 )
 
 
@@ -64,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
     a = p.parse_args(argv)
     if a.limit is not None and a.limit < 1:
         p.error(f"--limit must be >= 1, got {a.limit}")
-    command = "python -m lang.select " + " ".join(shlex.quote(x) for x in (argv if argv is not None else sys.argv[1:]))
+    command = " ".join(["python -m lang.select", *(shlex.quote(x) for x in (argv if argv is not None else sys.argv[1:]))])
 
     train = load_train(a.instructions)
     ood = load_ood(OOD_TRAIN_PATH)
@@ -84,6 +83,10 @@ def main(argv: list[str] | None = None) -> int:
                      "seconds": round(time.perf_counter() - t0, 1)})
     tuned = [r for r in rows if r["config"] is not None]
     best = min(tuned, key=rank_key)
+    for r in rows:  # keep the JSON small: misrouted phrasings only for the chosen setting
+        r["n_heldout_errors"] = len(r["heldout_errors"])
+        if r is not best:
+            del r["heldout_errors"]
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     payload = {"command": command, "encoder": encoder.identity, "instructions_sha256": fingerprint(train),

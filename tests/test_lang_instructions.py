@@ -58,10 +58,13 @@ def test_block_tasks_name_their_colour_and_light_tasks_vary():
         for colour in ("red", "blue", "pink"):
             if f"_{colour}_" in task:
                 assert all(colour in p for p in phrasings), task
-    # light tasks are phrased both with and without their colour adjective
-    for task, colour in (("turn_on_lightbulb", "yellow"), ("turn_on_led", "green")):
-        with_colour = [colour in p for p in train[task]]
-        assert any(with_colour) and not all(with_colour)
+    # lights, and block tasks that name no colour, are phrased both with and without colours
+    checks = [("turn_on_lightbulb", ("yellow",)), ("turn_off_led", ("green",))]
+    checks += [(t, ("red", "blue", "pink")) for t in ("place_in_slider", "place_in_drawer", "push_into_drawer",
+                                                       "stack_block", "unstack_block")]
+    for task, colours in checks:
+        with_colour = [any(c in p.split() for c in colours) for p in train[task]]
+        assert any(with_colour) and not all(with_colour), task
 
 
 def test_normalize_collapses_case_and_whitespace():
