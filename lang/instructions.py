@@ -82,17 +82,21 @@ def validate(
     return out
 
 
+def _read_json(path: Path, what: str):
+    if not path.is_file():
+        raise InstructionSetError(f"{what} not found: {path}")
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as exc:
+        raise InstructionSetError(f"{path}: not valid JSON ({exc})") from exc
+
+
 def load_instructions(
     path: str | Path = TRAIN_PATH, *, min_per_task: int = 1, tasks: Iterable[str] | None = None
 ) -> InstructionSet:
     """Read and validate an instruction file (see :func:`validate`)."""
     path = Path(path)
-    if not path.is_file():
-        raise InstructionSetError(f"instruction file not found: {path}")
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except json.JSONDecodeError as exc:
-        raise InstructionSetError(f"{path}: not valid JSON ({exc})") from exc
+    data = _read_json(path, "instruction file")
     return validate(data, source=str(path), min_per_task=min_per_task, tasks=tasks)
 
 
@@ -110,12 +114,7 @@ def load_ood(path: str | Path = OOD_PATH) -> list[str]:
     """Out-of-domain sentences (``ood.json`` probes or ``ood_train.json``): a JSON list of
     non-empty strings."""
     path = Path(path)
-    if not path.is_file():
-        raise InstructionSetError(f"out-of-domain file not found: {path}")
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except json.JSONDecodeError as exc:
-        raise InstructionSetError(f"{path}: not valid JSON ({exc})") from exc
+    data = _read_json(path, "out-of-domain file")
     if not isinstance(data, list) or not data or not all(isinstance(s, str) and s.strip() for s in data):
         raise InstructionSetError(f"{path}: expected a non-empty JSON list of non-empty strings")
     return list(data)

@@ -13,15 +13,9 @@ import pytest
 
 import lang.build as build
 from lang import report, route
+from tests.lang_helpers import TINY
 
 ROOT = Path(__file__).resolve().parents[1]
-TINY = {
-    "open_drawer": ["open the drawer", "pull the drawer open", "pull out the drawer", "slide the drawer out"],
-    "turn_on_led": ["turn on the green led", "press the button to switch on the led", "make the led light up",
-                    "switch the green light on"],
-    "lift_red_block_table": ["pick up the red block", "lift the red block from the table",
-                             "grab the red cube and lift it", "raise the red block off the desk"],
-}
 LINE = re.compile(r"^(open_drawer|turn_on_led|lift_red_block_table|unknown)\t-?\d\.\d{4}$")
 
 
