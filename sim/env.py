@@ -2,13 +2,18 @@
 
 Observation: rgb_static (200, 200, 3), rgb_gripper (84, 84, 3), robot_obs (15), scene_obs (24),
 plus depth and ground-truth segmentation of both views when asked for. Actions: 7 numbers,
-relative (CALVIN's scaled deltas in [-1, 1]) or absolute (TCP xyz, euler xyz, gripper).
+relative (CALVIN's scaled deltas in [-1, 1]) or absolute (TCP xyz, euler xyz, gripper); with
+action_mode="mixed" each step picks its mode: {"mode": 0 (absolute) or 1 (relative), "action": 7 numbers}
+(a search policy that copies recorded actions switches between the two).
 
 reset(options=...) takes at most one of:
   {"robot_obs": ..., "scene_obs": ...}  a stored state (e.g. a demonstration frame)
   {"symbolic": 0..191 or a name}        a symbolic start state, robot at the neutral pose
 and, with any of them, {"task": name}: reward 1 and termination when the oracle says it is done.
 Without a state option the scene is randomised from the seed (robot at the neutral pose).
+
+start_task(name) begins a new subtask from the current state without moving anything (long-horizon
+chains): the oracle then compares against this moment.
 
 info holds "state" (the WorldState the oracle needs), "completed_tasks" (every task completed
 since the reset), and "failure" when physics blew up (the episode then terminates).
@@ -31,6 +36,8 @@ from sim.tasks import check_task
 from sim.world import ACTION_MODES, DeskWorld, PhysicsBlowUp
 
 RESET_OPTIONS = ("robot_obs", "scene_obs", "symbolic", "task")
+ENV_ACTION_MODES = (*ACTION_MODES, "mixed")
+MIXED_MODES = ("absolute", "relative")  # index = the "mode" entry of a mixed action
 
 
 class CalvinLikeEnv(gym.Env):
@@ -38,8 +45,8 @@ class CalvinLikeEnv(gym.Env):
 
     def __init__(self, scene: str = "A", action_mode: str = "relative", *, depth: bool = False,
                  segmentation: bool = False, render_mode: str | None = None) -> None:
-        if action_mode not in ACTION_MODES:
-            raise ValueError(f"unknown action mode {action_mode!r}; choose one of: {', '.join(ACTION_MODES)}")
+        if action_mode not in ENV_ACTION_MODES:
+            raise ValueError(f"unknown action mode {action_mode!r}; choose one of: {', '.join(ENV_ACTION_MODES)}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"unknown render mode {render_mode!r}; choose one of: {', '.join(self.metadata['render_modes'])}")
         self.world = DeskWorld(scene)
@@ -57,12 +64,17 @@ class CalvinLikeEnv(gym.Env):
             if segmentation:
                 obs[f"seg_{view}"] = spaces.Box(0, 255, (spec.height, spec.width), np.uint8)
         self.observation_space = spaces.Dict(obs)
+        rel = spaces.Box(-1.0, 1.0, (7,), np.float64)
+        low = np.concatenate([WORKSPACE_LOW, [-np.pi] * 3, [-1.0]])
+        high = np.concatenate([WORKSPACE_HIGH, [np.pi] * 3, [1.0]])
+        absolute = spaces.Box(low, high, dtype=np.float64)
         if action_mode == "relative":
-            self.action_space = spaces.Box(-1.0, 1.0, (7,), np.float64)
-        else:
-            low = np.concatenate([WORKSPACE_LOW, [-np.pi] * 3, [-1.0]])
-            high = np.concatenate([WORKSPACE_HIGH, [np.pi] * 3, [1.0]])
-            self.action_space = spaces.Box(low, high, dtype=np.float64)
+            self.action_space = rel
+        elif action_mode == "absolute":
+            self.action_space = absolute
+        else:  # the union of both boxes; the world checks each action against its own mode's range
+            self.action_space = spaces.Dict({"mode": spaces.Discrete(2), "action": spaces.Box(
+                np.minimum(low, -1.0), np.maximum(high, 1.0), dtype=np.float64)})
         self.task: str | None = None
         self._start = None
         self._obs: dict | None = None
@@ -94,8 +106,9 @@ class CalvinLikeEnv(gym.Env):
     def step(self, action):
         if self._start is None:
             raise RuntimeError("call reset() before step()")
+        action, mode = self._split_action(action)
         try:
-            self.world.step(action, self.action_mode)
+            self.world.step(action, mode)
         except PhysicsBlowUp as e:
             info = {"state": None, "completed_tasks": [], "failure": f"physics blow-up: {e}"}
             return self._obs, 0.0, True, False, info
@@ -104,6 +117,26 @@ class CalvinLikeEnv(gym.Env):
         self._obs = self._observe()
         success = self.task is not None and self.task in done
         return self._obs, float(success), bool(success), False, self._info(now, done)
+
+    def start_task(self, task: str | None):
+        """Begin subtask ``task`` from the current state (no reset): the oracle now compares against here."""
+        if self._start is None:
+            raise RuntimeError("call reset() before start_task()")
+        self.task = check_task(task) if task is not None else None
+        self._start = self.world.snapshot()
+        return self._info(self._start, [])
+
+    def _split_action(self, action) -> tuple[Any, str]:
+        if self.action_mode != "mixed":
+            return action, self.action_mode
+        if not isinstance(action, dict) or set(action) != {"mode", "action"}:
+            raise ValueError(f'a mixed-mode action is a dict {{"mode": 0 or 1, "action": 7 numbers}}, got {action!r}')
+        mode = action["mode"]
+        if isinstance(mode, str) and mode in MIXED_MODES:
+            return action["action"], mode
+        if mode not in (0, 1):
+            raise ValueError(f"mixed-mode action has mode {mode!r}; valid: 0 / 'absolute' or 1 / 'relative'")
+        return action["action"], MIXED_MODES[int(mode)]
 
     def render(self):
         if self.render_mode == "rgb_array":

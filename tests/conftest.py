@@ -18,3 +18,21 @@ def world_d():
 @pytest.fixture
 def rng():
     return np.random.default_rng(0)
+
+
+@pytest.fixture(scope="session")
+def instructions():
+    from sim import collect
+
+    return collect.load_instructions(collect.default_instructions_path(), collect.PRESETS["default"]["tasks"])
+
+
+@pytest.fixture(scope="session")
+def tiny(tmp_path_factory, instructions):
+    """The tiny data-set preset, generated once per test run: scene A for training, D for validation."""
+    from sim import collect
+
+    out = tmp_path_factory.mktemp("data") / "tiny"
+    settings = collect.Settings(seed=0, instructions="test", **collect.PRESETS["tiny"])
+    summary = collect.collect(out, settings, workers=1, instructions=instructions, embed=True)
+    return out, summary

@@ -18,19 +18,6 @@ def _settings(**over) -> collect.Settings:
     return collect.Settings(seed=0, instructions="test", **p)
 
 
-@pytest.fixture(scope="session")
-def instructions():
-    return collect.load_instructions(collect.default_instructions_path(), collect.PRESETS["default"]["tasks"])
-
-
-@pytest.fixture(scope="session")
-def tiny(tmp_path_factory, instructions):
-    """The tiny preset, generated once per test run: scene A for training, D for validation."""
-    out = tmp_path_factory.mktemp("data") / "tiny"
-    summary = collect.collect(out, _settings(), workers=1, instructions=instructions, embed=True)
-    return out, summary
-
-
 def test_tiny_data_set_has_calvin_layout(tiny):
     out, summary = tiny
     assert summary["new_recordings"] == 4

@@ -108,3 +108,45 @@ def test_unknown_scene_and_mode_are_clear_errors():
         gym.make("CalvinLike-v0", scene="F")
     with pytest.raises(ValueError, match="unknown action mode 'joints'; choose one of: absolute, relative"):
         gym.make("CalvinLike-v0", scene="A", action_mode="joints")
+
+
+def test_mixed_mode_steps_each_action_in_its_own_mode():
+    mixed, rel = (gym.make("CalvinLike-D-v0", action_mode=m) for m in ("mixed", "relative"))
+    try:
+        for e in (mixed, rel):
+            e.reset(seed=3)
+        step_rel = np.array([0.5, -0.3, 0.2, 0.0, 0.0, 0.1, 1.0])
+        o_mixed, *_ = mixed.step({"mode": 1, "action": step_rel})
+        o_rel, *_ = rel.step(step_rel)
+        assert np.array_equal(o_mixed["robot_obs"], o_rel["robot_obs"])
+        target = np.concatenate([o_rel["robot_obs"][:3] + [0.02, 0.0, -0.01], o_rel["robot_obs"][3:6], [-1.0]])
+        o_mixed, *_ = mixed.step({"mode": "absolute", "action": target})
+        assert o_mixed["robot_obs"][14] == -1.0  # the absolute step's gripper command took effect
+        assert o_mixed["robot_obs"][0] > o_rel["robot_obs"][0]  # and it moved towards the absolute target
+        with pytest.raises(ValueError, match="mode"):
+            mixed.step({"mode": 2, "action": step_rel})
+        with pytest.raises(ValueError, match="mixed-mode action is a dict"):
+            mixed.step(step_rel)
+    finally:
+        for e in (mixed, rel):
+            e.close()
+
+
+def test_start_task_judges_from_the_current_state(env):
+    env.reset(options={"symbolic": 0, "task": "open_drawer"})
+    inner = env.unwrapped
+    inner.world.set_state(inner.world.robot_obs(), _with_drawer(inner.world.scene_obs(), 0.2))
+    info = inner.start_task("close_drawer")
+    assert info["task"] == "close_drawer" and info["completed_tasks"] == []
+    obs, reward, terminated, *_ = env.step(np.zeros(7))
+    assert reward == 0.0 and not terminated  # nothing moved since the subtask began
+    with pytest.raises(ValueError, match="unknown task"):
+        inner.start_task("fly")
+
+
+def _with_drawer(scene_obs, q):
+    from sim import state as S
+
+    s = np.array(scene_obs, dtype=float)
+    s[S.DRAWER] = q
+    return s

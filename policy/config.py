@@ -1,0 +1,97 @@
+"""Settings of the search policy, with the paper's defaults and a ``full`` preset."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields, replace
+from typing import Any
+
+BLOCK_MATCHES = ("size", "colour")
+
+
+@dataclass(frozen=True)
+class SearchConfig:
+    """How the policy searches, tracks and switches (defaults: the paper and its authors' code).
+
+    fraction       share of each (task, scene)'s demonstration windows searched (at least one each);
+                   the paper took 8 % of CALVIN's data, its code 20 %; 1.0 searches all of them
+    stride         frames searched per window: offsets 0, stride, 2 stride, ... (the paper: 4)
+    max_offset     last offset searched in a window (the paper: 64, its window length)
+    alpha          weight of the gripper view in the similarity (the paper: 0.9)
+    threshold      re-search when the std of the last two tracking scores reaches this (0.03)
+    threshold_low  the threshold while both recent scores are below ``low_score`` (0.003)
+    low_score      "the gripper sees nothing" level of the tracking score (0.2)
+    relative_score relative actions once the live gripper mask is non-empty and the score reaches this (0.3)
+    block_match    across scenes, match blocks by "size" (the authors' code) or by "colour"
+    hold_grasp     keep the gripper closed across a switch while it holds something (proprioception:
+                   gripper width and last command in robot_obs), until the new trajectory closes it
+    seed           picks the searched subset of windows
+    """
+
+    fraction: float = 0.2
+    stride: int = 4
+    max_offset: int = 64
+    alpha: float = 0.9
+    threshold: float = 0.03
+    threshold_low: float = 0.003
+    low_score: float = 0.2
+    relative_score: float = 0.3
+    block_match: str = "size"
+    hold_grasp: bool = True
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.fraction <= 1.0:
+            raise ValueError(f"fraction={self.fraction} must be in (0, 1]")
+        if self.stride < 1:
+            raise ValueError(f"stride={self.stride} must be >= 1")
+        if self.max_offset < 0:
+            raise ValueError(f"max_offset={self.max_offset} must be >= 0")
+        if not 0.0 <= self.alpha <= 1.0:
+            raise ValueError(f"alpha={self.alpha} must be in [0, 1]")
+        if self.block_match not in BLOCK_MATCHES:
+            raise ValueError(f"unknown block_match {self.block_match!r}; choose one of: {', '.join(BLOCK_MATCHES)}")
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    def with_options(self, **options: Any) -> "SearchConfig":
+        names = {f.name: f.type for f in fields(self)}
+        bad = sorted(set(options) - set(names))
+        if bad:
+            raise ValueError(f"unknown search option(s) {bad}; valid: {', '.join(names)}")
+        return replace(self, **options)
+
+
+PRESETS: dict[str, SearchConfig] = {
+    # the authors' code: 20 % of the windows, every 4th frame up to offset 64
+    "paper": SearchConfig(),
+    # all windows, every frame
+    "full": SearchConfig(fraction=1.0, stride=1, max_offset=10_000),
+}
+
+
+def parse_search(spec: str) -> SearchConfig:
+    """``paper``, ``full``, or either with options: ``full:alpha=0.99,block_match=colour``."""
+    name, _, rest = spec.partition(":")
+    if name not in PRESETS:
+        raise ValueError(f"unknown search preset {name!r}; choose one of: {', '.join(PRESETS)}")
+    base = PRESETS[name]
+    options: dict[str, Any] = {}
+    types = {f.name: f.type for f in fields(SearchConfig)}
+    for item in filter(None, (x.strip() for x in rest.split(","))):
+        key, eq, value = item.partition("=")
+        if not eq or key not in types:
+            raise ValueError(f"bad search option {item!r}; give key=value with a key from: {', '.join(types)}")
+        default = getattr(base, key)
+        if isinstance(default, bool):
+            if value.lower() not in ("true", "false", "1", "0"):
+                raise ValueError(f"search option {key}={value!r} must be true or false")
+            options[key] = value.lower() in ("true", "1")
+        elif isinstance(default, (int, float)):
+            try:
+                options[key] = type(default)(value)
+            except ValueError as e:
+                raise ValueError(f"search option {key}={value!r} must be a {type(default).__name__}") from e
+        else:
+            options[key] = value
+    return base.with_options(**options)

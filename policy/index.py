@@ -1,0 +1,276 @@
+"""The mask index: the object mask of every frame of every annotated window, both views, computed once.
+
+For a data-set split (scenes A-C, ``training/``) and a segmenter, each annotated window gets its
+object of interest (the task's object; for tasks that name no block, the block the demonstration
+moved, read off the recorded scene_obs: offline labelling of one's own demonstrations, not live
+privileged state). Every frame of the window is segmented in both views with that object's query
+and stored bit-packed, together with the frame's recorded actions, relative actions and robot_obs.
+
+The index is cached under ``$SEARCH_POLICY_CACHE/index/<key>`` where the key hashes the split's
+identity (its manifest, or a real CALVIN folder's annotation and episode files) and the
+segmenter's identity (name, options, the content of any file an option names). A changed data
+set or segmenter gives a new key, so a stale index is never read. Building runs in worker
+processes with a progress bar; finished chunks are kept, so a killed build resumes.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from policy.similarity import pack, popcount
+
+FORMAT_VERSION = 1
+CHUNK_WINDOWS = 8
+BLOCK_COLORS = ("red", "blue", "pink")
+KEYS = ("rgb_static", "rgb_gripper", "actions", "rel_actions", "robot_obs", "scene_obs")
+
+
+@dataclass(frozen=True)
+class IndexedWindow:
+    """One annotated demonstration window in the index; rows [row, row + length) hold its frames."""
+
+    task: str
+    scene: str
+    instruction: str
+    start: int
+    end: int
+    block: str | None  # colour of the block the window is about ("red"), None for tasks without one
+    block_size: str | None  # "small" / "middle" / "big" in the window's scene
+    row: int
+    length: int
+
+
+def file_digest(path: Path) -> str:
+    h = hashlib.sha1()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def split_identity(split_dir: Path) -> dict[str, Any]:
+    """What identifies a split's content: our manifest, or a real CALVIN folder's index files."""
+    split_dir = Path(split_dir)
+    manifest = split_dir / "manifest.json"
+    if manifest.is_file():
+        return {"manifest": file_digest(manifest)}
+    files = [split_dir / "lang_annotations" / "auto_lang_ann.npy", split_dir / "ep_start_end_ids.npy"]
+    return {f.name: file_digest(f) for f in files if f.is_file()}
+
+
+def segmenter_identity(segmenter) -> dict[str, Any]:
+    """The segmenter's identity, plus the content hash of any file an option points to (e.g. hsv params)."""
+    ident = dict(segmenter.identity())
+    for k, v in list(ident.items()):
+        if isinstance(v, str) and v and os.path.isfile(v):
+            ident[f"{k}#sha1"] = file_digest(Path(v))
+    return ident
+
+
+def index_key(split_dir: Path, segmenter_spec_identity: dict) -> str:
+    blob = json.dumps({"v": FORMAT_VERSION, "split": split_identity(split_dir), "segmenter": segmenter_spec_identity},
+                      sort_keys=True, default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def moved_block(scene_obs: np.ndarray) -> str:
+    """The block whose position changed most over a window's recorded scene_obs (T, 24)."""
+    from sim import state as S
+
+    moves = []
+    for color in BLOCK_COLORS:
+        pos = scene_obs[:, S.block_slice(color)][:, :3]
+        moves.append(float(np.linalg.norm(pos - pos[0], axis=1).max()))
+    return BLOCK_COLORS[int(np.argmax(moves))]
+
+
+def window_block(task: str, scene_obs: np.ndarray) -> str | None:
+    from segmenters.objects import BLOCK_FREE_TASKS
+    from sim.tasks import task_block
+
+    named = task_block(task)
+    if named is not None:
+        return named
+    if task in BLOCK_FREE_TASKS:
+        return moved_block(scene_obs)
+    return None
+
+
+# ----------------------------------------------------------------------------------------- build
+def _segment_window(split, segmenter, window, seg_world) -> dict[str, np.ndarray | str | None]:
+    from segmenters.base import Query
+    from segmenters.objects import BLOCK_FREE_TASKS, primary_object
+
+    frames = [split.frame(i, KEYS) for i in range(window.start, window.end + 1)]
+    stack = {k: np.stack([f[k] for f in frames]) for k in KEYS}
+    block = window_block(window.task, stack["scene_obs"])
+    obj = primary_object(window.task, f"{block}_block" if window.task in BLOCK_FREE_TASKS else None)
+    query = Query(obj, window.instruction, window.task)
+    extras: dict[str, dict] = {"static": {}, "gripper": {}}
+    if "seg" in segmenter.requirements.inputs:
+        segs = {"static": [], "gripper": []}
+        for ro, so in zip(stack["robot_obs"], stack["scene_obs"]):
+            seg_world.set_state(ro, so)
+            segs["static"].append(seg_world.render_static(segmentation=True)["seg"])
+            segs["gripper"].append(seg_world.render_gripper(segmentation=True)["seg"])
+        extras = {v: {"seg": np.stack(s)} for v, s in segs.items()}
+    out: dict[str, Any] = {"block": block}
+    for view in ("static", "gripper"):
+        masks = segmenter.segment_batch(stack[f"rgb_{view}"], view, query, extras[view] or None)
+        bits = pack(masks)
+        out[f"{view}_bits"], out[f"{view}_area"] = bits, popcount(bits)
+    for k in ("actions", "rel_actions", "robot_obs"):
+        out[k] = stack[k].astype(np.float64)
+    return out
+
+
+def _build_chunk(args) -> int:
+    """Worker: segment the windows of one chunk and write them to ``path`` (atomically)."""
+    split_dir, spec, scene_of, windows, path = args
+    import torch
+
+    torch.set_num_threads(1)
+    from segmenters.registry import from_spec
+    from sim.dataset import CalvinSplit
+
+    split = CalvinSplit(split_dir)
+    segmenter = from_spec(spec)
+    worlds: dict[str, Any] = {}
+    parts = []
+    for w in windows:
+        seg_world = None
+        if "seg" in segmenter.requirements.inputs:
+            from sim.world import DeskWorld
+
+            scene = scene_of[w.start]
+            seg_world = worlds.get(scene) or worlds.setdefault(scene, DeskWorld(scene))
+        parts.append(_segment_window(split, segmenter, w, seg_world))
+    for world in worlds.values():
+        world.close()
+    arrays = {k: np.concatenate([p[k] for p in parts]) for k in parts[0] if k != "block"}
+    arrays["blocks"] = np.array([p["block"] or "" for p in parts])
+    tmp = Path(str(path) + ".tmp.npz")
+    np.savez(tmp, **arrays)
+    os.replace(tmp, path)
+    return len(windows)
+
+
+def _assemble(folder: Path, chunks: list[Path], windows, scene_sizes: dict[str, dict[str, str]], meta: dict) -> None:
+    parts = [dict(np.load(c)) for c in chunks]
+    arrays = {k: np.concatenate([p[k] for p in parts]) for k in parts[0] if k != "blocks"}
+    blocks = [str(b) or None for p in parts for b in p["blocks"]]
+    rows, row = [], 0
+    for w, b in zip(windows, blocks):
+        n = w.end - w.start + 1
+        rows.append(IndexedWindow(w.task, w.scene, w.instruction, w.start, w.end, b,
+                                  scene_sizes[w.scene][b] if b else None, row, n))
+        row += n
+    write_index(folder, rows, arrays, meta)
+
+
+ARRAYS = ("static_bits", "static_area", "gripper_bits", "gripper_area", "actions", "rel_actions", "robot_obs")
+
+
+def write_index(folder: Path, windows: list[IndexedWindow], arrays: dict[str, np.ndarray], meta: dict) -> None:
+    """Write an index folder atomically (a sibling folder renamed into place)."""
+    from dataclasses import asdict
+
+    missing = [k for k in ARRAYS if k not in arrays]
+    if missing:
+        raise ValueError(f"index arrays missing: {missing}")
+    folder = Path(folder)
+    tmp = folder.with_name(folder.name + ".assemble")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    for k in ARRAYS:
+        np.save(tmp / f"{k}.npy", arrays[k])
+    (tmp / "windows.json").write_text(json.dumps([asdict(w) for w in windows]))
+    (tmp / "meta.json").write_text(json.dumps(meta, indent=1, default=str))
+    shutil.rmtree(folder, ignore_errors=True)
+    os.replace(tmp, folder)
+
+
+def build_index(data_root: str | os.PathLike, segmenter_spec: str, *, workers: int = 1, cache: Path | None = None,
+                quiet: bool = False) -> "MaskIndex":
+    """Load the index of ``data_root``'s training split for ``segmenter_spec``, building it if needed."""
+    from segmenters.registry import from_spec
+    from sim.cache import cache_dir
+    from sim.dataset import CalvinSplit
+    from sim.scene_spec import load_scene
+
+    split_dir = Path(data_root) / "training"
+    split = CalvinSplit(split_dir)
+    segmenter = from_spec(segmenter_spec)
+    ident = segmenter_identity(segmenter)
+    key = index_key(split_dir, ident)
+    root = Path(cache) if cache else cache_dir() / "index"
+    folder = root / key
+    if (folder / "meta.json").is_file():
+        return MaskIndex(folder)
+    windows = [w for w in split.windows if w.scene is not None]
+    if not windows:
+        raise ValueError(f"{split_dir} has no annotated windows with a known scene (scene_info.npy)")
+    scenes = sorted({w.scene for w in windows})
+    scene_sizes = {s: load_scene(s).block_sizes for s in scenes}
+    partial = root / f"{key}.partial"
+    partial.mkdir(parents=True, exist_ok=True)
+    scene_of = {}
+    for w in windows:
+        scene_of[w.start] = w.scene
+    jobs, chunks = [], []
+    for c, lo in enumerate(range(0, len(windows), CHUNK_WINDOWS)):
+        path = partial / f"chunk_{c:05d}.npz"
+        chunks.append(path)
+        if not path.is_file():
+            jobs.append((str(split_dir), segmenter_spec, scene_of, windows[lo:lo + CHUNK_WINDOWS], path))
+    from tqdm import tqdm
+
+    bar = tqdm(total=len(windows), initial=len(windows) - sum(len(j[3]) for j in jobs), unit="window",
+               desc=f"mask index ({segmenter.label()})", disable=quiet)
+    if workers <= 1 or len(jobs) <= 1:
+        for job in jobs:
+            bar.update(_build_chunk(job))
+    else:
+        import multiprocessing as mp
+
+        with mp.get_context("spawn").Pool(min(workers, len(jobs))) as pool:
+            for n in pool.imap_unordered(_build_chunk, jobs):
+                bar.update(n)
+    bar.close()
+    meta = {"version": FORMAT_VERSION, "key": key, "data": str(Path(data_root).resolve()), "segmenter": ident,
+            "spec": segmenter_spec, "windows": len(windows), "scenes": scenes}
+    _assemble(folder, chunks, windows, scene_sizes, meta)
+    shutil.rmtree(partial, ignore_errors=True)
+    return MaskIndex(folder)
+
+
+# ----------------------------------------------------------------------------------------- read
+class MaskIndex:
+    """A built index, memory-mapped: windows plus per-row packed masks, areas, actions and robot_obs."""
+
+    def __init__(self, folder: str | os.PathLike) -> None:
+        self.folder = Path(folder)
+        self.meta = json.loads((self.folder / "meta.json").read_text())
+        self.windows = [IndexedWindow(**w) for w in json.loads((self.folder / "windows.json").read_text())]
+        load = lambda k: np.load(self.folder / f"{k}.npy", mmap_mode="r")  # noqa: E731
+        self.static_bits, self.static_area = load("static_bits"), load("static_area")
+        self.gripper_bits, self.gripper_area = load("gripper_bits"), load("gripper_area")
+        self.actions, self.rel_actions, self.robot_obs = load("actions"), load("rel_actions"), load("robot_obs")
+
+    def __len__(self) -> int:
+        return len(self.windows)
+
+    @property
+    def rows(self) -> int:
+        return int(self.static_area.shape[0])
+
+    def windows_for(self, task: str, scene: str | None = None) -> list[int]:
+        return [i for i, w in enumerate(self.windows) if w.task == task and (scene is None or w.scene == scene)]

@@ -1,0 +1,166 @@
+"""The evaluation protocols, all in scene D (zero-shot): which episodes a run holds, and one rollout.
+
+- ``tasks``   (the paper's setting 1): each of the 34 tasks x N rollouts, each reset to the first
+              frame of an unseen scene-D demonstration of that task (the data set's validation/).
+- ``neutral`` (the paper's setting 2): N single instructions; robot at the neutral pose, the scene
+              from a symbolic start state; task = the first task of CALVIN-style chain k.
+- ``chains``  (CALVIN's long-horizon protocol): N chains of 5 instructions, no reset between
+              subtasks; a failure ends the chain.
+
+Instructions come from the held-out test instruction set (lang/data/test.json), one phrasing per
+subtask drawn with the episode's seed; the router, not the task name, tells the policy what to do.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+PROTOCOLS = ("tasks", "neutral", "chains")
+DEFAULT_EPISODES = {"tasks": 10, "neutral": 1000, "chains": 1000}  # tasks: per task
+LIVE_SCENE = "D"
+
+
+@dataclass(frozen=True)
+class Episode:
+    id: int
+    tasks: tuple[str, ...]
+    instructions: tuple[str, ...]
+    reset: dict = field(default_factory=dict, hash=False)  # env reset options (a stored or symbolic state)
+    seed: int = 0
+    source: str = ""  # where the start state came from (a validation window, a symbolic state)
+
+    def as_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["reset"] = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in self.reset.items()}
+        return d
+
+
+def _rng(*parts) -> np.random.Generator:
+    digest = hashlib.sha256("/".join(map(str, parts)).encode()).digest()
+    return np.random.default_rng(int.from_bytes(digest[:8], "little"))
+
+
+def check_protocol(name: str) -> str:
+    if name not in PROTOCOLS:
+        raise ValueError(f"unknown protocol {name!r}; choose one of: {', '.join(PROTOCOLS)}")
+    return name
+
+
+def episodes(protocol: str, n: int, seed: int, data_root, test_instructions: dict[str, list[str]],
+             tasks: tuple[str, ...] | None = None) -> list[Episode]:
+    """The episodes of a run, deterministic in (protocol, n, seed); ``tasks`` filters the task protocol."""
+    from sim.tasks import TASKS
+
+    check_protocol(protocol)
+    if n < 1:
+        raise ValueError(f"episodes must be >= 1, got {n}")
+    phr = lambda task, rng: str(rng.choice(test_instructions[task]))  # noqa: E731
+    out: list[Episode] = []
+    if protocol == "tasks":
+        from sim.dataset import CalvinSplit
+
+        val = CalvinSplit(f"{data_root}/validation")
+        for task in tasks or TASKS:
+            wins = val.windows_for(task, LIVE_SCENE)
+            if not wins:
+                raise ValueError(f"the validation split has no scene-{LIVE_SCENE} demonstration of {task!r}; "
+                                 f"build the data set with validation recordings of every task")
+            rng = _rng(seed, "tasks", task)
+            order = rng.permutation(len(wins))
+            for k in range(n):  # n unseen demonstrations; with fewer than n, each is reused in turn
+                w = wins[int(order[k % len(wins)])]
+                f = val.frame(w.start, ("robot_obs", "scene_obs"))
+                out.append(Episode(len(out), (task,), (phr(task, rng),), {"robot_obs": f["robot_obs"],
+                                   "scene_obs": f["scene_obs"]}, seed, f"validation frame {w.start}"))
+        return out
+    from sim.chains import chains
+
+    length = 1 if protocol == "neutral" else 5
+    for c in chains(n=n, seed=seed):
+        rng = _rng(seed, protocol, c.index)
+        ts = tuple(c.tasks[:length])
+        out.append(Episode(len(out), ts, tuple(phr(t, rng) for t in ts), {"symbolic": c.state_index}, seed * 100_003 + c.index,
+                           f"symbolic state {c.state_index} ({c.state_name})"))
+    return out
+
+
+# ----------------------------------------------------------------------------------------- rollout
+@dataclass
+class Rollout:
+    """What one episode did; ``completed`` counts subtasks done in a row."""
+
+    id: int
+    tasks: list[str]
+    instructions: list[str]
+    routed: list[str]
+    completed: int = 0
+    steps: list[int] = field(default_factory=list)
+    failure: str | None = None
+    seconds: float = 0.0
+    searches: int = 0
+    switches: int = 0
+    relative_steps: int = 0
+
+    @property
+    def success(self) -> bool:
+        return self.completed >= 1
+
+    def as_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["success"] = self.success
+        return d
+
+
+def run_episode(env, policy, ep: Episode, routes: dict[str, str], max_steps: int, recorder=None) -> Rollout:
+    """Roll one episode out: reset, then per subtask route, search and act until done or out of steps."""
+    t0 = time.perf_counter()
+    out = Rollout(ep.id, list(ep.tasks), list(ep.instructions), [routes[i] for i in ep.instructions])
+    obs, info = env.reset(seed=ep.seed, options={**ep.reset, "task": ep.tasks[0]})
+    if recorder is not None:
+        recorder(obs)
+    traces = []
+    for j, (task, instruction) in enumerate(zip(ep.tasks, ep.instructions)):
+        if j > 0:
+            env.start_task(task)
+        routed = routes[instruction]
+        if routed == "unknown":
+            out.failure = f"instruction {instruction!r} not understood (routed to unknown)"
+            break
+        policy.reset(routed, obs, instruction)
+        done = False
+        for step in range(max_steps):
+            action, mode = policy.act(obs)
+            try:
+                obs, reward, terminated, _, info = env.step({"mode": mode, "action": action})
+            except ValueError as e:  # an action the robot refuses (e.g. outside the workspace)
+                out.failure = f"subtask {j + 1} ({task}): invalid action at step {step + 1}: {e}"
+                break
+            if recorder is not None:
+                recorder(obs)
+            if info.get("failure"):
+                out.failure = f"subtask {j + 1} ({task}): {info['failure']} at step {step + 1}"
+                break
+            if reward > 0:
+                done = True
+                out.steps.append(step + 1)
+                break
+        s = policy.stats()
+        out.searches += s["searches"]
+        out.switches += s["switches"]
+        out.relative_steps += s["relative_steps"]
+        traces.append(policy.trace)
+        if not done:
+            if out.failure is None:
+                wrong = f" (routed to {routed})" if routed != task else ""
+                out.failure = f"subtask {j + 1} ({task}){wrong}: not done in {max_steps} steps"
+            out.steps.append(max_steps if out.failure.endswith("steps") else len(policy.trace))
+            break
+        out.completed += 1
+    out.seconds = time.perf_counter() - t0
+    out.traces = traces  # type: ignore[attr-defined]  (kept out of as_dict: large)
+    return out

@@ -1,0 +1,77 @@
+"""Mask similarity: Dice times the size coefficient, alpha-weighted over the gripper and static views.
+
+    score(A, B) = dice(A, B) * size(A, B)
+    dice        = 2 |A and B| / (|A| + |B|)
+    size        = min(|A| / |B|, |B| / |A|)          (0 when either mask is empty)
+    sim         = alpha * score(gripper) + (1 - alpha) * score(static)
+                  (only the static score when the live gripper mask is empty)
+
+Masks are stored bit-packed (``pack``: rows of uint64 words), so one live mask is scored against
+every candidate frame at once with a bitwise AND and a popcount (``np.bitwise_count``).
+``score_naive`` is the frame-by-frame reference (boolean arrays, one pair at a time).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def pack(masks: np.ndarray) -> np.ndarray:
+    """Bool masks (N, H, W) or (H, W) -> uint64 words (N, ceil(H*W / 64)) or (words,)."""
+    m = np.asarray(masks, dtype=bool)
+    single = m.ndim == 2
+    flat = m.reshape(1 if single else m.shape[0], -1)
+    bits = np.packbits(flat, axis=1)
+    pad = (-bits.shape[1]) % 8
+    if pad:
+        bits = np.pad(bits, ((0, 0), (0, pad)))
+    words = np.ascontiguousarray(bits).view(np.uint64)
+    return words[0] if single else words
+
+
+def popcount(words: np.ndarray) -> np.ndarray:
+    """Set bits per row of packed masks (N, words) -> (N,) int64."""
+    return np.bitwise_count(words).sum(axis=-1, dtype=np.int64)
+
+
+def scores(live: np.ndarray, live_area: int, candidates: np.ndarray, areas: np.ndarray) -> np.ndarray:
+    """Dice x size of one packed live mask against packed candidates (N, words) with areas (N,)."""
+    if live_area == 0:
+        return np.zeros(len(candidates))
+    inter = popcount(candidates & live).astype(np.float64)
+    areas = areas.astype(np.float64)
+    total = areas + live_area
+    with np.errstate(divide="ignore", invalid="ignore"):
+        dice = np.where(total > 0, 2.0 * inter / total, 0.0)
+        size = np.where(areas > 0, np.minimum(areas, live_area) / np.maximum(areas, live_area), 0.0)
+    return dice * size
+
+
+def similarity(gripper: np.ndarray, gripper_area: int, static: np.ndarray, static_area: int,
+               cand_gripper: np.ndarray, cand_gripper_areas: np.ndarray, cand_static: np.ndarray,
+               cand_static_areas: np.ndarray, alpha: float) -> np.ndarray:
+    """sim of the live frame (packed masks of both views) against every candidate frame."""
+    s_static = scores(static, static_area, cand_static, cand_static_areas)
+    if gripper_area == 0:
+        return s_static
+    s_gripper = scores(gripper, gripper_area, cand_gripper, cand_gripper_areas)
+    return alpha * s_gripper + (1.0 - alpha) * s_static
+
+
+def score_naive(a: np.ndarray, b: np.ndarray) -> float:
+    """Dice x size of two bool masks, the plain way (the reference the packed form is tested against)."""
+    a, b = np.asarray(a, bool), np.asarray(b, bool)
+    na, nb = int(a.sum()), int(b.sum())
+    if na == 0 or nb == 0:
+        return 0.0
+    inter = int(np.logical_and(a, b).sum())
+    return (2.0 * inter / (na + nb)) * (min(na, nb) / max(na, nb))
+
+
+def similarity_naive(gripper: np.ndarray, static: np.ndarray, frame_gripper: np.ndarray, frame_static: np.ndarray,
+                     alpha: float) -> float:
+    """sim of one live frame against one stored frame, frame by frame (reference implementation)."""
+    s_static = score_naive(static, frame_static)
+    if not np.asarray(gripper, bool).any():
+        return s_static
+    return alpha * score_naive(gripper, frame_gripper) + (1.0 - alpha) * s_static

@@ -1,0 +1,186 @@
+"""The mask index, protocols and `python -m policy.eval` on the tiny data set (built once per run)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from policy import eval as ev
+from policy.index import build_index
+from policy.protocols import episodes
+from policy.summary import summarize, wilson
+from sim.dataset import CalvinSplit
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory):
+    return tmp_path_factory.mktemp("index")
+
+
+def test_index_covers_every_training_window_and_is_cached(tiny, cache):
+    root, _ = tiny
+    ix = build_index(root, "hsv", cache=cache, quiet=True)
+    train = CalvinSplit(root / "training")
+    assert len(ix) == len(train.windows) and ix.rows == sum(len(w) for w in train.windows)
+    assert ix.static_bits.shape[1] == 625 and ix.gripper_bits.shape[1] == 111
+    assert ix.static_area.max() > 0 and {w.scene for w in ix.windows} == {"A"}
+    stamp = (ix.folder / "meta.json").stat().st_mtime_ns
+    again = build_index(root, "hsv", cache=cache, quiet=True)
+    assert again.folder == ix.folder and (again.folder / "meta.json").stat().st_mtime_ns == stamp
+    other = build_index(root, "hsv:positional=false", cache=cache, quiet=True)
+    assert other.folder != ix.folder  # keyed by the segmenter's settings
+
+
+def test_index_build_resumes_from_finished_chunks(tiny, tmp_path, monkeypatch):
+    import policy.index as pi
+
+    root, _ = tiny
+    monkeypatch.setattr(pi, "CHUNK_WINDOWS", 1)
+    real, calls = pi._build_chunk, []
+
+    def dies_after_one(job):
+        if calls:
+            raise KeyboardInterrupt
+        calls.append(job)
+        return real(job)
+
+    monkeypatch.setattr(pi, "_build_chunk", dies_after_one)
+    with pytest.raises(KeyboardInterrupt):
+        build_index(root, "hsv", cache=tmp_path, quiet=True)
+    (partial,) = tmp_path.glob("*.partial")
+    assert [p.name for p in partial.iterdir()] == ["chunk_00000.npz"]
+    monkeypatch.setattr(pi, "_build_chunk", lambda job: calls.append(job) or real(job))
+    ix = build_index(root, "hsv", cache=tmp_path, quiet=True)
+    assert len(calls) == 2 and calls[1][4].name == "chunk_00001.npz"  # only the missing chunk was built
+    assert len(ix) == 2 and not partial.exists()
+
+
+def test_task_protocol_episodes_start_from_unseen_scene_d_demonstrations(tiny):
+    root, _ = tiny
+    test = {"open_drawer": ["open it", "pull the drawer"], "turn_on_led": ["led on"]}
+    a = episodes("tasks", 3, 0, root, test, ("open_drawer", "turn_on_led"))
+    b = episodes("tasks", 3, 0, root, test, ("open_drawer", "turn_on_led"))
+    assert [e.as_dict() for e in a] == [e.as_dict() for e in b]
+    assert [e.tasks for e in a] == [("open_drawer",)] * 3 + [("turn_on_led",)] * 3
+    val = CalvinSplit(root / "validation")
+    first = val.frame(val.windows_for("open_drawer", "D")[0].start, ("robot_obs",))["robot_obs"]
+    assert np.array_equal(a[0].reset["robot_obs"], first) and a[0].instructions[0] in test["open_drawer"]
+    with pytest.raises(ValueError, match="no scene-D demonstration"):
+        episodes("tasks", 1, 0, root, {"close_drawer": ["x"]}, ("close_drawer",))
+
+
+def test_neutral_and_chain_episodes_follow_the_chains(tiny):
+    from lang.instructions import TEST_PATH, load_instructions
+    from sim.chains import chains
+
+    root, _ = tiny
+    test = load_instructions(TEST_PATH)
+    neutral, chain = episodes("neutral", 6, 0, root, test), episodes("chains", 6, 0, root, test)
+    ref = chains(n=6, seed=0)
+    assert [e.tasks for e in neutral] == [c.tasks[:1] for c in ref]
+    assert [e.tasks for e in chain] == [c.tasks for c in ref]
+    assert all(e.reset == {"symbolic": c.state_index} for e, c in zip(chain, ref))
+    with pytest.raises(ValueError, match="unknown protocol"):
+        episodes("long", 1, 0, root, test)
+
+
+def _run(root, out, *extra):
+    return ev.main(["--segmenter", "hsv", "--data", str(root), "--tasks", "open_drawer,turn_on_led", "--episodes", "1",
+                    "--max-steps", "4", "--routing", "task", "--out", str(out), *extra])
+
+
+@pytest.mark.slow
+def test_eval_cli_streams_resumes_and_summarises(tiny, tmp_path, monkeypatch):
+    root, _ = tiny
+    monkeypatch.setenv("SEARCH_POLICY_CACHE", str(tmp_path / "cache"))
+    out = tmp_path / "run"
+    assert _run(root, out, "--videos", "1", "--workers", "1") == 0
+    rows = [json.loads(x) for x in (out / ev.RESULT_FILE).read_text().splitlines()]
+    assert sorted(r["id"] for r in rows) == [0, 1] and all(r["steps"] == [4] for r in rows)
+    s = json.loads((out / "summary.json").read_text())
+    for key in ("segmenter", "protocol", "episodes", "seed", "success_rate", "success_ci95", "per_task",
+                "mean_steps_success", "seconds_per_episode", "wall_seconds", "steps_per_second"):
+        assert key in s, key
+    assert s["episodes"] == 2 and set(s["per_task"]) == {"open_drawer", "turn_on_led"}
+    assert (out / "summary.md").read_text().startswith("# tasks protocol")
+    assert (out / "videos" / "episode_00000.gif").stat().st_size > 0
+    assert (out / "traces" / "episode_00000.png").is_file() and not (out / "videos" / "episode_00001.gif").exists()
+
+    # a killed run leaves a half-written line: a rerun repairs it and adds nothing twice
+    with open(out / ev.RESULT_FILE, "a") as f:
+        f.write('{"id": 7, "tas')
+    assert _run(root, out, "--videos", "1", "--workers", "1") == 0
+    again = [json.loads(x) for x in (out / ev.RESULT_FILE).read_text().splitlines()]
+    assert again == rows
+
+    # other settings into the same folder are refused, naming what differs
+    assert _run(root, out, "--videos", "1", "--max-steps", "5") == 2
+    # two worker processes give the same per-episode results as one
+    out2 = tmp_path / "run2"
+    assert _run(root, out2, "--workers", "2") == 0
+    two = {r["id"]: r for r in map(json.loads, (out2 / ev.RESULT_FILE).read_text().splitlines())}
+    for r in rows:
+        a, b = dict(r), dict(two[r["id"]])
+        a.pop("seconds"), b.pop("seconds")
+        assert a == b
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--segmenter", "nope"], "unknown segmenter"),
+    (["--protocol", "long"], "unknown protocol"),
+    (["--tasks", "fly"], "unknown task"),
+    (["--episodes", "0"], "--episodes must be >= 1"),
+    (["--search", "fast"], "unknown search preset"),
+    (["--protocol", "chains", "--tasks", "open_drawer"], "--tasks applies"),
+])
+def test_bad_arguments_are_clear_errors(args, message, capsys, tmp_path):
+    assert ev.main([*args, "--data", str(tmp_path / "none")]) == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "none").exists()  # nothing was built for a bad command
+
+
+def test_summary_rates_intervals_and_chains():
+    rows = [{"id": i, "tasks": ["open_drawer", "close_drawer", "turn_on_led", "turn_off_led", "move_slider_left"],
+             "routed": ["open_drawer"] * 5, "completed": c, "steps": [10] * c + ([360] if c < 5 else []),
+             "failure": None if c == 5 else "subtask: not done in 360 steps", "seconds": 2.0, "searches": 3,
+             "switches": 1, "success": c >= 1} for i, c in enumerate([0, 1, 2, 5])]
+    s = summarize(rows, {"protocol": "chains"})
+    assert s["success_rate"] == 0.75 and s["rates"] == [0.75, 0.5, 0.25, 0.25, 0.25]
+    assert s["avg_len"] == pytest.approx(2.0) and s["per_task"]["open_drawer"] == 0.75
+    assert s["mean_steps_success"] == 10 and s["failures"] == {"timeout": 3}
+    lo, hi = wilson(75, 100)
+    assert lo < 0.75 < hi and (round(lo, 3), round(hi, 3)) == (0.657, 0.825)
+    assert wilson(0, 10)[0] == 0.0 and wilson(10, 10)[1] == pytest.approx(1.0)
+
+
+@pytest.mark.slow
+def test_policy_replays_a_demonstration_from_its_own_start_state(instructions, tmp_path):
+    """With the demonstrations of the live scene in the index, the policy finds and copies them (success)."""
+    from policy.config import parse_search
+    from policy.protocols import Episode, run_episode
+    from policy.search_policy import SearchPolicy
+    from segmenters.registry import from_spec
+    from sim import collect
+    from sim.env import CalvinLikeEnv
+
+    settings = collect.Settings(train_scenes=("D",), val_scenes=(), per_task=1, val_per_task=0, extra_tasks=0,
+                                tasks=("open_drawer", "turn_on_led"), seed=1, instructions="test")
+    collect.collect(tmp_path / "d", settings, workers=1, instructions=instructions, embed=False)
+    ix = build_index(tmp_path / "d", "hsv", cache=tmp_path / "cache", quiet=True)
+    split = CalvinSplit(tmp_path / "d" / "training")
+    env = CalvinLikeEnv("D", action_mode="mixed")
+    policy = SearchPolicy(ix, from_spec("hsv"), parse_search("full"))
+    try:
+        for k, w in enumerate(split.windows):
+            f = split.frame(w.start, ("robot_obs", "scene_obs"))
+            ep = Episode(k, (w.task,), (w.instruction,), {"robot_obs": f["robot_obs"], "scene_obs": f["scene_obs"]})
+            first = run_episode(env, policy, ep, {w.instruction: w.task}, 2 * len(w))
+            assert first.success, (w.task, first.failure)
+            t0 = policy.trace[0]
+            assert t0["window"] == k and (t0["score"] == pytest.approx(1.0) or t0["static_area"] == 0)
+            again = run_episode(env, policy, ep, {w.instruction: w.task}, 2 * len(w))
+            assert (again.steps, again.searches) == (first.steps, first.searches)  # deterministic
+    finally:
+        env.close()
