@@ -25,6 +25,14 @@ class SearchConfig:
     hold_grasp     keep the gripper closed across a switch while it holds something (proprioception:
                    gripper width and last command in robot_obs), until the new trajectory closes it
     seed           picks the searched subset of windows
+
+    Beyond the paper (off in ``paper`` and ``full``, on in ``ours``; each measured):
+    switch_margin  switch only when the best match beats the tracking score by this much (0: the paper)
+    lost_search    also search while the last two tracking scores are both 0 (the trajectory is lost;
+                   the paper's std rule never fires then, and the policy replays blindly)
+    sticky_relative once the policy has acted with relative actions in a subtask, never return to
+                   absolute ones (an absolute target copied from another scene's demonstration can
+                   pull the hand away from the object it already sees)
     """
 
     fraction: float = 0.2
@@ -38,6 +46,9 @@ class SearchConfig:
     block_match: str = "size"
     hold_grasp: bool = True
     seed: int = 0
+    switch_margin: float = 0.0
+    lost_search: bool = False
+    sticky_relative: bool = False
 
     def __post_init__(self) -> None:
         if not 0.0 < self.fraction <= 1.0:
@@ -67,11 +78,14 @@ PRESETS: dict[str, SearchConfig] = {
     "paper": SearchConfig(),
     # all windows, every frame
     "full": SearchConfig(fraction=1.0, stride=1, max_offset=10_000),
+    # full, with the three changes above
+    "ours": SearchConfig(fraction=1.0, stride=1, max_offset=10_000, switch_margin=0.05, lost_search=True,
+                         sticky_relative=True),
 }
 
 
 def parse_search(spec: str) -> SearchConfig:
-    """``paper``, ``full``, or either with options: ``full:alpha=0.99,block_match=colour``."""
+    """``paper``, ``full``, ``ours``, or one of them with options: ``full:alpha=0.99,block_match=colour``."""
     name, _, rest = spec.partition(":")
     if name not in PRESETS:
         raise ValueError(f"unknown search preset {name!r}; choose one of: {', '.join(PRESETS)}")

@@ -161,6 +161,7 @@ class SearchPolicy:
         self.history: list[float] = []
         self.score = 0.0
         self.hold = False
+        self.relative_seen = False
         self.steps = 0
         self.trace = []
 
@@ -211,18 +212,23 @@ class SearchPolicy:
             std = abs(self.history[0] - self.history[1]) / 2 if len(self.history) == 2 else 0.0
             low = len(self.history) == 2 and all(h < cfg.low_score for h in self.history)
             thr = cfg.threshold_low if low else cfg.threshold
+            lost = cfg.lost_search and len(self.history) == 2 and max(self.history) == 0.0
             rec.update(std=std, threshold=thr)
-            if exhausted or std >= thr:
+            if exhausted or std >= thr or lost:
                 best = self.search(live)
                 searched = True
                 rec["best"] = best.score
-                if exhausted or best.score > score:
+                if exhausted or best.score > score + cfg.switch_margin:
                     switched = True
                     self._switch(best, obs)
                     score = best.score
         self.score = score
         row = self.index.windows[self.window].row + self.i
         mode = "relative" if live[1] > 0 and score >= cfg.relative_score else "absolute"
+        if cfg.sticky_relative:
+            if self.relative_seen:
+                mode = "relative"
+            self.relative_seen = mode == "relative"
         action = np.array(self.index.rel_actions[row] if mode == "relative" else self.index.actions[row], dtype=float)
         if self.hold:
             if action[6] > 0:
