@@ -150,3 +150,34 @@ def test_search_presets_and_options():
 def test_act_before_reset_is_an_error(index):
     with pytest.raises(RuntimeError, match="reset"):
         _policy(index).act(_obs(*_frame_masks(0, 0)))
+
+
+def test_switch_margin_keeps_the_trajectory_unless_clearly_beaten(index):
+    pol = _policy(index, switch_margin=1.5)  # nothing beats the tracking score by 1.5
+    pol.reset("open_drawer", _obs(*_frame_masks(1, 0)))
+    for k in range(3):
+        pol.act(_obs(*_frame_masks(1, k)))
+    pol.act(_obs(*_frame_masks(0, 7)))
+    assert pol.trace[-1]["searched"] and not pol.trace[-1]["switched"] and pol.window == 1
+
+
+def test_lost_search_searches_while_tracking_scores_stay_zero(index):
+    blank = _obs(np.zeros((200, 200), bool), np.zeros((84, 84), bool))
+    for lost, searched in ((False, 0), (True, 4)):
+        pol = _policy(index, lost_search=lost)
+        pol.reset("open_drawer", _obs(*_frame_masks(1, 0)))
+        pol.act(_obs(*_frame_masks(1, 0)))
+        for _ in range(5):  # nothing visible: scores 0, their std 0, below both thresholds
+            pol.act(blank)
+        assert sum(r["searched"] for r in pol.trace[1:]) == searched, lost  # steps 2-5: two zero scores in a row
+
+
+def test_sticky_relative_never_returns_to_absolute_actions(index):
+    for sticky, mode in ((False, "absolute"), (True, "relative")):
+        pol = _policy(index, sticky_relative=sticky)
+        pol.reset("open_drawer", _obs(*_frame_masks(1, 0)))
+        for k in range(6):
+            pol.act(_obs(*_frame_masks(1, k)))
+        assert pol.trace[-1]["mode"] == "relative"
+        static, _ = _frame_masks(1, 6)
+        assert pol.act(_obs(static, np.zeros((84, 84), bool)))[1] == mode  # the gripper view lost the object
