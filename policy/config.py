@@ -78,9 +78,8 @@ PRESETS: dict[str, SearchConfig] = {
     "paper": SearchConfig(),
     # all windows, every frame
     "full": SearchConfig(fraction=1.0, stride=1, max_offset=10_000),
-    # full, with the three changes above
-    "ours": SearchConfig(fraction=1.0, stride=1, max_offset=10_000, switch_margin=0.05, lost_search=True,
-                         sticky_relative=True),
+    # full, with a switch margin and a search when tracking is lost (sticky_relative measured worse)
+    "ours": SearchConfig(fraction=1.0, stride=1, max_offset=10_000, switch_margin=0.05, lost_search=True),
 }
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import sys
 from pathlib import Path
@@ -22,6 +23,23 @@ BASELINES = {  # rates of 1..5 tasks in a row, average length
     "RT-1": ([0.533, 0.222, 0.094, 0.038, 0.013], 0.90),
     "GR-1": ([0.854, 0.712, 0.596, 0.497, 0.401], 3.06),
 }
+
+
+BEGIN, END = "<!-- policy.report: begin -->", "<!-- policy.report: end -->"
+
+
+def insert(path: Path, text: str) -> None:
+    """Replace what lies between the BEGIN and END marker lines of ``path`` with ``text``."""
+    from sim.cache import atomic_write_text
+
+    old = path.read_text() if path.is_file() else ""
+    block = f"{BEGIN}\n{text.rstrip()}\n{END}"
+    if BEGIN in old and END in old:
+        head, rest = old.split(BEGIN, 1)
+        new = head + block + rest.split(END, 1)[1]
+    else:
+        new = (old.rstrip() + "\n\n" if old else "") + block + "\n"
+    atomic_write_text(path, new)
 
 
 def load(run: Path) -> dict:
@@ -70,13 +88,16 @@ def chart(summaries: list[dict], protocol: str, path: Path) -> None:
     runs = [s for s in summaries if s["protocol"] == protocol]
     if not runs:
         return
-    tasks = sorted({t for s in runs for t in s["per_task"]})
+    from sim.tasks import TASKS
+
+    present = {t for s in runs for t in s["per_task"]}
+    tasks = [t for t in TASKS if t in present]
     width = 0.8 / len(runs)
     fig, ax = plt.subplots(figsize=(14, 4.5))
     x = np.arange(len(tasks))
     for k, s in enumerate(runs):
         ax.bar(x + k * width - 0.4 + width / 2, [100 * s["per_task"].get(t, np.nan) for t in tasks], width,
-               label=f"{s.get('segmenter_label', s['segmenter'])}: {_pct(s['success_rate'])} %")
+               label=f"{s.get('segmenter_label', s['segmenter'])}, search {s['search']}: {_pct(s['success_rate'])} %")
     if protocol in PAPER:
         ax.axhline(100 * PAPER[protocol], color="k", ls="--", lw=0.8, label=f"paper (CALVIN): {_pct(PAPER[protocol])} %")
     ax.set_xticks(x, tasks, rotation=70, ha="right", fontsize=7)
@@ -94,6 +115,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m policy.report", description=__doc__.splitlines()[0])
     ap.add_argument("runs", nargs="+", help="run folders of python -m policy.eval")
     ap.add_argument("--out", default="results/policy", help="output folder (default results/policy)")
+    ap.add_argument("--readme", help="also put the table into this markdown file, between the lines "
+                    f"{BEGIN!r} and {END!r} (added at the end when missing)")
     args = ap.parse_args(argv)
     try:
         summaries = [load(Path(r)) for r in args.runs]
@@ -112,6 +135,10 @@ def main(argv=None) -> int:
     atomic_write_text(out / "comparison.md", f"# Search policy in scene D\n\nCommand: `{cmd}`\n\n" + table(summaries))
     for protocol in sorted({s["protocol"] for s in summaries}):
         chart(summaries, protocol, out / f"per_task_{protocol}.png")
+    if args.readme:
+        insert(Path(args.readme), f"Made by `{cmd}`; charts: " + ", ".join(
+            f"[{p}]({Path(os.path.relpath(out, Path(args.readme).parent)) / p})" for p in sorted(f"per_task_{x}.png" for x in {s["protocol"] for s in summaries}))
+               + "\n\n" + table(summaries))
     print(f"wrote {out / 'comparison.md'}")
     return 0
 
