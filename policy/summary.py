@@ -18,6 +18,13 @@ def wilson(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
     return (max(0.0, centre - half), min(1.0, centre + half))
 
 
+def _task_order(tasks) -> list[str]:
+    """The tasks in sim.tasks.TASKS order (unknown names last, sorted)."""
+    from sim.tasks import TASKS
+
+    return [t for t in TASKS if t in tasks] + sorted(t for t in tasks if t not in TASKS)
+
+
 def summarize(rows: Iterable[dict[str, Any]], meta: dict[str, Any]) -> dict[str, Any]:
     rows = sorted(rows, key=lambda r: r["id"])
     n = len(rows)
@@ -43,8 +50,8 @@ def summarize(rows: Iterable[dict[str, Any]], meta: dict[str, Any]) -> dict[str,
         "episodes": n,
         "success_rate": wins / n if n else 0.0,
         "success_ci95": list(wilson(wins, n)),
-        "per_task": {t: sum(v) / len(v) for t, v in sorted(attempts.items())},
-        "per_task_n": {t: len(v) for t, v in sorted(attempts.items())},
+        "per_task": {t: sum(attempts[t]) / len(attempts[t]) for t in _task_order(attempts)},
+        "per_task_n": {t: len(attempts[t]) for t in _task_order(attempts)},
         "mean_steps_success": sum(steps_ok) / len(steps_ok) if steps_ok else None,
         "seconds_per_episode": episode_seconds / n if n else None,
         "steps_per_second": total_steps / episode_seconds if episode_seconds else None,
