@@ -130,12 +130,16 @@ def _fail(msg: str) -> int:
 
 
 def ensure_data(data: Path, workers: int) -> None:
-    if (data / "training" / "lang_annotations" / "auto_lang_ann.npy").is_file() and (data / "validation").is_dir():
-        return
-    print(f"No data set at {data}: building the default one first (python -m sim.collect --out {data}); "
-          "it resumes if interrupted.", file=sys.stderr)
+    """Build (or finish) the default data set at ``data`` unless a complete one is there: ours with
+    every recording its settings call for, or a real CALVIN folder. A killed build is resumed."""
     from sim import collect
 
+    status = collect.is_complete(data)
+    calvin = (data / "training" / "lang_annotations" / "auto_lang_ann.npy").is_file()
+    if status or (status is None and calvin):
+        return
+    what = "finishing the interrupted data set" if status is False else "no data set there: building the default one"
+    print(f"{data}: {what} first (python -m sim.collect --out {data}); it resumes if interrupted.", file=sys.stderr)
     rc = collect.main(["--out", str(data), "--workers", str(workers)])
     if rc != 0:
         raise SystemExit(rc)

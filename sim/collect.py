@@ -79,6 +79,23 @@ def units(settings: Settings) -> list[Unit]:
     return out
 
 
+def is_complete(out: Path) -> bool | None:
+    """Whether the data set at ``out`` holds every recording its settings call for (None: not ours)."""
+    manifests = {split: Path(out) / split / "manifest.json" for split in ("training", "validation")}
+    if not any(m.is_file() for m in manifests.values()):
+        return None
+    done: dict[str, set[str]] = {}
+    settings = None
+    for split, m in manifests.items():
+        man = json.loads(m.read_text()) if m.is_file() else {"settings": None, "recordings": []}
+        done[split] = {r["key"] for r in man["recordings"]}
+        settings = settings or man["settings"]
+    d = dict(settings)
+    for k in ("train_scenes", "val_scenes", "tasks"):
+        d[k] = tuple(d[k])
+    return all(u.key in done[u.split] for u in units(Settings(**d)))
+
+
 def default_instructions_path() -> Path | None:
     """The project's train instruction set (lang/data/train.json), found without importing lang."""
     spec = importlib.util.find_spec("lang")

@@ -184,3 +184,43 @@ def test_policy_replays_a_demonstration_from_its_own_start_state(instructions, t
             assert (again.steps, again.searches) == (first.steps, first.searches)  # deterministic
     finally:
         env.close()
+
+
+def test_an_instruction_the_router_rejects_fails_the_episode_with_that_reason():
+    from policy.protocols import Episode, run_episode
+    from sim.env import CalvinLikeEnv
+
+    class NeverCalled:
+        def reset(self, *a, **k):
+            raise AssertionError("the policy must not run for an unknown instruction")
+
+    env = CalvinLikeEnv("D", action_mode="mixed")
+    try:
+        ep = Episode(0, ("open_drawer",), ("make me a sandwich",), {"symbolic": 0})
+        r = run_episode(env, NeverCalled(), ep, {"make me a sandwich": "unknown"}, 10)
+    finally:
+        env.close()
+    assert not r.success and "not understood" in r.failure and r.routed == ["unknown"]
+    assert summarize([r.as_dict()], {"protocol": "neutral"})["failures"] == {"routing": 1}
+
+
+def test_missing_or_unfinished_data_sets_are_built_first(tmp_path, monkeypatch, tiny):
+    import shutil
+
+    from sim import collect
+
+    calls = []
+    monkeypatch.setattr(collect, "main", lambda argv: calls.append(argv) or 0)
+    ev.ensure_data(tmp_path / "none", 2)
+    assert calls == [["--out", str(tmp_path / "none"), "--workers", "2"]]
+    root, _ = tiny
+    ev.ensure_data(root, 1)
+    assert len(calls) == 1 and collect.is_complete(root)  # complete: nothing to build
+    cut = tmp_path / "cut"
+    shutil.copytree(root, cut)
+    man = json.loads((cut / "validation" / "manifest.json").read_text())
+    man["recordings"] = man["recordings"][:-1]  # as if killed before the last recording
+    (cut / "validation" / "manifest.json").write_text(json.dumps(man))
+    assert collect.is_complete(cut) is False
+    ev.ensure_data(cut, 1)
+    assert calls[-1][:2] == ["--out", str(cut)]
