@@ -22,6 +22,7 @@ from typing import Any
 
 DEFAULT_DATA = "data/calvin_like"
 RESULT_FILE = "episodes.jsonl"
+SUMMARY_EVERY = 20  # episodes between partial summaries
 
 _worker: dict[str, Any] = {}
 
@@ -217,7 +218,11 @@ def main(argv=None) -> int:
         Path(d).mkdir(parents=True, exist_ok=True)
     init = (str(index.folder), args.segmenter, args.search, args.max_steps, video_dir, args.videos, trace_dir)
     jobs = [(e, {i: routes[i] for i in e.instructions}) for e in todo]
+    old = out / "summary.json"
+    wall_before = json.loads(old.read_text()).get("wall_seconds", 0.0) if old.is_file() else 0.0
     t0 = time.perf_counter()
+    summarise = lambda: write_summary(out, config, done.values(), wall_before + time.perf_counter() - t0,  # noqa: E731
+                                      args.workers, segmenter.label(), argv, planned=len(eps))
     bar = tqdm(total=len(eps), initial=len(done), unit="ep", desc=f"{args.protocol} ({segmenter.label()})")
     wins = sum(bool(r["success"]) for r in done.values())
     with open(results, "a") as f:
@@ -228,6 +233,8 @@ def main(argv=None) -> int:
             wins += bool(row["success"])
             bar.update(1)
             bar.set_postfix(success=f"{wins}/{len(done)}")
+            if len(done) % SUMMARY_EVERY == 0 and len(done) < len(eps):
+                summarise()  # a partial summary, so that a long run can be looked at (and reported) as it goes
 
         if args.workers <= 1 or len(jobs) <= 1:
             _init_worker(*init)
@@ -240,8 +247,7 @@ def main(argv=None) -> int:
                 for row in pool.imap_unordered(_run_one, jobs, chunksize=1):
                     handle(row)
     bar.close()
-    wall = time.perf_counter() - t0
-    write_summary(out, config, done.values(), wall, args.workers, segmenter.label(), argv)
+    summarise()
     s = json.loads((out / "summary.json").read_text())
     lo, hi = s["success_ci95"]
     extra = f", average length {s['avg_len']:.2f}" if "avg_len" in s else ""
@@ -250,18 +256,20 @@ def main(argv=None) -> int:
     return 0
 
 
-def write_summary(out: Path, config: dict, rows, wall: float, workers: int, label: str, argv=None) -> None:
+def write_summary(out: Path, config: dict, rows, wall_total: float, workers: int, label: str, argv=None,
+                  planned: int | None = None) -> None:
+    """summary.json and summary.md of the rows so far; ``wall_total`` adds up every run into this folder."""
     from policy.summary import markdown, summarize
     from sim.cache import atomic_write_text
 
-    old = out / "summary.json"
-    wall_total = wall + (json.loads(old.read_text()).get("wall_seconds", 0.0) if old.is_file() else 0.0)
+    rows = list(rows)
     command = "python -m policy.eval " + " ".join(argv if argv is not None else sys.argv[1:])
     meta = {"segmenter": config["segmenter"], "segmenter_label": label, "protocol": config["protocol"],
             "search": config["search"], "search_config": config["search_config"], "seed": config["seed"],
             "max_steps": config["max_steps"], "routing": config["routing"], "scene": "D", "workers": workers,
-            "wall_seconds": wall_total, "command": command.strip()}
-    s = summarize(list(rows), meta)
+            "wall_seconds": wall_total, "command": command.strip(), "planned_episodes": planned,
+            "complete": planned is None or len(rows) >= planned}
+    s = summarize(rows, meta)
     atomic_write_text(out / "summary.json", json.dumps(s, indent=1) + "\n")
     atomic_write_text(out / "summary.md", markdown(s))
 

@@ -63,7 +63,8 @@ def table(summaries: list[dict]) -> str:
         paper = _pct(PAPER[s["protocol"]]) if s["protocol"] in PAPER else "-"
         avg = f"{s['avg_len']:.2f}" if "avg_len" in s else "-"
         sps = f"{s['steps_per_second']:.0f}" if s.get("steps_per_second") else "-"
-        lines.append(f"| {s['protocol']} | {s.get('segmenter_label', s['segmenter'])} | {s['search']} | {s['episodes']} | "
+        eps = str(s["episodes"]) if s.get("complete", True) else f"{s['episodes']} of {s['planned_episodes']} (partial)"
+        lines.append(f"| {s['protocol']} | {s.get('segmenter_label', s['segmenter'])} | {s['search']} | {eps} | "
                      f"{_pct(s['success_rate'])} ({_pct(lo)}-{_pct(hi)}) | {paper} | {avg} | {sps} | "
                      f"`{s.get('command', '')}` |")
     chains = [s for s in summaries if "rates" in s]

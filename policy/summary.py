@@ -71,7 +71,8 @@ def summarize(rows: Iterable[dict[str, Any]], meta: dict[str, Any]) -> dict[str,
 
 def markdown(s: dict[str, Any]) -> str:
     lo, hi = s["success_ci95"]
-    lines = [f"# {s['protocol']} protocol, segmenter {s['segmenter']}", "",
+    partial = "" if s.get("complete", True) else f" (PARTIAL: {s['episodes']} of {s['planned_episodes']} episodes so far)"
+    lines = [f"# {s['protocol']} protocol, segmenter {s['segmenter']}{partial}", "",
              f"Command: `{s.get('command', '')}`", "",
              f"- episodes: {s['episodes']} (seed {s['seed']}, search `{s['search']}`, max {s['max_steps']} steps "
              f"per subtask, scene {s.get('scene', 'D')})",

@@ -104,6 +104,10 @@ def test_eval_cli_streams_resumes_and_summarises(tiny, tmp_path, monkeypatch):
                 "mean_steps_success", "seconds_per_episode", "wall_seconds", "steps_per_second"):
         assert key in s, key
     assert s["episodes"] == 2 and set(s["per_task"]) == {"open_drawer", "turn_on_led"}
+    assert s["complete"] and s["planned_episodes"] == 2
+    config = json.loads((out / "config.json").read_text())
+    ev.write_summary(tmp_path / "partial", config, rows[:1], 1.0, 1, "hsv", [], planned=2)
+    assert "PARTIAL: 1 of 2" in (tmp_path / "partial" / "summary.md").read_text()
     assert (out / "summary.md").read_text().startswith("# tasks protocol")
     assert (out / "videos" / "episode_00000.gif").stat().st_size > 0
     assert (out / "traces" / "episode_00000.png").is_file() and not (out / "videos" / "episode_00001.gif").exists()
