@@ -30,6 +30,10 @@ class SearchConfig:
     switch_margin  switch only when the best match beats the tracking score by this much (0: the paper)
     lost_search    also search while the last two tracking scores are both 0 (the trajectory is lost;
                    the paper's std rule never fires then, and the policy replays blindly)
+    min_remaining  search only frames with at least this many frames of their window after them (a match
+                   at a demonstration's very end leaves nothing to copy, and ends in a loop of re-matches)
+    give_up        end the subtask as failed after this many exhaustion searches in a row that match the
+                   same frame again (the authors' code gave up this way; 0: never)
     sticky_relative once the policy has acted with relative actions in a subtask, never return to
                    absolute ones (an absolute target copied from another scene's demonstration can
                    pull the hand away from the object it already sees)
@@ -49,6 +53,8 @@ class SearchConfig:
     switch_margin: float = 0.0
     lost_search: bool = False
     sticky_relative: bool = False
+    min_remaining: int = 0
+    give_up: int = 0
 
     def __post_init__(self) -> None:
         if not 0.0 < self.fraction <= 1.0:
@@ -59,6 +65,8 @@ class SearchConfig:
             raise ValueError(f"max_offset={self.max_offset} must be >= 0")
         if not 0.0 <= self.alpha <= 1.0:
             raise ValueError(f"alpha={self.alpha} must be in [0, 1]")
+        if self.min_remaining < 0 or self.give_up < 0:
+            raise ValueError(f"min_remaining={self.min_remaining} and give_up={self.give_up} must be >= 0")
         if self.block_match not in BLOCK_MATCHES:
             raise ValueError(f"unknown block_match {self.block_match!r}; choose one of: {', '.join(BLOCK_MATCHES)}")
 
@@ -78,8 +86,10 @@ PRESETS: dict[str, SearchConfig] = {
     "paper": SearchConfig(),
     # all windows, every frame
     "full": SearchConfig(fraction=1.0, stride=1, max_offset=10_000),
-    # full, with a switch margin and a search when tracking is lost (sticky_relative measured worse)
-    "ours": SearchConfig(fraction=1.0, stride=1, max_offset=10_000, switch_margin=0.05, lost_search=True),
+    # full, with a switch margin, a search when tracking is lost, no matches at a window's very end and
+    # giving up when stuck (sticky_relative measured worse in a pilot)
+    "ours": SearchConfig(fraction=1.0, stride=1, max_offset=10_000, switch_margin=0.05, lost_search=True,
+                         min_remaining=8, give_up=3),
 }
 
 

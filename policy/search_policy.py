@@ -126,7 +126,8 @@ class SearchPolicy:
             last = self.config.max_offset
             for i in self.candidate_windows(task, block):
                 w = self.index.windows[i]
-                offsets = np.arange(0, min(w.length - 1, last) + 1, self.config.stride)
+                end = min(w.length - 1 - self.config.min_remaining, last)
+                offsets = np.arange(0, max(end, 0) + 1, self.config.stride)
                 rows.append(w.row + offsets)
                 win.append(np.full(len(offsets), i))
                 off.append(offsets)
@@ -162,6 +163,9 @@ class SearchPolicy:
         self.score = 0.0
         self.hold = False
         self.relative_seen = False
+        self.gave_up: str | None = None
+        self._repeats = 0
+        self._last_exhausted: tuple[int, int] | None = None
         self.steps = 0
         self.trace = []
 
@@ -218,6 +222,13 @@ class SearchPolicy:
                 best = self.search(live)
                 searched = True
                 rec["best"] = best.score
+                if exhausted and cfg.give_up:
+                    same = self._last_exhausted == (best.window, best.offset)
+                    self._repeats = self._repeats + 1 if same else 0
+                    self._last_exhausted = (best.window, best.offset)
+                    if self._repeats >= cfg.give_up:
+                        self.gave_up = (f"stuck: {self._repeats + 1} exhaustion searches in a row matched window "
+                                        f"{best.window} offset {best.offset} again")
                 if exhausted or best.score > score + cfg.switch_margin:
                     switched = True
                     self._switch(best, obs)

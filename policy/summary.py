@@ -42,7 +42,7 @@ def summarize(rows: Iterable[dict[str, Any]], meta: dict[str, Any]) -> dict[str,
     for r in rows:
         if r["failure"]:
             kind = ("routing" if "routed to" in r["failure"] or "not understood" in r["failure"]
-                    else "physics" if "physics" in r["failure"] else "invalid action" if "invalid action" in r["failure"]
+                    else "physics" if "physics" in r["failure"] else "gave up (stuck)" if "stuck" in r["failure"] else "invalid action" if "invalid action" in r["failure"]
                     else "timeout")
             failures[kind] += 1
     out = {

@@ -181,3 +181,27 @@ def test_sticky_relative_never_returns_to_absolute_actions(index):
         assert pol.trace[-1]["mode"] == "relative"
         static, _ = _frame_masks(1, 6)
         assert pol.act(_obs(static, np.zeros((84, 84), bool)))[1] == mode  # the gripper view lost the object
+
+
+def test_give_up_after_repeated_exhaustion_on_the_same_frame(index):
+    pol = _policy(index, give_up=2)
+    last = _obs(*_frame_masks(1, L - 1))
+    pol.reset("open_drawer", _obs(*_frame_masks(1, 0)))
+    for k in range(L):
+        pol.act(_obs(*_frame_masks(1, k)))
+    steps = 0
+    while pol.gave_up is None and steps < 20:  # the live state stays at the window's end: re-matched each time
+        pol.act(last)
+        steps += 1
+    assert pol.gave_up and "stuck" in pol.gave_up and steps == 3
+    never = _policy(index)
+    never.reset("open_drawer", last)
+    for _ in range(3 * L):
+        never.act(last)
+    assert never.gave_up is None
+
+
+def test_min_remaining_keeps_the_last_frames_out_of_the_search(index):
+    pol = _policy(index, min_remaining=4)
+    c = pol.candidates("open_drawer", None)
+    assert c.offset.max() == L - 1 - 4
