@@ -187,6 +187,10 @@ def main(argv=None) -> int:
     cfg_path = out / "config.json"
     if cfg_path.is_file():
         old = json.loads(cfg_path.read_text())
+        if isinstance(old.get("search_config"), dict):  # options added since: their defaults are the old behaviour
+            from policy.config import SearchConfig
+
+            old["search_config"] = {**SearchConfig().as_dict(), **old["search_config"]}
         diff = sorted(k for k in set(old) | set(config) if old.get(k) != json.loads(json.dumps(config)).get(k))
         if diff:
             return _fail(f"{out} holds a run with other settings ({', '.join(diff)} differ); "
