@@ -5,7 +5,7 @@ its silhouette / ARI / NMI against the task labels, routing accuracy on train an
 held-out test set (a rejected "unknown" counts as wrong), the calibrated rejection threshold and
 the share of out-of-domain probes its gate rejects, encode / fit / fine-tune times, and PCA plots of
 train and test embeddings coloured by task. Writes ``clustering.md``, ``clustering.json`` and
-``pca_<encoder>_<raw|finetuned>.png`` into ``--out`` (default results/lang), beside the paper's
+``pca_<encoder>_<raw|finetuned>.png`` into ``--out`` (default results), beside the paper's
 numbers (GTE-base fine-tuned: silhouette 0.943, ARI 1.0, NMI 1.0).
 """
 
@@ -177,7 +177,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--test", default=str(TEST_PATH))
     p.add_argument("--ood", default=str(OOD_PATH), help="out-of-domain probes (reporting only)")
     p.add_argument("--ood-train", default=str(OOD_TRAIN_PATH), help="out-of-domain sentences that calibrate the gate")
-    p.add_argument("--out", default="results/lang")
+    p.add_argument("--out", default="results")
     p.add_argument("--cache-dir", default=None)
     p.add_argument("--rebuild", action="store_true", help="refit routers even if cached (times then are this run's)")
     p.add_argument("--seed", type=int, default=0)
