@@ -1,0 +1,41 @@
+"""policy.report: the comparison table, the README block between markers, charts, bad input."""
+
+from __future__ import annotations
+
+import json
+
+from policy import report
+
+
+def _run(tmp_path, name, protocol, rate, **extra):
+    d = tmp_path / name
+    d.mkdir()
+    s = {"segmenter": "hsv", "segmenter_label": "hsv", "protocol": protocol, "search": "paper", "episodes": 10,
+         "success_rate": rate, "success_ci95": [rate - 0.1, rate + 0.1], "per_task": {"open_drawer": rate},
+         "steps_per_second": 30.0, "command": f"python -m policy.eval --protocol {protocol}", **extra}
+    (d / "summary.json").write_text(json.dumps(s))
+    return d
+
+
+def test_report_writes_table_charts_and_readme_block(tmp_path):
+    a = _run(tmp_path, "a", "tasks", 0.5)
+    b = _run(tmp_path, "b", "chains", 0.4, rates=[0.4, 0.2, 0.1, 0.0, 0.0], avg_len=0.7, complete=False,
+             planned_episodes=1000)
+    readme = tmp_path / "README.md"
+    readme.write_text(f"# Results\n\nintro\n\n{report.BEGIN}\nold table\n{report.END}\n\nafter\n")
+    assert report.main([str(a), str(b), "--out", str(tmp_path / "out"), "--readme", str(readme)]) == 0
+    text = readme.read_text()
+    assert "old table" not in text and text.startswith("# Results\n\nintro") and text.rstrip().endswith("after")
+    assert "| tasks | hsv | paper | 10 | 50.0 (40.0-60.0) | 61.4 |" in text
+    assert "10 of 1000 (partial)" in text and "| HULC (CALVIN ABC->D, published) |" in text
+    assert (tmp_path / "out" / "per_task_tasks.png").stat().st_size > 0
+    assert (tmp_path / "out" / "summaries" / "a.json").is_file()
+    # a second report replaces the block again, once
+    assert report.main([str(a), "--out", str(tmp_path / "out"), "--readme", str(readme)]) == 0
+    assert readme.read_text().count(report.BEGIN) == 1 and "partial" not in readme.read_text()
+
+
+def test_a_run_without_summary_is_a_clear_error(tmp_path, capsys):
+    (tmp_path / "unfinished").mkdir()
+    assert report.main([str(tmp_path / "unfinished"), "--out", str(tmp_path / "o")]) == 2
+    assert "has no summary.json" in capsys.readouterr().err
