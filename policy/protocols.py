@@ -70,6 +70,11 @@ def episodes(protocol: str, n: int, seed: int, data_root, test_instructions: dic
             if not wins:
                 raise ValueError(f"the validation split has no scene-{LIVE_SCENE} demonstration of {task!r}; "
                                  f"build the data set with validation recordings of every task")
+            if len(wins) < n:
+                import sys
+
+                print(f"warning: {task} has {len(wins)} scene-{LIVE_SCENE} validation demonstrations for {n} "
+                      "rollouts: start states repeat (build a data set with more --val-per-task)", file=sys.stderr)
             rng = _rng(seed, "tasks", task)
             order = rng.permutation(len(wins))
             for k in range(n):  # n unseen demonstrations; with fewer than n, each is reused in turn
