@@ -155,7 +155,8 @@ def run_episode(env, policy, ep: Episode, routes: dict[str, str], max_steps: int
                 out.steps.append(step + 1)
                 break
             if getattr(policy, "gave_up", None):
-                out.failure = f"subtask {j + 1} ({task}): {policy.gave_up} at step {step + 1}"
+                wrong = f" (routed to {routed})" if routed != task else ""
+                out.failure = f"subtask {j + 1} ({task}){wrong}: {policy.gave_up} at step {step + 1}"
                 break
         s = policy.stats()
         out.searches += s["searches"]

@@ -41,9 +41,12 @@ def summarize(rows: Iterable[dict[str, Any]], meta: dict[str, Any]) -> dict[str,
     failures: dict[str, int] = defaultdict(int)
     for r in rows:
         if r["failure"]:
-            kind = ("routing" if "routed to" in r["failure"] or "not understood" in r["failure"]
-                    else "physics" if "physics" in r["failure"] else "gave up (stuck)" if "stuck" in r["failure"] else "invalid action" if "invalid action" in r["failure"]
-                    else "timeout")
+            j = r["completed"]  # the subtask that failed
+            misrouted = j < len(r["routed"]) and r["routed"][j] != r["tasks"][j]
+            f = r["failure"]
+            kind = ("routing" if misrouted or "not understood" in f
+                    else "physics" if "physics" in f else "gave up (stuck)" if "stuck" in f
+                    else "invalid action" if "invalid action" in f else "timeout")
             failures[kind] += 1
     out = {
         **meta,

@@ -147,7 +147,7 @@ def test_bad_arguments_are_clear_errors(args, message, capsys, tmp_path):
 
 def test_summary_rates_intervals_and_chains():
     rows = [{"id": i, "tasks": ["open_drawer", "close_drawer", "turn_on_led", "turn_off_led", "move_slider_left"],
-             "routed": ["open_drawer"] * 5, "completed": c, "steps": [10] * c + ([360] if c < 5 else []),
+             "routed": ["open_drawer", "close_drawer", "turn_on_led", "turn_off_led", "move_slider_left"], "completed": c, "steps": [10] * c + ([360] if c < 5 else []),
              "failure": None if c == 5 else "subtask: not done in 360 steps", "seconds": 2.0, "searches": 3,
              "switches": 1, "success": c >= 1} for i, c in enumerate([0, 1, 2, 5])]
     s = summarize(rows, {"protocol": "chains"})
@@ -228,3 +228,11 @@ def test_missing_or_unfinished_data_sets_are_built_first(tmp_path, monkeypatch, 
     assert collect.is_complete(cut) is False
     ev.ensure_data(cut, 1)
     assert calls[-1][:2] == ["--out", str(cut)]
+
+
+def test_failures_of_misrouted_subtasks_count_as_routing():
+    row = {"id": 0, "tasks": ["open_drawer"], "routed": ["close_drawer"], "completed": 0, "steps": [45],
+           "failure": "subtask 1 (open_drawer): stuck: 4 exhaustion searches", "seconds": 1.0, "searches": 4,
+           "switches": 4, "success": False}
+    ok = {**row, "id": 1, "routed": ["open_drawer"]}
+    assert summarize([row, ok], {"protocol": "neutral"})["failures"] == {"routing": 1, "gave up (stuck)": 1}
