@@ -125,6 +125,11 @@ def parse_args(argv=None) -> argparse.Namespace:
     return ap.parse_args(argv)
 
 
+def _slug(spec: str) -> str:
+    """A spec such as ``full:alpha=0.99`` as a folder-name part (``full_alpha-0.99``)."""
+    return spec.replace(":", "_").replace(",", "_").replace("=", "-").replace("/", "-")
+
+
 def _fail(msg: str) -> int:
     print(f"error: {msg}", file=sys.stderr)
     return 2
@@ -177,9 +182,7 @@ def main(argv=None) -> int:
         if bad:
             return _fail(f"unknown task(s) {bad}; choose from: {', '.join(TASKS)}")
     n = args.episodes or DEFAULT_EPISODES[args.protocol]
-    search_name = args.search.replace(":", "_").replace(",", "_").replace("=", "-")
-    seg_name = args.segmenter.replace(":", "_").replace(",", "_").replace("=", "-").replace("/", "-")
-    out = Path(args.out or f"runs/eval/{seg_name}-{args.protocol}-{search_name}-seed{args.seed}")
+    out = Path(args.out or f"runs/eval/{_slug(args.segmenter)}-{args.protocol}-{_slug(args.search)}-seed{args.seed}")
     config = {"segmenter": args.segmenter, "segmenter_identity": segmenter.identity(), "protocol": args.protocol,
               "episodes_arg": n, "tasks": list(tasks) if tasks else None, "max_steps": args.max_steps,
               "search": args.search, "search_config": search.as_dict(), "seed": args.seed, "routing": args.routing,

@@ -222,9 +222,7 @@ def build_index(data_root: str | os.PathLike, segmenter_spec: str, *, workers: i
     scene_sizes = {s: load_scene(s).block_sizes for s in scenes}
     partial = root / f"{key}.partial"
     partial.mkdir(parents=True, exist_ok=True)
-    scene_of = {}
-    for w in windows:
-        scene_of[w.start] = w.scene
+    scene_of = {w.start: w.scene for w in windows}
     jobs, chunks = [], []
     for c, lo in enumerate(range(0, len(windows), CHUNK_WINDOWS)):
         path = partial / f"chunk_{c:05d}.npz"
