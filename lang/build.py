@@ -58,7 +58,7 @@ class RouterSettings:
 
     def as_dict(self) -> dict:
         d = asdict(self)
-        d["finetune"] = None if self.finetune is None else asdict(self.finetune)
+        d["finetune"] = None if self.finetune is None else self.finetune.asdict()
         return d
 
 

@@ -10,6 +10,9 @@ Uses sentence-transformers' ``SentenceTransformerTrainer`` with one of three los
   meet in a batch and then count as each other's negatives.
 - ``mnrl_distinct``: the same pairs and loss, but every batch holds at most one pair per task,
   so every in-batch negative really is another task.
+- ``cosine_pairs``: labelled pairs, CosineSimilarityLoss (MSE of the cosine against the label):
+  each phrasing meets one phrasing of its own task (target 1) and ``negatives`` of other tasks
+  (target 0), so phrasings of a task collapse together and tasks end up near-orthogonal.
 
 The default settings were picked by cross-validation on the train phrasings only
 (``python -m lang.select``; see results/lang/finetune_selection.md).
@@ -36,7 +39,7 @@ import numpy as np
 from lang.encoders import DEFAULT_ENCODER, TextEncoder, load_encoder, set_offline
 from lang.instructions import TRAIN_PATH, fingerprint, load_instructions
 
-LOSSES = ("batch_all_triplet", "batch_hard_soft_margin", "mnrl", "mnrl_distinct")
+LOSSES = ("batch_all_triplet", "batch_hard_soft_margin", "mnrl", "mnrl_distinct", "cosine_pairs")
 
 
 @dataclass(frozen=True)
@@ -51,6 +54,15 @@ class FinetuneConfig:
     margin: float = 0.5  # BatchAllTripletLoss margin (Euclidean, on unit vectors: 0..2)
     warmup_ratio: float = 0.1
     seed: int = 0
+    negatives: int = 1  # cosine_pairs: other-task pairs per phrasing
+
+    def asdict(self) -> dict:
+        """The settings; ``negatives`` only where the loss reads it, so that the cache keys of
+        routers fine-tuned before the field existed stay valid."""
+        d = asdict(self)
+        if self.loss != "cosine_pairs":
+            d.pop("negatives")
+        return d
 
     def __post_init__(self) -> None:
         if self.loss not in LOSSES:
@@ -61,6 +73,8 @@ class FinetuneConfig:
             raise ValueError(f"batch_size must be an even number >= 4, got {self.batch_size}")
         if not 0 <= self.warmup_ratio < 1:
             raise ValueError(f"warmup_ratio must be in [0, 1), got {self.warmup_ratio}")
+        if self.negatives < 1:
+            raise ValueError(f"negatives must be >= 1, got {self.negatives}")
 
     @classmethod
     def from_dict(cls, d: Mapping[str, object]) -> "FinetuneConfig":
@@ -104,6 +118,20 @@ def _dataset(instructions: Mapping[str, list[str]], cfg: FinetuneConfig):
                 positives.append(perm[(i + 1) % len(perm)])
                 rows.append(ti)
         return Dataset.from_dict({"anchor": anchors, "positive": positives}), rows
+    if cfg.loss == "cosine_pairs":
+        # each phrasing: its next in a seeded shuffle of its task (1.0), `negatives` others (0.0)
+        rng = random.Random(cfg.seed)
+        s1, s2, score, rows = [], [], [], []
+        for ti, t in enumerate(tasks):
+            perm = list(instructions[t])
+            rng.shuffle(perm)
+            others = [u for u in tasks if u != t]
+            for i, p in enumerate(perm):
+                if len(perm) >= 2:
+                    s1.append(p), s2.append(perm[(i + 1) % len(perm)]), score.append(1.0), rows.append(ti)
+                for u in rng.sample(others, min(cfg.negatives, len(others))):
+                    s1.append(p), s2.append(rng.choice(instructions[u])), score.append(0.0), rows.append(ti)
+        return Dataset.from_dict({"sentence1": s1, "sentence2": s2, "score": score}), rows
     texts = [p for t in tasks for p in instructions[t]]
     labels = [i for i, t in enumerate(tasks) for _ in instructions[t]]
     return Dataset.from_dict({"sentence": texts, "label": labels}), labels
@@ -167,6 +195,8 @@ def _loss(model, cfg: FinetuneConfig):
         return losses.BatchAllTripletLoss(model, margin=cfg.margin)
     if cfg.loss == "batch_hard_soft_margin":
         return losses.BatchHardSoftMarginTripletLoss(model)
+    if cfg.loss == "cosine_pairs":
+        return losses.CosineSimilarityLoss(model)
     return losses.MultipleNegativesRankingLoss(model)
 
 
@@ -204,8 +234,8 @@ def finetune(
     dataset, row_tasks = _dataset(instructions, config)
     if config.loss == "mnrl_distinct":
         sampler = _distinct_task_sampler(row_tasks)
-    elif config.loss == "mnrl":
-        sampler = BatchSamplers.NO_DUPLICATES
+    elif config.loss in ("mnrl", "cosine_pairs"):
+        sampler = BatchSamplers.NO_DUPLICATES if config.loss == "mnrl" else BatchSamplers.BATCH_SAMPLER
     else:
         sampler = BatchSamplers.GROUP_BY_LABEL
     import transformers
@@ -248,7 +278,7 @@ def finetune(
     out_dir.mkdir(parents=True, exist_ok=True)
     model.save(str(out_dir))
     info = {
-        "config": asdict(config),
+        "config": config.asdict(),
         "base_encoder": encoder.identity if isinstance(encoder, TextEncoder) else base.identity,
         "instructions_sha256": fingerprint(instructions),
         "n_phrasings": sum(len(v) for v in instructions.values()),

@@ -16,7 +16,6 @@ import platform
 import shlex
 import sys
 import time
-from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -78,7 +77,7 @@ def main(argv: list[str] | None = None) -> int:
         q01 = float(np.quantile(cv.heldout_conf, 0.01))
         summary = cv.summary() | {"heldout_cos_q01": q01, "ood_cos_max": float(cv.ood_conf.max()),
                                   "ood_over_q01": float(np.mean(cv.ood_conf >= q01))}
-        rows.append({"label": _label(cfg), "config": None if cfg is None else asdict(cfg), "cv": summary,
+        rows.append({"label": _label(cfg), "config": None if cfg is None else cfg.asdict(), "cv": summary,
                      "folds": cv.folds, "heldout_errors": cv.heldout_errors,
                      "seconds": round(time.perf_counter() - t0, 1)})
     tuned = [r for r in rows if r["config"] is not None]

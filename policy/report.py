@@ -28,11 +28,13 @@ BASELINES = {  # rates of 1..5 tasks in a row, average length
 BEGIN, END = "<!-- policy.report: begin -->", "<!-- policy.report: end -->"
 
 
-def insert(path: Path, text: str) -> None:
-    """Replace what lies between the BEGIN and END marker lines of ``path`` with ``text``."""
+def insert(path: Path, text: str, begin: str = BEGIN, end: str = END, title: str = "") -> None:
+    """Replace what lies between the ``begin`` and ``end`` marker lines of ``path`` with ``text``
+    (appended when the markers are missing; a new file starts with ``title``)."""
     from sim.cache import atomic_write_text
 
-    old = path.read_text() if path.is_file() else ""
+    old = path.read_text() if path.is_file() else (f"{title}\n" if title else "")
+    BEGIN, END = begin, end
     block = f"{BEGIN}\n{text.rstrip()}\n{END}"
     if BEGIN in old and END in old:
         head, rest = old.split(BEGIN, 1)

@@ -7,7 +7,10 @@
                   (only the static score when the live gripper mask is empty)
 
 Masks are stored bit-packed (``pack``: rows of uint64 words), so one live mask is scored against
-every candidate frame at once with a bitwise AND and a popcount (``np.bitwise_count``).
+every candidate frame at once with a bitwise AND and a popcount (``np.bitwise_count``). Only the
+words between the live mask's first and last set word can intersect, so only those columns of
+the candidates are read: an object covering a few rows of the static view costs a tenth of the
+full mask.
 ``score_naive`` is the frame-by-frame reference (boolean arrays, one pair at a time).
 """
 
@@ -38,7 +41,9 @@ def scores(live: np.ndarray, live_area: int, candidates: np.ndarray, areas: np.n
     """Dice x size of one packed live mask against packed candidates (N, words) with areas (N,)."""
     if live_area == 0:
         return np.zeros(len(candidates))
-    inter = popcount(candidates & live).astype(np.float64)
+    nz = np.flatnonzero(live)
+    lo, hi = int(nz[0]), int(nz[-1]) + 1
+    inter = popcount(candidates[:, lo:hi] & live[lo:hi]).astype(np.float64)
     areas = areas.astype(np.float64)
     total = areas + live_area
     with np.errstate(divide="ignore", invalid="ignore"):

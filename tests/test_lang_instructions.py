@@ -9,7 +9,6 @@ import pytest
 from lang.instructions import (
     MIN_TEST_PER_TASK,
     MIN_TRAIN_PER_TASK,
-    OOD_PATH,
     TEST_PATH,
     TRAIN_PATH,
     InstructionSetError,

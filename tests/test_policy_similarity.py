@@ -51,3 +51,33 @@ def test_alpha_weighting_and_the_empty_gripper_rule(rng):
     empty = np.zeros((84, 84), bool)
     got = similarity(pack(empty), 0, pack(ls), int(ls.sum()), pg, popcount(pg), ps, popcount(ps), 0.9)
     assert np.allclose(got, [score_naive(ls, x) for x in s])  # only the static view counts
+
+
+def _blobs(rng, n, h, w):
+    """Masks with one random rectangle each (a few rows: most packed words stay zero)."""
+    out = np.zeros((n, h, w), bool)
+    for m in out:
+        y, x = rng.integers(0, h - 8), rng.integers(0, w - 8)
+        m[y:y + rng.integers(1, 8), x:x + rng.integers(1, 8)] = True
+    return out
+
+
+def test_the_word_range_cut_and_the_full_width_search_find_the_naive_best_match(rng):
+    from policy.bench_search import CandidateSet, search_once, similarity_full_width
+
+    for _ in range(20):
+        st, gr = _blobs(rng, 60, 200, 200), _blobs(rng, 60, 84, 84)
+        gr[rng.integers(60)] = False  # an empty candidate view
+        qs, qg = _blobs(rng, 1, 200, 200)[0], _blobs(rng, 1, 84, 84)[0]
+        if rng.random() < 0.3:
+            qg[:] = False  # the static-only rule
+        sb, gb = pack(st), pack(gr)
+        c = CandidateSet.__new__(CandidateSet)
+        c.rows, c.sb, c.gb, c.sa, c.ga, c._bool = np.arange(60), sb, gb, popcount(sb), popcount(gb), None
+        q = {"s": qs, "g": qg, "sb": pack(qs), "gb": pack(qg), "sa": int(qs.sum()), "ga": int(qg.sum())}
+        want = [similarity_naive(qg, qs, gr[i], st[i], 0.9) for i in range(60)]
+        cut = similarity(q["gb"], q["ga"], q["sb"], q["sa"], gb, c.ga, sb, c.sa, 0.9)
+        full = similarity_full_width(q["gb"], q["ga"], q["sb"], q["sa"], gb, c.ga, sb, c.sa, 0.9)
+        assert np.allclose(cut, want) and np.allclose(full, want)
+        best = {impl: search_once(impl, c, q, 0.9)[0] for impl in ("naive", "packed-full", "packed")}
+        assert want[best["packed"]] == max(want) == want[best["naive"]] == want[best["packed-full"]]

@@ -1,0 +1,276 @@
+"""python -m policy.bench_search: how long one search takes, naive and packed, paper subset and all frames.
+
+One search scores one live frame (both views) against every candidate frame of the routed task
+and takes the best. The candidates are what ``SearchPolicy`` searches under a preset:
+
+- ``paper``: the paper's setting (20 % of each task and scene's windows, offsets 0, 4, ..., 64);
+- ``all``: every frame of every window of the task (fraction 1, stride 1, no offset limit).
+
+Implementations, all on masks already in memory (the paper's code re-read and re-segmented the
+files at every search, which none of these do):
+
+- ``naive``: frame by frame, boolean masks, one ``similarity_naive`` call per candidate;
+- ``packed-full``: bit-packed masks, AND + popcount over all words of every candidate;
+- ``packed``: the policy's ``similarity``: the same, over the live mask's word range only.
+
+Queries are stored frames of the task's windows (real masks of the task's object); every implementation answers the same queries, and their best matches are
+checked to agree. Growth with data size: the ``all`` candidates tiled 1x, 2x, 5x, 10x. Runs on
+one core (pinned where the OS allows). Writes a JSON file and a section of results/performance.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import shlex
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from policy.similarity import popcount, similarity, similarity_naive
+from sim.cameras import GRIPPER, STATIC
+
+BEGIN, END = "<!-- policy.bench_search: begin -->", "<!-- policy.bench_search: end -->"
+IMPLS = ("naive", "packed-full", "packed")
+SHAPES = ((STATIC.height, STATIC.width), (GRIPPER.height, GRIPPER.width))  # (H, W) of the masks
+TITLE = "# Performance\n\nSpeed figures, each section written by the command it names.\n"
+
+
+def pin_one_core() -> str:
+    """Pin this process to one CPU (where the OS allows); returns what was done."""
+    try:
+        cpu = min(os.sched_getaffinity(0))
+        os.sched_setaffinity(0, {cpu})
+        return f"pinned to CPU {cpu}"
+    except (AttributeError, OSError):  # pragma: no cover - macOS, Windows
+        return "not pinned (os.sched_setaffinity unavailable)"
+
+
+def similarity_full_width(gb, ga, sb, sa, cg, cga, cs, csa, alpha: float) -> np.ndarray:
+    """``similarity`` without the live word-range cut: AND + popcount over every word."""
+
+    def sc(live, area, cand, areas):
+        if area == 0:
+            return np.zeros(len(cand))
+        inter = popcount(cand & live).astype(np.float64)
+        areas = areas.astype(np.float64)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            dice = np.where(areas + area > 0, 2.0 * inter / (areas + area), 0.0)
+            size = np.where(areas > 0, np.minimum(areas, area) / np.maximum(areas, area), 0.0)
+        return dice * size
+
+    s = sc(sb, sa, cs, csa)
+    return s if ga == 0 else alpha * sc(gb, ga, cg, cga) + (1 - alpha) * s
+
+
+def unpack(bits: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """Packed uint64 rows -> bool masks (N, H, W)."""
+    n = shape[0] * shape[1]
+    return np.unpackbits(bits.view(np.uint8), axis=1, count=n).astype(bool).reshape(len(bits), *shape)
+
+
+class CandidateSet:
+    """The candidate frames of one task under one preset, tiled ``scale`` times."""
+
+    def __init__(self, index, rows: np.ndarray, scale: int = 1) -> None:
+        rows = np.tile(rows, scale)
+        self.rows = rows
+        self.sb = np.ascontiguousarray(index.static_bits[rows])
+        self.sa = np.asarray(index.static_area[rows])
+        self.gb = np.ascontiguousarray(index.gripper_bits[rows])
+        self.ga = np.asarray(index.gripper_area[rows])
+        self._bool = None
+
+    def bool_masks(self):
+        if self._bool is None:
+            self._bool = (unpack(self.sb, SHAPES[0]), unpack(self.gb, SHAPES[1]))
+        return self._bool
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+
+def search_once(impl: str, cands: CandidateSet, q: dict, alpha: float) -> tuple[int, float]:
+    """(best candidate, seconds) of one search."""
+    if impl == "naive":
+        st, gr = cands.bool_masks()
+        t0 = time.perf_counter()
+        best, best_s = -1, -1.0
+        for i in range(len(cands)):
+            s = similarity_naive(q["g"], q["s"], gr[i], st[i], alpha)
+            if s > best_s:
+                best, best_s = i, s
+        return best, time.perf_counter() - t0
+    fn = similarity if impl == "packed" else similarity_full_width
+    t0 = time.perf_counter()
+    sims = fn(q["gb"], q["ga"], q["sb"], q["sa"], cands.gb, cands.ga, cands.sb, cands.sa, alpha)
+    best = int(np.argmax(sims))
+    return best, time.perf_counter() - t0
+
+
+def task_rows(index, policy, task: str) -> np.ndarray:
+    return policy.candidates(task, None).rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m policy.bench_search", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--segmenter", default="hsv", help="whose mask index to search (default hsv)")
+    ap.add_argument("--data", default="data/calvin_like")
+    ap.add_argument("--queries", type=int, default=300, help="queries per setting for the packed implementations")
+    ap.add_argument("--naive-queries", type=int, default=20, help="queries per setting for the naive one")
+    ap.add_argument("--scales", default="1,2,5,10", help="data sizes for the growth table, in multiples of the data set")
+    ap.add_argument("--alpha", type=float, default=0.9)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--json", default="results/performance/search.json")
+    ap.add_argument("--md", default="results/performance.md", help="file whose search section is (re)written")
+    a = ap.parse_args(argv)
+    try:
+        scales = sorted({int(x) for x in a.scales.split(",") if x.strip()})
+    except ValueError:
+        ap.error(f"--scales must be comma-separated integers, got {a.scales!r}")
+    if not scales or scales[0] < 1:
+        ap.error(f"--scales must be integers >= 1, got {a.scales!r}")
+    if a.queries < 1 or a.naive_queries < 1:
+        ap.error(f"--queries and --naive-queries must be >= 1, got {a.queries}, {a.naive_queries}")
+    command = " ".join(["python -m policy.bench_search", *(shlex.quote(x) for x in (argv if argv is not None else sys.argv[1:]))])
+
+    from policy.config import PRESETS, SearchConfig
+    from policy.eval import ensure_data
+    from policy.index import build_index
+    from policy.search_policy import SearchPolicy
+
+    pinned = pin_one_core()
+    ensure_data(Path(a.data), workers=min(2, os.cpu_count() or 1))
+    index = build_index(a.data, a.segmenter, workers=1)
+    settings = {"paper": PRESETS["paper"],
+                "all": SearchConfig(fraction=1.0, stride=1, max_offset=10_000, min_remaining=0)}
+    tasks = sorted({w.task for w in index.windows})
+    rng = np.random.default_rng(a.seed)
+
+    # queries: a random stored frame of a random window of a random task; candidates: that task's others
+    def make_queries(n):
+        out = []
+        for _ in range(n):
+            task = tasks[rng.integers(len(tasks))]
+            wins = index.windows_for(task)
+            w = index.windows[wins[rng.integers(len(wins))]]
+            r = w.row + int(rng.integers(w.length))
+            st, gr = index.static_bits[r], index.gripper_bits[r]
+            out.append({"task": task, "row": r, "sb": np.asarray(st), "sa": int(index.static_area[r]),
+                        "gb": np.asarray(gr), "ga": int(index.gripper_area[r])})
+        return out
+
+    queries = make_queries(a.queries)
+    for q in queries:
+        q["s"] = unpack(q["sb"][None], SHAPES[0])[0]
+        q["g"] = unpack(q["gb"][None], SHAPES[1])[0]
+
+    policies = {name: SearchPolicy(index, None, cfg) for name, cfg in settings.items()}
+    cand_cache: dict[tuple, CandidateSet] = {}
+
+    def cands(setting, task, scale):
+        key = (setting, task, scale)
+        if key not in cand_cache:
+            rows = task_rows(index, policies[setting], task)
+            cand_cache[key] = CandidateSet(index, rows, scale)
+        return cand_cache[key]
+
+    def run(setting: str, scale: int, impl: str) -> dict:
+        qs = queries[: a.naive_queries] if impl == "naive" else queries
+        times, bests, sizes = [], [], []
+        for q in qs:
+            c = cands(setting, q["task"], scale)
+            b, t = search_once(impl, c, q, a.alpha)
+            times.append(t)
+            bests.append(b)
+            sizes.append(len(c))
+        ms = np.array(times) * 1e3
+        return {"setting": setting, "scale": scale, "impl": impl, "queries": len(qs),
+                "candidates_mean": float(np.mean(sizes)), "p50_ms": float(np.median(ms)),
+                "p95_ms": float(np.percentile(ms, 95)), "mean_ms": float(ms.mean()), "bests": bests}
+
+    from tqdm import tqdm
+
+    jobs = [("paper", 1, impl) for impl in IMPLS] + [("all", s, impl) for s in scales for impl in IMPLS]
+    rows = []
+    t_start = time.perf_counter()
+    for setting, scale, impl in tqdm(jobs, desc="search benchmark", unit="setting"):
+        for q in queries:  # warm caches / build candidate sets outside the timings
+            cands(setting, q["task"], scale)
+        rows.append(run(setting, scale, impl))
+        if impl == "naive":  # the bool masks are large: free them before the next scale
+            for c in cand_cache.values():
+                c._bool = None
+    # agreement: every implementation's best match scores as high as the naive one's on the shared queries
+    agree = {}
+    for setting, scale in {(r["setting"], r["scale"]) for r in rows}:
+        by = {r["impl"]: r["bests"] for r in rows if r["setting"] == setting and r["scale"] == scale}
+        n = len(by["naive"])
+        agree[f"{setting}x{scale}"] = all(
+            _same_score(cands(setting, queries[i]["task"], scale), queries[i], by["naive"][i], by[impl][i], a.alpha)
+            for impl in ("packed", "packed-full") for i in range(n))
+    for r in rows:
+        del r["bests"]
+    frames = index.rows
+    payload = {"command": command, "machine": f"{platform.machine()}, {os.cpu_count()} cores, "
+                                              f"Python {platform.python_version()}, numpy {np.__version__}",
+               "pinned": pinned, "load_at_start": os.getloadavg()[0] if hasattr(os, "getloadavg") else None,
+               "index_frames": frames, "tasks": len(tasks), "alpha": a.alpha, "seed": a.seed,
+               "rows": rows, "best_match_agrees": agree, "seconds": round(time.perf_counter() - t_start, 1)}
+    out = Path(a.json)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    from sim.cache import atomic_write_text
+
+    atomic_write_text(out, json.dumps(payload, indent=2) + "\n")
+    md = markdown(payload, out)
+    from policy.report import insert
+
+    insert(Path(a.md), md, BEGIN, END, title=TITLE)
+    print(md)
+    return 0
+
+
+def _same_score(c: CandidateSet, q: dict, i: int, j: int, alpha: float) -> bool:
+    """Candidates ``i`` and ``j`` score the same against query ``q`` (ties may pick either)."""
+    if i == j:
+        return True
+    st, gr = unpack(c.sb[[i, j]], SHAPES[0]), unpack(c.gb[[i, j]], SHAPES[1])
+    si = similarity_naive(q["g"], q["s"], gr[0], st[0], alpha)
+    sj = similarity_naive(q["g"], q["s"], gr[1], st[1], alpha)
+    return abs(si - sj) < 1e-9
+
+
+def markdown(p: dict, json_path: Path) -> str:
+    rows = {(r["setting"], r["scale"], r["impl"]): r for r in p["rows"]}
+    L = ["## Search", "",
+         f"Command: `{p['command']}` (raw numbers: [{json_path.name}]({json_path.as_posix().removeprefix('results/')}))  ",
+         f"Machine: {p['machine']}; {p['pinned']}; load average at start {p['load_at_start']:.2f}. Index: "
+         f"{p['index_frames']} frames of {p['tasks']} tasks (hsv masks, scenes A-C). One search = one live frame "
+         "(both views) against every candidate frame of the task, best match taken.", "",
+         "| candidates | frames per search (mean) | naive p50 / p95 ms | packed, all words p50 / p95 ms | "
+         "packed (policy) p50 / p95 ms | speed-up vs naive (p50) |",
+         "|---|---|---|---|---|---|"]
+    keys = [("paper", 1)] + sorted({(s, k) for s, k, _ in rows if s == "all"}, key=lambda x: x[1])
+    for s, k in keys:
+        n, f, pk = rows[(s, k, "naive")], rows[(s, k, "packed-full")], rows[(s, k, "packed")]
+        name = "paper (20 %, stride 4)" if s == "paper" else f"all frames x{k}"
+        L.append(f"| {name} | {pk['candidates_mean']:.0f} | {n['p50_ms']:.2f} / {n['p95_ms']:.2f} | "
+                 f"{f['p50_ms']:.3f} / {f['p95_ms']:.3f} | {pk['p50_ms']:.3f} / {pk['p95_ms']:.3f} | "
+                 f"{n['p50_ms'] / pk['p50_ms']:.0f}x |")
+    one = rows[("all", 1, "packed")]
+    ok = all(p["best_match_agrees"].values())
+    L += ["", f"All frames of the default data set, the policy's search: **{one['p50_ms']:.3f} ms** p50 "
+              f"(goal: at most 0.5 ms), {rows[('all', 1, 'naive')]['p50_ms'] / one['p50_ms']:.0f}x the naive one "
+              "(goal: at least 10x), both measured in this run. Best matches agree with the naive search on every "
+              f"shared query: {'yes' if ok else 'NO'}. The paper reports 1.4-1.9 ms per search on its subset "
+              "(with file reads and segmentation inside).",
+          f"Queries: {p['rows'][-1]['queries']} per setting ({rows[('all', 1, 'naive')]['queries']} for naive)."]
+    return "\n".join(L)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
