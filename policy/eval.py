@@ -2,6 +2,7 @@
 
     python -m policy.eval --segmenter hsv                       # protocol tasks, 34 x 10 rollouts
     python -m policy.eval --segmenter hsv --protocol chains --episodes 100 --workers 2
+    python -m policy.eval --segmenter hsv --protocol chains --executor ray --address auto --workers 64
 
 A run folder (``--out``, default runs/eval/<segmenter>-<protocol>-<search>-seed<seed>) receives
 config.json, episodes.jsonl (one line per finished episode, appended as episodes end), and at the
@@ -115,6 +116,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--max-steps", type=int, default=360, help="steps per subtask (default 360)")
     ap.add_argument("--search", default="paper", help="search preset paper|full, with options: full:alpha=0.99")
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
+    ap.add_argument("--executor", default="local", help="local (processes on this machine, default) or ray")
+    ap.add_argument("--address", help="Ray cluster address, e.g. auto (with --executor ray; default: a local Ray)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--data", default=DEFAULT_DATA, help=f"data-set folder (default {DEFAULT_DATA}; built if missing)")
     ap.add_argument("--out", help="run folder (default runs/eval/<segmenter>-<protocol>-<search>-seed<seed>)")
@@ -162,6 +165,9 @@ def main(argv=None) -> int:
 
         segmenter = from_spec(args.segmenter)
         search = parse_search(args.search)
+        from sim.executor import check_executor
+
+        check_executor(args.executor, args.address)
     except ValueError as e:
         return _fail(str(e))
     for name in ("max_steps", "workers"):
@@ -243,16 +249,11 @@ def main(argv=None) -> int:
             if len(done) % SUMMARY_EVERY == 0 and len(done) < len(eps):
                 summarise()  # a partial summary, so that a long run can be looked at (and reported) as it goes
 
-        if args.workers <= 1 or len(jobs) <= 1:
-            _init_worker(*init)
-            for job in jobs:
-                handle(_run_one(job))
-        else:
-            import multiprocessing as mp
+        from sim.executor import parallel_map
 
-            with mp.get_context("spawn").Pool(min(args.workers, len(jobs)), _init_worker, init) as pool:
-                for row in pool.imap_unordered(_run_one, jobs, chunksize=1):
-                    handle(row)
+        for row in parallel_map(_run_one, jobs, workers=args.workers, executor=args.executor, address=args.address,
+                                initializer=_init_worker, initargs=init):
+            handle(row)
     bar.close()
     summarise()
     s = json.loads((out / "summary.json").read_text())

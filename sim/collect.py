@@ -129,10 +129,12 @@ def _seed(settings: Settings, unit: Unit) -> np.random.SeedSequence:
 
 
 def run_unit(args) -> dict:
-    """Worker: record one unit into ``staging``; return its metadata (no images cross processes)."""
+    """Worker: record one unit into ``staging`` and return its metadata (no images cross processes);
+    with ``staging=None`` (Ray workers, which may not share this disk) the frames come back too, as
+    the bytes of their files."""
     settings, unit, staging, instructions = args
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    from sim.dataset import frame_arrays, write_frame
+    from sim.dataset import frame_arrays, frame_file_bytes, write_frame
     from sim.play import record_session
     from sim.world import DeskWorld
 
@@ -143,14 +145,18 @@ def run_unit(args) -> dict:
     t0 = time.perf_counter()
     rec = record_session(world, rng, unit.focus, extra_tasks=settings.extra_tasks if unit.split == "training" else 0,
                          render=True, depth=settings.depth)
-    staging = Path(staging)
-    if staging.exists():
-        shutil.rmtree(staging)
-    staging.mkdir(parents=True)
-    for i in range(len(rec.frames)):
-        write_frame(staging / f"{i:07d}.npz", frame_arrays(rec.frames, i))
+    frame_bytes = None
+    if staging is None:
+        frame_bytes = [frame_file_bytes(frame_arrays(rec.frames, i)) for i in range(len(rec.frames))]
+    else:
+        staging = Path(staging)
+        if staging.exists():
+            shutil.rmtree(staging)
+        staging.mkdir(parents=True)
+        for i in range(len(rec.frames)):
+            write_frame(staging / f"{i:07d}.npz", frame_arrays(rec.frames, i))
     phrasing = {w.task: instructions[w.task][int(rng.integers(len(instructions[w.task])))] for w in rec.windows}
-    return {"unit": unit, "n_frames": len(rec.frames), "scene": rec.scene,
+    return {"unit": unit, "n_frames": len(rec.frames), "scene": rec.scene, "frame_bytes": frame_bytes,
             "windows": [(w.task, w.start, w.end) for w in rec.windows], "attempts": rec.attempts,
             "instructions": phrasing, "seconds": time.perf_counter() - t0}
 
@@ -160,10 +166,15 @@ def _commit(writer, result: dict, staging: Path) -> None:
     from sim.dataset import frame_path
     from sim.play import Recording, Window
 
+    from sim.cache import atomic_write_bytes
+
     unit = result["unit"]
     start = int(writer.manifest["next_frame"])
     for i in range(result["n_frames"]):
-        os.replace(staging / f"{i:07d}.npz", frame_path(writer.dir, start + i))
+        if result.get("frame_bytes") is not None:  # frames sent back by a Ray worker
+            atomic_write_bytes(frame_path(writer.dir, start + i), result["frame_bytes"][i])
+        else:
+            os.replace(staging / f"{i:07d}.npz", frame_path(writer.dir, start + i))
     rec = Recording(scene=result["scene"], windows=[Window(*w) for w in result["windows"]],
                     attempts=[tuple(a) for a in result["attempts"]])
     rec.frames = [None] * result["n_frames"]  # frames are already in place
@@ -171,9 +182,12 @@ def _commit(writer, result: dict, staging: Path) -> None:
     shutil.rmtree(staging, ignore_errors=True)
 
 
-def collect(out: Path, settings: Settings, workers: int, instructions: dict[str, list[str]], embed: bool = True) -> dict:
-    """Generate (or resume) the data set in ``out``; return a summary."""
+def collect(out: Path, settings: Settings, workers: int, instructions: dict[str, list[str]], embed: bool = True,
+            executor: str = "local", address: str | None = None) -> dict:
+    """Generate (or resume) the data set in ``out``; return a summary. ``executor``: see sim.executor."""
     from tqdm import tqdm
+
+    from sim.executor import parallel_map
 
     from sim.dataset import SplitWriter
 
@@ -193,7 +207,8 @@ def collect(out: Path, settings: Settings, workers: int, instructions: dict[str,
     todo = [u for u in units(settings) if u.key not in writers[u.split].done_keys]
     total = len(units(settings))
     t0 = time.perf_counter()
-    jobs = [(settings, u, str(out / u.split / ".staging" / u.key), instructions) for u in todo]
+    staged = executor == "local"
+    jobs = [(settings, u, str(out / u.split / ".staging" / u.key) if staged else None, instructions) for u in todo]
     bar = tqdm(total=total, initial=total - len(todo), desc="recordings", unit="rec")
     frames = windows = 0
 
@@ -206,15 +221,8 @@ def collect(out: Path, settings: Settings, workers: int, instructions: dict[str,
         bar.update(1)
         bar.set_postfix(frames=frames, windows=windows)
 
-    if workers <= 1:
-        for job in jobs:
-            handle(run_unit(job))
-    else:
-        import multiprocessing as mp
-
-        with mp.get_context("spawn").Pool(workers) as pool:
-            for result in pool.imap(run_unit, jobs, chunksize=1):
-                handle(result)
+    for result in parallel_map(run_unit, jobs, workers=workers, executor=executor, address=address, ordered=True):
+        handle(result)
     bar.close()
     if embed:
         _embed(out, writers)
@@ -254,6 +262,8 @@ def parse_args(argv=None) -> tuple[argparse.Namespace, Settings]:
     ap.add_argument("--val-per-task", type=int, help="validation recordings per task and scene")
     ap.add_argument("--extra-tasks", type=int, help="random tasks after the focus task in a training recording")
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
+    ap.add_argument("--executor", default="local", help="local (processes on this machine) or ray")
+    ap.add_argument("--address", help="Ray cluster address (with --executor ray; default: start a local Ray)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--depth", action="store_true", help="also store depth images")
     ap.add_argument("--instructions", help="train instruction set (JSON task -> phrasings; default: lang/data/train.json)")
@@ -284,6 +294,12 @@ def parse_args(argv=None) -> tuple[argparse.Namespace, Settings]:
                  "the held-out scene must stay out of the training split")
     if args.workers < 1:
         ap.error(f"--workers must be >= 1, got {args.workers}")
+    from sim.executor import check_executor
+
+    try:
+        check_executor(args.executor, args.address)
+    except ValueError as e:
+        ap.error(str(e))
     path = Path(args.instructions) if args.instructions else default_instructions_path()
     if path is None:
         ap.error("no instruction set found (lang/data/train.json); give --instructions PATH")
@@ -318,7 +334,8 @@ def main(argv=None) -> int:
     settings = Settings(**{**asdict(settings), "instructions": digest})
     out = Path(args.out)
     try:
-        summary = collect(out, settings, args.workers, instructions, embed=not args.no_embed)
+        summary = collect(out, settings, args.workers, instructions, embed=not args.no_embed,
+                          executor=args.executor, address=args.address)
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -62,10 +62,15 @@ def frame_arrays(frames, i: int) -> dict[str, np.ndarray]:
     return out
 
 
-def write_frame(path: Path, arrays: dict[str, np.ndarray]) -> None:
+def frame_file_bytes(arrays: dict[str, np.ndarray]) -> bytes:
+    """The bytes of a frame's .npz file."""
     buf = io.BytesIO()
     np.savez_compressed(buf, **arrays)
-    atomic_write_bytes(path, buf.getvalue())
+    return buf.getvalue()
+
+
+def write_frame(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    atomic_write_bytes(path, frame_file_bytes(arrays))
 
 
 # --------------------------------------------------------------------------- writer
