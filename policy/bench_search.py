@@ -74,36 +74,39 @@ def unpack(bits: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
 
 
 class CandidateSet:
-    """The candidate frames of one task under one preset, tiled ``scale`` times."""
+    """The candidate frames of one task under one preset, tiled ``scale`` times (the packed arrays
+    really are tiled; the naive search loops ``scale`` times over the boolean masks of one copy)."""
 
     def __init__(self, index, rows: np.ndarray, scale: int = 1) -> None:
+        self.base, self.scale = np.asarray(rows), scale
         rows = np.tile(rows, scale)
         self.rows = rows
         self.sb = np.ascontiguousarray(index.static_bits[rows])
         self.sa = np.asarray(index.static_area[rows])
         self.gb = np.ascontiguousarray(index.gripper_bits[rows])
         self.ga = np.asarray(index.gripper_area[rows])
-        self._bool = None
 
-    def bool_masks(self):
-        if self._bool is None:
-            self._bool = (unpack(self.sb, SHAPES[0]), unpack(self.gb, SHAPES[1]))
-        return self._bool
+    def bool_masks(self) -> tuple[np.ndarray, np.ndarray]:
+        """Boolean (static, gripper) masks of one copy of the candidates."""
+        n = len(self.base)
+        return unpack(self.sb[:n], SHAPES[0]), unpack(self.gb[:n], SHAPES[1])
 
     def __len__(self) -> int:
         return len(self.rows)
 
 
-def search_once(impl: str, cands: CandidateSet, q: dict, alpha: float) -> tuple[int, float]:
-    """(best candidate, seconds) of one search."""
+def search_once(impl: str, cands: CandidateSet, q: dict, alpha: float, masks=None) -> tuple[int, float]:
+    """(best candidate, seconds) of one search; ``masks``: ``cands.bool_masks()``, for the naive one."""
     if impl == "naive":
-        st, gr = cands.bool_masks()
+        st, gr = masks if masks is not None else cands.bool_masks()
+        n = len(st)
         t0 = time.perf_counter()
         best, best_s = -1, -1.0
-        for i in range(len(cands)):
-            s = similarity_naive(q["g"], q["s"], gr[i], st[i], alpha)
-            if s > best_s:
-                best, best_s = i, s
+        for k in range(cands.scale):
+            for i in range(n):
+                s = similarity_naive(q["g"], q["s"], gr[i], st[i], alpha)
+                if s > best_s:
+                    best, best_s = k * n + i, s
         return best, time.perf_counter() - t0
     fn = similarity if impl == "packed" else similarity_full_width
     t0 = time.perf_counter()
@@ -170,49 +173,48 @@ def main(argv: list[str] | None = None) -> int:
         q["g"] = unpack(q["gb"][None], SHAPES[1])[0]
 
     policies = {name: SearchPolicy(index, None, cfg) for name, cfg in settings.items()}
-    cand_cache: dict[tuple, CandidateSet] = {}
-
-    def cands(setting, task, scale):
-        key = (setting, task, scale)
-        if key not in cand_cache:
-            rows = task_rows(index, policies[setting], task)
-            cand_cache[key] = CandidateSet(index, rows, scale)
-        return cand_cache[key]
-
-    def run(setting: str, scale: int, impl: str) -> dict:
-        qs = queries[: a.naive_queries] if impl == "naive" else queries
-        times, bests, sizes = [], [], []
-        for q in qs:
-            c = cands(setting, q["task"], scale)
-            b, t = search_once(impl, c, q, a.alpha)
-            times.append(t)
-            bests.append(b)
-            sizes.append(len(c))
-        ms = np.array(times) * 1e3
-        return {"setting": setting, "scale": scale, "impl": impl, "queries": len(qs),
-                "candidates_mean": float(np.mean(sizes)), "p50_ms": float(np.median(ms)),
-                "p95_ms": float(np.percentile(ms, 95)), "mean_ms": float(ms.mean()), "bests": bests}
+    by_task: dict[str, list[int]] = {}
+    for qi, q in enumerate(queries):
+        by_task.setdefault(q["task"], []).append(qi)
+    naive_ids = set(range(min(a.naive_queries, len(queries))))
 
     from tqdm import tqdm
 
-    jobs = [("paper", 1, impl) for impl in IMPLS] + [("all", s, impl) for s in scales for impl in IMPLS]
-    rows = []
+    combos = [("paper", 1)] + [("all", k) for k in scales]
+    rows, agree = [], {}
     t_start = time.perf_counter()
-    for setting, scale, impl in tqdm(jobs, desc="search benchmark", unit="setting"):
-        for q in queries:  # warm caches / build candidate sets outside the timings
-            cands(setting, q["task"], scale)
-        rows.append(run(setting, scale, impl))
-        if impl == "naive":  # the bool masks are large: free them before the next scale
-            for c in cand_cache.values():
-                c._bool = None
-    # agreement: every implementation's best match scores as high as the naive one's on the shared queries
-    agree = {}
-    for setting, scale in {(r["setting"], r["scale"]) for r in rows}:
-        by = {r["impl"]: r["bests"] for r in rows if r["setting"] == setting and r["scale"] == scale}
-        n = len(by["naive"])
-        agree[f"{setting}x{scale}"] = all(
-            _same_score(cands(setting, queries[i]["task"], scale), queries[i], by["naive"][i], by[impl][i], a.alpha)
-            for impl in ("packed", "packed-full") for i in range(n))
+    bar = tqdm(total=len(combos) * len(by_task), desc="search benchmark", unit="task")
+    for setting, scale in combos:
+        times = {impl: {} for impl in IMPLS}
+        bests = {impl: {} for impl in IMPLS}
+        sizes = {}
+        ok = True
+        for task, qids in by_task.items():  # one task's candidates in memory at a time
+            c = CandidateSet(index, policies[setting].candidates(task, None).rows, scale)
+            masks = c.bool_masks() if naive_ids & set(qids) else None
+            for impl in IMPLS:
+                for qi in qids:
+                    if impl == "naive" and qi not in naive_ids:
+                        continue
+                    bests[impl][qi], times[impl][qi] = search_once(impl, c, queries[qi], a.alpha, masks)
+                    sizes[qi] = len(c)
+            for qi in qids:  # the packed searches find a match as good as the naive one
+                if qi in naive_ids:
+                    ok &= all(_same_score(c, queries[qi], bests["naive"][qi], bests[impl][qi], a.alpha)
+                              for impl in ("packed", "packed-full"))
+            del c, masks
+            bar.update(1)
+        agree[f"{setting}x{scale}"] = bool(ok)
+        shared = sorted(times["naive"])
+        for impl in IMPLS:
+            ms = np.array(list(times[impl].values())) * 1e3
+            rows.append({"setting": setting, "scale": scale, "impl": impl, "queries": len(ms),
+                         "candidates_mean": float(np.mean([sizes[q] for q in times[impl]])),
+                         "p50_ms": float(np.median(ms)), "p95_ms": float(np.percentile(ms, 95)),
+                         "mean_ms": float(ms.mean()), "bests": None,
+                         # per query, naive time / this time, on the queries both answered
+                         "speedup_vs_naive_median": float(np.median([times["naive"][q] / times[impl][q] for q in shared]))})
+    bar.close()
     for r in rows:
         del r["bests"]
     frames = index.rows
@@ -252,7 +254,7 @@ def markdown(p: dict, json_path: Path) -> str:
          f"{p['index_frames']} frames of {p['tasks']} tasks (hsv masks, scenes A-C). One search = one live frame "
          "(both views) against every candidate frame of the task, best match taken.", "",
          "| candidates | frames per search (mean) | naive p50 / p95 ms | packed, all words p50 / p95 ms | "
-         "packed (policy) p50 / p95 ms | speed-up vs naive (p50) |",
+         "packed (policy) p50 / p95 ms | speed-up of the policy's search vs naive |",
          "|---|---|---|---|---|---|"]
     keys = [("paper", 1)] + sorted({(s, k) for s, k, _ in rows if s == "all"}, key=lambda x: x[1])
     for s, k in keys:
@@ -260,15 +262,16 @@ def markdown(p: dict, json_path: Path) -> str:
         name = "paper (20 %, stride 4)" if s == "paper" else f"all frames x{k}"
         L.append(f"| {name} | {pk['candidates_mean']:.0f} | {n['p50_ms']:.2f} / {n['p95_ms']:.2f} | "
                  f"{f['p50_ms']:.3f} / {f['p95_ms']:.3f} | {pk['p50_ms']:.3f} / {pk['p95_ms']:.3f} | "
-                 f"{n['p50_ms'] / pk['p50_ms']:.0f}x |")
+                 f"{pk['speedup_vs_naive_median']:.0f}x |")
     one = rows[("all", 1, "packed")]
     ok = all(p["best_match_agrees"].values())
     L += ["", f"All frames of the default data set, the policy's search: **{one['p50_ms']:.3f} ms** p50 "
-              f"(goal: at most 0.5 ms), {rows[('all', 1, 'naive')]['p50_ms'] / one['p50_ms']:.0f}x the naive one "
+              f"(goal: at most 0.5 ms), {one['speedup_vs_naive_median']:.0f}x the naive one "
               "(goal: at least 10x), both measured in this run. Best matches agree with the naive search on every "
               f"shared query: {'yes' if ok else 'NO'}. The paper reports 1.4-1.9 ms per search on its subset "
               "(with file reads and segmentation inside).",
-          f"Queries: {p['rows'][-1]['queries']} per setting ({rows[('all', 1, 'naive')]['queries']} for naive)."]
+          f"Queries: {p['rows'][-1]['queries']} per setting ({rows[('all', 1, 'naive')]['queries']} of them also for "
+          "naive); speed-up: the median over those shared queries of naive time / packed time."]
     return "\n".join(L)
 
 

@@ -73,7 +73,7 @@ def test_the_word_range_cut_and_the_full_width_search_find_the_naive_best_match(
             qg[:] = False  # the static-only rule
         sb, gb = pack(st), pack(gr)
         c = CandidateSet.__new__(CandidateSet)
-        c.rows, c.sb, c.gb, c.sa, c.ga, c._bool = np.arange(60), sb, gb, popcount(sb), popcount(gb), None
+        c.rows, c.base, c.scale, c.sb, c.gb, c.sa, c.ga = np.arange(60), np.arange(60), 1, sb, gb, popcount(sb), popcount(gb)
         q = {"s": qs, "g": qg, "sb": pack(qs), "gb": pack(qg), "sa": int(qs.sum()), "ga": int(qg.sum())}
         want = [similarity_naive(qg, qs, gr[i], st[i], 0.9) for i in range(60)]
         cut = similarity(q["gb"], q["ga"], q["sb"], q["sa"], gb, c.ga, sb, c.sa, 0.9)
