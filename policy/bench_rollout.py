@@ -19,7 +19,6 @@ Writes a JSON file and its section of results/performance.md.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import shlex
@@ -175,17 +174,9 @@ def main(argv: list[str] | None = None) -> int:
         results.append(measure(str(index.folder), spec, a.search, jobs, a.max_steps, a.processes))
     payload = {"command": command, "machine": f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}",
                "load_at_start": load0, "search": a.search, "max_steps": a.max_steps, "results": results}
-    from policy.report import insert
-    from sim.cache import atomic_write_text
+    from policy.bench_search import write_results
 
-    out = Path(a.json)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(out, json.dumps(payload, indent=2) + "\n")
-    md = markdown(payload, out)
-    from policy.bench_search import TITLE
-
-    insert(Path(a.md), md, BEGIN, END, title=TITLE)
-    print(md)
+    write_results(payload, Path(a.json), Path(a.md), markdown, BEGIN, END)
     return 0
 
 

@@ -223,17 +223,20 @@ def main(argv: list[str] | None = None) -> int:
                "pinned": pinned, "load_at_start": os.getloadavg()[0] if hasattr(os, "getloadavg") else None,
                "index_frames": frames, "tasks": len(tasks), "alpha": a.alpha, "seed": a.seed,
                "rows": rows, "best_match_agrees": agree, "seconds": round(time.perf_counter() - t_start, 1)}
-    out = Path(a.json)
-    out.parent.mkdir(parents=True, exist_ok=True)
+    write_results(payload, Path(a.json), Path(a.md), markdown, BEGIN, END)
+    return 0
+
+
+def write_results(payload: dict, json_path: Path, md_path: Path, render, begin: str, end: str) -> None:
+    """A benchmark's JSON file, and its section (``render(payload, json_path)``) of ``md_path``."""
+    from policy.report import insert
     from sim.cache import atomic_write_text
 
-    atomic_write_text(out, json.dumps(payload, indent=2) + "\n")
-    md = markdown(payload, out)
-    from policy.report import insert
-
-    insert(Path(a.md), md, BEGIN, END, title=TITLE)
+    json_path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(json_path, json.dumps(payload, indent=2) + "\n")
+    md = render(payload, json_path)
+    insert(md_path, md, begin, end, title=TITLE)
     print(md)
-    return 0
 
 
 def _same_score(c: CandidateSet, q: dict, i: int, j: int, alpha: float) -> bool:
