@@ -55,13 +55,16 @@ class FinetuneConfig:
     warmup_ratio: float = 0.1
     seed: int = 0
     negatives: int = 1  # cosine_pairs: other-task pairs per phrasing
+    scale: float = 20.0  # mnrl losses: the cosine's multiplier in the softmax (1 / temperature)
 
     def asdict(self) -> dict:
-        """The settings; ``negatives`` only where the loss reads it, so that the cache keys of
-        routers fine-tuned before the field existed stay valid."""
+        """The settings; fields added later only where the loss reads them and they differ from
+        their defaults, so that the cache keys of routers fine-tuned before them stay valid."""
         d = asdict(self)
         if self.loss != "cosine_pairs":
             d.pop("negatives")
+        if not self.loss.startswith("mnrl") or self.scale == 20.0:
+            d.pop("scale")
         return d
 
     def __post_init__(self) -> None:
@@ -73,6 +76,8 @@ class FinetuneConfig:
             raise ValueError(f"batch_size must be an even number >= 4, got {self.batch_size}")
         if not 0 <= self.warmup_ratio < 1:
             raise ValueError(f"warmup_ratio must be in [0, 1), got {self.warmup_ratio}")
+        if self.scale <= 0:
+            raise ValueError(f"scale must be positive, got {self.scale}")
         if self.negatives < 1:
             raise ValueError(f"negatives must be >= 1, got {self.negatives}")
 
@@ -197,7 +202,7 @@ def _loss(model, cfg: FinetuneConfig):
         return losses.BatchHardSoftMarginTripletLoss(model)
     if cfg.loss == "cosine_pairs":
         return losses.CosineSimilarityLoss(model)
-    return losses.MultipleNegativesRankingLoss(model)
+    return losses.MultipleNegativesRankingLoss(model, scale=cfg.scale)
 
 
 def finetune(

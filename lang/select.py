@@ -4,8 +4,10 @@
 candidate in ``CANDIDATES`` (plus the raw encoder as a baseline) through
 :func:`lang.crossval.cross_validate` and writes ``finetune_selection.md`` / ``.json``: held-out
 routing accuracy, ARI / NMI / silhouette of K-Means on each fold's train part, and fine-tuning
-seconds. The best candidate (highest held-out accuracy, then ARI, then fewer seconds) is
-what ``FinetuneConfig``'s defaults should be; the test set is never read here.
+seconds. The chosen candidate (see ``choose``: within one point of the best held-out accuracy,
+the highest silhouette) is what ``FinetuneConfig``'s defaults should be; the test set is never
+read here. Rows of an earlier run with the same encoder, train set, folds and seed are reused
+(``--fresh`` reruns them).
 """
 
 from __future__ import annotations
@@ -35,20 +37,44 @@ CANDIDATES: tuple[FinetuneConfig, ...] = (
     FinetuneConfig(loss="mnrl_distinct", lr=2e-4),
     FinetuneConfig(loss="mnrl_distinct", lr=5e-4),
     FinetuneConfig(loss="mnrl_distinct", lr=1e-3),
+    # a smaller softmax scale (higher temperature) keeps pulling phrasings of a task together after
+    # the ranking is right: tighter clusters; too small (2-3) and held-out accuracy drops
+    FinetuneConfig(loss="mnrl_distinct", lr=5e-4, scale=10.0),
+    FinetuneConfig(loss="mnrl_distinct", lr=5e-4, scale=5.0),
+    FinetuneConfig(loss="mnrl_distinct", lr=1e-3, scale=5.0),
+    FinetuneConfig(loss="mnrl_distinct", lr=5e-4, scale=3.0),
 )
+ACCURACY_SLACK = 0.01  # settings this close to the best held-out accuracy compete on silhouette
 
 
 def _label(cfg: FinetuneConfig | None) -> str:
     if cfg is None:
         return "raw (no fine-tuning)"
     extra = f", margin {cfg.margin}" if cfg.loss == "batch_all_triplet" else ""
+    if cfg.loss.startswith("mnrl") and cfg.scale != 20.0:
+        extra += f", scale {cfg.scale:g}"
     return f"{cfg.loss}, lr {cfg.lr:g}, {cfg.epochs:g} epochs{extra}"
 
 
-def rank_key(row: dict) -> tuple:
-    """Higher held-out accuracy first, then higher ARI, then fewer fine-tuning seconds."""
-    s = row["cv"]
-    return (-round(s["heldout_accuracy"], 6), -round(s["ari"], 6), s["finetune_seconds"])
+def choose(rows: list[dict]) -> dict:
+    """The chosen setting: among those whose held-out accuracy is within ``ACCURACY_SLACK`` of the
+    best, the highest silhouette (the paper's measure of how well tasks separate; the issue's goal
+    sets both), then higher accuracy, then fewer fine-tuning seconds."""
+    best_acc = max(r["cv"]["heldout_accuracy"] for r in rows)
+    close = [r for r in rows if r["cv"]["heldout_accuracy"] >= best_acc - ACCURACY_SLACK]
+    return min(close, key=lambda r: (-round(r["cv"]["silhouette"], 6), -round(r["cv"]["heldout_accuracy"], 6),
+                                     r["cv"]["finetune_seconds"]))
+
+
+def _reusable(path: Path, encoder_id: str, train_sha: str, folds: int, seed: int) -> dict[str, dict]:
+    """Rows of an earlier run of the same encoder, train set, folds and seed, by their config (JSON)."""
+    if not path.is_file():
+        return {}
+    old = json.loads(path.read_text())
+    if (old.get("encoder"), old.get("instructions_sha256"), old.get("n_folds"), old.get("seed")) != \
+            (encoder_id, train_sha, folds, seed):
+        return {}
+    return {json.dumps(r["config"], sort_keys=True): r for r in old.get("rows", []) if "cv" in r}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -59,6 +85,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default="results/lang", help="folder for finetune_selection.md / .json")
     p.add_argument("--limit", type=int, default=None, help="run only the first N candidates (for a quick look)")
+    p.add_argument("--fresh", action="store_true", help="rerun every candidate (default: reuse rows of an earlier "
+                   "run of the same encoder, train set, folds and seed from the output JSON)")
     a = p.parse_args(argv)
     if a.limit is not None and a.limit < 1:
         p.error(f"--limit must be >= 1, got {a.limit}")
@@ -68,8 +96,16 @@ def main(argv: list[str] | None = None) -> int:
     ood = load_ood(OOD_TRAIN_PATH)
     encoder = load_encoder(a.encoder)
     candidates: list[FinetuneConfig | None] = [None, *CANDIDATES[: a.limit]]
+    out = Path(a.out)
+    reuse = {} if a.fresh else _reusable(out / "finetune_selection.json", encoder.identity, fingerprint(train),
+                                         a.folds, a.seed)
     rows = []
     for i, cfg in enumerate(candidates):
+        key = json.dumps(None if cfg is None else cfg.asdict(), sort_keys=True)
+        if key in reuse:
+            print(f"[{i + 1}/{len(candidates)}] {_label(cfg)}: reused from the earlier run", file=sys.stderr, flush=True)
+            rows.append({**reuse[key], "label": _label(cfg)})
+            continue
         print(f"[{i + 1}/{len(candidates)}] {_label(cfg)}", file=sys.stderr, flush=True)
         t0 = time.perf_counter()
         cv = cross_validate(train, encoder=encoder, finetune_config=cfg, n_folds=a.folds, seed=a.seed,
@@ -81,12 +117,17 @@ def main(argv: list[str] | None = None) -> int:
                      "folds": cv.folds, "heldout_errors": cv.heldout_errors,
                      "seconds": round(time.perf_counter() - t0, 1)})
     tuned = [r for r in rows if r["config"] is not None]
-    best = min(tuned, key=rank_key)
+    best = choose(tuned)
     for r in rows:  # keep the JSON small: misrouted phrasings only for the chosen setting
-        r["n_heldout_errors"] = len(r["heldout_errors"])
+        if "heldout_errors" in r:
+            r["n_heldout_errors"] = len(r["heldout_errors"])
         if r is not best:
-            del r["heldout_errors"]
-    out = Path(a.out)
+            r.pop("heldout_errors", None)
+    if "heldout_errors" not in best:  # chosen from a reused row without its errors: rerun it
+        cfg = FinetuneConfig.from_dict(best["config"])
+        cv = cross_validate(train, encoder=encoder, finetune_config=cfg, n_folds=a.folds, seed=a.seed, ood_texts=ood)
+        best["heldout_errors"] = cv.heldout_errors
+        best["n_heldout_errors"] = len(cv.heldout_errors)
     out.mkdir(parents=True, exist_ok=True)
     payload = {"command": command, "encoder": encoder.identity, "instructions_sha256": fingerprint(train),
                "n_folds": a.folds, "seed": a.seed, "machine": platform.platform(), "rows": rows, "best": best["label"],
@@ -116,7 +157,8 @@ def main(argv: list[str] | None = None) -> int:
         lines.append(f"| {r['label']}{mark} | {s['heldout_accuracy']:.3f} | {s['ari']:.3f} | {s['nmi']:.3f} | "
                      f"{s['silhouette']:.3f} | {s['finetune_seconds']:.1f} | {s['heldout_cos_q01']:.3f} | "
                      f"{s['ood_over_q01']:.2f} |")
-    lines += ["", f"Chosen: {best['label']} (highest held-out accuracy, then ARI, then time).", "",
+    lines += ["", f"Chosen: {best['label']} (among the settings within {100 * ACCURACY_SLACK:g} points of the best "
+              "held-out accuracy, the highest silhouette; then accuracy, then time).", "",
               f"Held-out train phrasings the chosen setting misroutes ({len(best['heldout_errors'])}):", ""]
     lines += [f"- \"{e['instruction']}\" ({e['task']}) -> {e['routed']}" for e in best["heldout_errors"]]
     lines.append("")

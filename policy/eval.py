@@ -7,7 +7,9 @@
 A run folder (``--out``, default runs/eval/<segmenter>-<protocol>-<search>-seed<seed>) receives
 config.json, episodes.jsonl (one line per finished episode, appended as episodes end), and at the
 end summary.json and summary.md. A rerun with the same settings continues: finished episodes are
-kept, a half-written last line is dropped, nothing is duplicated. When the data set (``--data``)
+kept, a half-written last line is dropped, nothing is duplicated. Finished episodes whose
+instructions the router now routes otherwise (it was refitted since) are run again; their old
+rows move to episodes.rerouted.jsonl. When the data set (``--data``)
 does not exist, the default one is built first (``python -m sim.collect``).
 """
 
@@ -23,6 +25,7 @@ from typing import Any
 
 DEFAULT_DATA = "data/calvin_like"
 RESULT_FILE = "episodes.jsonl"
+STALE_FILE = "episodes.rerouted.jsonl"  # rows set aside because the router now routes them otherwise
 SUMMARY_EVERY = 20  # episodes between partial summaries
 
 _worker: dict[str, Any] = {}
@@ -95,6 +98,29 @@ def read_rows(path: Path) -> list[dict]:
             seen.add(r["id"])
             unique.append(r)
     return unique
+
+
+def rerouted(rows, routes: dict[str, str]) -> list[dict]:
+    """Rows whose reached subtasks were routed otherwise than ``routes`` route them now (the router
+    changed since they ran); subtasks after a failure were never run, so their routes do not count."""
+    out = []
+    for r in rows:
+        reached = min(len(r["instructions"]), int(r["completed"]) + 1)
+        if [routes.get(i) for i in r["instructions"][:reached]] != list(r["routed"][:reached]):
+            out.append(r)
+    return out
+
+
+def drop_rows(path: Path, stale_path: Path, ids: set[int]) -> None:
+    """Move the rows with ``ids`` from ``path`` to the end of ``stale_path`` (which keeps them all)."""
+    from sim.cache import atomic_write_text
+
+    rows = read_rows(path)
+    with open(stale_path, "a") as f:
+        for r in rows:
+            if r["id"] in ids:
+                append_row(f, r)
+    atomic_write_text(path, "".join(json.dumps(r) + "\n" for r in rows if r["id"] not in ids))
 
 
 def append_row(f, row: dict) -> None:
@@ -220,6 +246,13 @@ def main(argv=None) -> int:
         atomic_write_text(cfg_path, json.dumps(config, indent=1) + "\n")
     results = out / RESULT_FILE
     done = {r["id"]: r for r in read_rows(results)}
+    stale = rerouted(done.values(), routes)
+    if stale:
+        print(f"{out}: {len(stale)} finished episodes were routed differently by the router of their time "
+              f"(e.g. {stale[0]['instructions']} -> {stale[0]['routed']}); they run again, and the old rows are kept in "
+              f"{STALE_FILE}", file=sys.stderr)
+        drop_rows(results, out / STALE_FILE, {r["id"] for r in stale})
+        done = {r["id"]: r for r in read_rows(results)}
     todo = [e for e in eps if e.id not in done]
     print(f"{args.protocol}: {len(eps)} episodes, {len(done)} already done; segmenter {segmenter.label()}, "
           f"index {index.folder.name} ({len(index)} windows, {index.rows} frames)", file=sys.stderr)

@@ -236,3 +236,30 @@ def test_failures_of_misrouted_subtasks_count_as_routing():
            "switches": 4, "success": False}
     ok = {**row, "id": 1, "routed": ["open_drawer"]}
     assert summarize([row, ok], {"protocol": "neutral"})["failures"] == {"routing": 1, "gave up (stuck)": 1}
+
+
+def test_rows_routed_by_an_older_router_run_again(tiny, tmp_path, monkeypatch):
+    root, _ = tiny
+    monkeypatch.setenv("SEARCH_POLICY_CACHE", str(tmp_path / "cache"))
+    out = tmp_path / "run"
+    assert _run(root, out, "--workers", "1") == 0
+    rows = (out / ev.RESULT_FILE).read_text().splitlines()
+    old = json.loads(rows[0])
+    old["routed"] = ["close_drawer"]  # what an earlier router said
+    (out / ev.RESULT_FILE).write_text("\n".join([json.dumps(old), *rows[1:]]) + "\n")
+    assert _run(root, out, "--workers", "1") == 0
+    again = {r["id"]: r for r in map(json.loads, (out / ev.RESULT_FILE).read_text().splitlines())}
+    first = {r["id"]: r for r in map(json.loads, rows)}
+    assert sorted(again) == sorted(first)
+    for i in first:
+        a, b = dict(first[i]), dict(again[i])
+        a.pop("seconds"), b.pop("seconds")
+        assert a == b
+    (kept,) = (out / ev.STALE_FILE).read_text().splitlines()
+    assert json.loads(kept)["routed"] == ["close_drawer"]
+
+
+def test_only_reached_subtasks_count_when_checking_routes():
+    row = {"instructions": ["a", "b", "c"], "routed": ["t1", "t2", "t3"], "completed": 1}
+    assert ev.rerouted([row], {"a": "t1", "b": "t2", "c": "other"}) == []  # c was never reached
+    assert ev.rerouted([row], {"a": "t1", "b": "x", "c": "t3"}) == [row]
