@@ -42,6 +42,9 @@ from lang.instructions import TRAIN_PATH, fingerprint, load_instructions
 LOSSES = ("batch_all_triplet", "batch_hard_soft_margin", "mnrl", "mnrl_distinct", "cosine_pairs")
 
 
+SCALE_BEFORE = 20.0  # MultipleNegativesRankingLoss's default, which every setting used before ``scale`` existed
+
+
 @dataclass(frozen=True)
 class FinetuneConfig:
     """Settings of one fine-tuning run (all of them enter the router's cache key)."""
@@ -49,13 +52,13 @@ class FinetuneConfig:
     # defaults: the best of lang.select's candidates (results/lang/finetune_selection.md)
     loss: str = "mnrl_distinct"
     epochs: float = 3.0
-    lr: float = 2e-4
+    lr: float = 5e-4
     batch_size: int = 32
     margin: float = 0.5  # BatchAllTripletLoss margin (Euclidean, on unit vectors: 0..2)
     warmup_ratio: float = 0.1
     seed: int = 0
     negatives: int = 1  # cosine_pairs: other-task pairs per phrasing
-    scale: float = 20.0  # mnrl losses: the cosine's multiplier in the softmax (1 / temperature)
+    scale: float = 5.0  # mnrl losses: the cosine's multiplier in the softmax (1 / temperature)
 
     def asdict(self) -> dict:
         """The settings; fields added later only where the loss reads them and they differ from
@@ -63,7 +66,7 @@ class FinetuneConfig:
         d = asdict(self)
         if self.loss != "cosine_pairs":
             d.pop("negatives")
-        if not self.loss.startswith("mnrl") or self.scale == 20.0:
+        if not self.loss.startswith("mnrl") or self.scale == SCALE_BEFORE:
             d.pop("scale")
         return d
 
@@ -311,9 +314,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--margin", type=float, default=d.margin)
     p.add_argument("--warmup-ratio", type=float, default=d.warmup_ratio)
     p.add_argument("--seed", type=int, default=d.seed)
+    p.add_argument("--negatives", type=int, default=d.negatives, help="cosine_pairs: other-task pairs per phrasing")
+    p.add_argument("--scale", type=float, default=d.scale, help="mnrl losses: softmax scale (1 / temperature)")
     a = p.parse_args(argv)
     try:
-        cfg = FinetuneConfig(a.loss, a.epochs, a.lr, a.batch_size, a.margin, a.warmup_ratio, a.seed)
+        cfg = FinetuneConfig(a.loss, a.epochs, a.lr, a.batch_size, a.margin, a.warmup_ratio, a.seed, a.negatives, a.scale)
         instructions = load_instructions(a.instructions, min_per_task=2)
         info = finetune(instructions, a.out, encoder=a.encoder, config=cfg, progress=True)
     except (ValueError, ImportError) as exc:

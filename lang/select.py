@@ -24,7 +24,7 @@ import numpy as np
 
 from lang.crossval import cross_validate
 from lang.encoders import DEFAULT_ENCODER, load_encoder
-from lang.finetune import FinetuneConfig
+from lang.finetune import SCALE_BEFORE, FinetuneConfig
 from lang.instructions import OOD_TRAIN_PATH, TRAIN_PATH, fingerprint, load_ood, load_train
 
 CANDIDATES: tuple[FinetuneConfig, ...] = (
@@ -32,11 +32,11 @@ CANDIDATES: tuple[FinetuneConfig, ...] = (
     FinetuneConfig(loss="batch_all_triplet", lr=5e-4),
     FinetuneConfig(loss="batch_all_triplet", lr=5e-4, epochs=6),
     FinetuneConfig(loss="batch_hard_soft_margin", lr=1e-3),
-    FinetuneConfig(loss="mnrl", lr=2e-4),
-    FinetuneConfig(loss="mnrl", lr=5e-4),
-    FinetuneConfig(loss="mnrl_distinct", lr=2e-4),
-    FinetuneConfig(loss="mnrl_distinct", lr=5e-4),
-    FinetuneConfig(loss="mnrl_distinct", lr=1e-3),
+    FinetuneConfig(loss="mnrl", lr=2e-4, scale=SCALE_BEFORE),
+    FinetuneConfig(loss="mnrl", lr=5e-4, scale=SCALE_BEFORE),
+    FinetuneConfig(loss="mnrl_distinct", lr=2e-4, scale=SCALE_BEFORE),
+    FinetuneConfig(loss="mnrl_distinct", lr=5e-4, scale=SCALE_BEFORE),
+    FinetuneConfig(loss="mnrl_distinct", lr=1e-3, scale=SCALE_BEFORE),
     # a smaller softmax scale (higher temperature) keeps pulling phrasings of a task together after
     # the ranking is right: tighter clusters; too small (2-3) and held-out accuracy drops
     FinetuneConfig(loss="mnrl_distinct", lr=5e-4, scale=10.0),
@@ -51,7 +51,7 @@ def _label(cfg: FinetuneConfig | None) -> str:
     if cfg is None:
         return "raw (no fine-tuning)"
     extra = f", margin {cfg.margin}" if cfg.loss == "batch_all_triplet" else ""
-    if cfg.loss.startswith("mnrl") and cfg.scale != 20.0:
+    if cfg.loss.startswith("mnrl") and cfg.scale != SCALE_BEFORE:
         extra += f", scale {cfg.scale:g}"
     return f"{cfg.loss}, lr {cfg.lr:g}, {cfg.epochs:g} epochs{extra}"
 

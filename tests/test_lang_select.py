@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from lang.finetune import FinetuneConfig
+from lang.finetune import SCALE_BEFORE, FinetuneConfig
 from lang.select import ACCURACY_SLACK, _label, _reusable, choose
 
 
@@ -31,8 +31,9 @@ def test_rows_are_reused_only_for_the_same_encoder_train_set_folds_and_seed(tmp_
 
 
 def test_new_fields_stay_out_of_old_configs_and_labels():
-    old = FinetuneConfig(loss="mnrl_distinct", lr=2e-4)
+    old = FinetuneConfig(loss="mnrl_distinct", lr=2e-4, scale=SCALE_BEFORE)
     assert "scale" not in old.asdict() and "negatives" not in old.asdict()  # cache keys of earlier routers hold
     assert FinetuneConfig(loss="mnrl_distinct", scale=5.0).asdict()["scale"] == 5.0
+    assert FinetuneConfig() == FinetuneConfig(loss="mnrl_distinct", lr=5e-4, scale=5.0)  # lang.select's choice
     assert _label(FinetuneConfig(loss="mnrl_distinct", lr=5e-4, scale=5.0)).endswith("scale 5")
     assert "scale" not in _label(old)
