@@ -14,6 +14,7 @@ from typing import Any
 from segmenters.base import Segmenter
 
 _REGISTRY: dict[str, str] = {
+    "fastsam": "segmenters.fastsam:FastSAMSegmenter",
     "hsv": "segmenters.hsv:HSVSegmenter",
     "oracle": "segmenters.oracle:OracleSegmenter",
 }
