@@ -53,8 +53,11 @@ def save_trace_plot(path: Path, traces: list[list[dict]], row: dict) -> None:
     ax[1].set_yscale("symlog", linthresh=1e-3)
     ax[1].set_xlabel("step")
     ax[1].legend(fontsize=7, loc="upper right")
-    done = "success" if row["success"] else f"failure: {row['failure']}"
-    fig.suptitle(f"episode {row['id']}: {' -> '.join(row['tasks'])} ({done})", fontsize=9)
+    if len(row["tasks"]) > 1:  # a chain: how far it got
+        done = f"{row['completed']} of {len(row['tasks'])} done" + (f"; {row['failure']}" if row["failure"] else "")
+    else:
+        done = "success" if row["success"] else f"failure: {row['failure']}"
+    fig.suptitle(f"episode {row['id']}: {' -> '.join(row['tasks'])}\n({done})", fontsize=9)
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
