@@ -15,6 +15,7 @@ from segmenters.base import Segmenter
 
 _REGISTRY: dict[str, str] = {
     "fastsam": "segmenters.fastsam:FastSAMSegmenter",
+    "grounded": "segmenters.grounded:GroundedSegmenter",
     "hsv": "segmenters.hsv:HSVSegmenter",
     "oracle": "segmenters.oracle:OracleSegmenter",
 }

@@ -56,7 +56,7 @@ def test_bench_writes_rows_and_later_runs_add_rows(tmp_path):
 
 def test_bench_rejects_unknown_segmenters(capsys):
     assert bench.main(["--segmenters", "hsv,fsam", "--out", "/nonexistent/x.md"]) == 2
-    assert "unknown segmenter 'fsam'; choose one of: fastsam, hsv, oracle" in capsys.readouterr().err
+    assert "unknown segmenter 'fsam'; choose one of: fastsam, grounded, hsv, oracle" in capsys.readouterr().err
 
 
 def test_render_cache_round_trip(tmp_path, monkeypatch):
