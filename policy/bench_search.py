@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from policy.similarity import popcount, similarity, similarity_naive
+from policy.similarity import similarity, similarity_naive
 from sim.cameras import GRIPPER, STATIC
 
 BEGIN, END = "<!-- policy.bench_search: begin -->", "<!-- policy.bench_search: end -->"
@@ -52,19 +52,7 @@ def pin_one_core() -> str:
 
 def similarity_full_width(gb, ga, sb, sa, cg, cga, cs, csa, alpha: float) -> np.ndarray:
     """``similarity`` without the live word-range cut: AND + popcount over every word."""
-
-    def sc(live, area, cand, areas):
-        if area == 0:
-            return np.zeros(len(cand))
-        inter = popcount(cand & live).astype(np.float64)
-        areas = areas.astype(np.float64)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            dice = np.where(areas + area > 0, 2.0 * inter / (areas + area), 0.0)
-            size = np.where(areas > 0, np.minimum(areas, area) / np.maximum(areas, area), 0.0)
-        return dice * size
-
-    s = sc(sb, sa, cs, csa)
-    return s if ga == 0 else alpha * sc(gb, ga, cg, cga) + (1 - alpha) * s
+    return similarity(gb, ga, sb, sa, cg, cga, cs, csa, alpha, cut=False)
 
 
 def unpack(bits: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
@@ -113,10 +101,6 @@ def search_once(impl: str, cands: CandidateSet, q: dict, alpha: float, masks=Non
     sims = fn(q["gb"], q["ga"], q["sb"], q["sa"], cands.gb, cands.ga, cands.sb, cands.sa, alpha)
     best = int(np.argmax(sims))
     return best, time.perf_counter() - t0
-
-
-def task_rows(index, policy, task: str) -> np.ndarray:
-    return policy.candidates(task, None).rows
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -211,12 +195,10 @@ def main(argv: list[str] | None = None) -> int:
             rows.append({"setting": setting, "scale": scale, "impl": impl, "queries": len(ms),
                          "candidates_mean": float(np.mean([sizes[q] for q in times[impl]])),
                          "p50_ms": float(np.median(ms)), "p95_ms": float(np.percentile(ms, 95)),
-                         "mean_ms": float(ms.mean()), "bests": None,
+                         "mean_ms": float(ms.mean()),
                          # per query, naive time / this time, on the queries both answered
                          "speedup_vs_naive_median": float(np.median([times["naive"][q] / times[impl][q] for q in shared]))})
     bar.close()
-    for r in rows:
-        del r["bests"]
     frames = index.rows
     payload = {"command": command, "machine": f"{platform.machine()}, {os.cpu_count()} cores, "
                                               f"Python {platform.python_version()}, numpy {np.__version__}",

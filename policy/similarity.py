@@ -37,12 +37,13 @@ def popcount(words: np.ndarray) -> np.ndarray:
     return np.bitwise_count(words).sum(axis=-1, dtype=np.int64)
 
 
-def scores(live: np.ndarray, live_area: int, candidates: np.ndarray, areas: np.ndarray) -> np.ndarray:
-    """Dice x size of one packed live mask against packed candidates (N, words) with areas (N,)."""
+def scores(live: np.ndarray, live_area: int, candidates: np.ndarray, areas: np.ndarray, cut: bool = True) -> np.ndarray:
+    """Dice x size of one packed live mask against packed candidates (N, words) with areas (N,);
+    ``cut=False`` reads every word (the same numbers, slower: for the benchmark)."""
     if live_area == 0:
         return np.zeros(len(candidates))
     nz = np.flatnonzero(live)
-    lo, hi = int(nz[0]), int(nz[-1]) + 1
+    lo, hi = (int(nz[0]), int(nz[-1]) + 1) if cut else (0, len(live))
     inter = popcount(candidates[:, lo:hi] & live[lo:hi]).astype(np.float64)
     areas = areas.astype(np.float64)
     total = areas + live_area
@@ -54,12 +55,12 @@ def scores(live: np.ndarray, live_area: int, candidates: np.ndarray, areas: np.n
 
 def similarity(gripper: np.ndarray, gripper_area: int, static: np.ndarray, static_area: int,
                cand_gripper: np.ndarray, cand_gripper_areas: np.ndarray, cand_static: np.ndarray,
-               cand_static_areas: np.ndarray, alpha: float) -> np.ndarray:
+               cand_static_areas: np.ndarray, alpha: float, cut: bool = True) -> np.ndarray:
     """sim of the live frame (packed masks of both views) against every candidate frame."""
-    s_static = scores(static, static_area, cand_static, cand_static_areas)
+    s_static = scores(static, static_area, cand_static, cand_static_areas, cut)
     if gripper_area == 0:
         return s_static
-    s_gripper = scores(gripper, gripper_area, cand_gripper, cand_gripper_areas)
+    s_gripper = scores(gripper, gripper_area, cand_gripper, cand_gripper_areas, cut)
     return alpha * s_gripper + (1.0 - alpha) * s_static
 
 
