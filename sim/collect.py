@@ -141,6 +141,8 @@ def run_unit(args) -> dict:
     world = _WORLDS.get(unit.scene)
     if world is None:
         world = _WORLDS[unit.scene] = DeskWorld(unit.scene)
+    else:  # a used world does not step exactly like a new one (see DeskWorld.renew); a new client does
+        world.renew()
     rng = np.random.default_rng(_seed(settings, unit))
     t0 = time.perf_counter()
     rec = record_session(world, rng, unit.focus, extra_tasks=settings.extra_tasks if unit.split == "training" else 0,
@@ -329,7 +331,8 @@ def main(argv=None) -> int:
     import hashlib
 
     args, settings = parse_args(argv)
-    instructions = load_instructions(Path(settings.instructions), settings.tasks)
+    # extra tasks after the focus task are drawn from every task, so they need every task's phrasings
+    instructions = load_instructions(Path(settings.instructions), TASKS if settings.extra_tasks else settings.tasks)
     digest = hashlib.sha1(json.dumps(instructions, sort_keys=True).encode()).hexdigest()[:12]
     settings = Settings(**{**asdict(settings), "instructions": digest})
     out = Path(args.out)

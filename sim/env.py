@@ -78,6 +78,7 @@ class CalvinLikeEnv(gym.Env):
         self.task: str | None = None
         self._start = None
         self._obs: dict | None = None
+        self._stepped = False  # whether the world's physics client has run since it was built
 
     # ------------------------------------------------------------------ API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -98,6 +99,9 @@ class CalvinLikeEnv(gym.Env):
             robot_obs, scene_obs = self.world.neutral_robot_obs, symbolic_scene_obs(self.scene, options["symbolic"], self.np_random)
         else:
             robot_obs, scene_obs = self.world.neutral_robot_obs, random_scene_obs(self.scene, self.np_random)
+        if self._stepped:  # a used client does not step exactly like a new one (DeskWorld.renew)
+            self.world.renew()
+            self._stepped = False
         self.world.set_state(robot_obs, scene_obs)
         self._start = self.world.snapshot()
         self._obs = self._observe()
@@ -107,6 +111,7 @@ class CalvinLikeEnv(gym.Env):
         if self._start is None:
             raise RuntimeError("call reset() before step()")
         action, mode = self._split_action(action)
+        self._stepped = True
         try:
             self.world.step(action, mode)
         except PhysicsBlowUp as e:

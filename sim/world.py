@@ -59,9 +59,16 @@ class DeskWorld:
     """A scene in its own PyBullet client (DIRECT, CPU renderer); several may live in one process."""
 
     def __init__(self, scene: str | SceneSpec = "A") -> None:
+        self.scene = load_scene(scene)
+        self._build_physics()
+        # the composite static camera only mirrors poses into clients of its own: it survives renew()
+        self.static_composite = CompositeStaticCamera(self)
+        self.neutral_robot_obs = self.robot_obs()  # the Panda is built at CALVIN's neutral pose
+
+    def _build_physics(self) -> None:
+        """A new physics client with the desk and the Panda, and the Python-side state of a new world."""
         from sim.bullet import new_client
 
-        self.scene = load_scene(scene)
         self.p = p = new_client()
         p.setTimeStep(1.0 / PHYSICS_HZ)
         p.setGravity(0, 0, -9.81)
@@ -75,7 +82,6 @@ class DeskWorld:
         body_part = {self.robot.uid: PART_IDS["robot"], self.handles.plane: PART_IDS["background"],
                      **{uid: PART_IDS[f"{c}_block"] for c, uid in self.blocks.items()}}
         self.static_cam = Renderer(p, STATIC, body_part, self.desk)
-        self.static_composite = CompositeStaticCamera(self)
         self.gripper_cam = Renderer(p, GRIPPER, body_part, self.desk)
         self._j = DESK_LINKS
         self._contact_bodies = (self.desk, self.robot.uid, self.handles.plane, *self.blocks.values())
@@ -85,7 +91,22 @@ class DeskWorld:
         self._shown_lights: tuple[bool, bool] | None = None
         self.target_pos = np.zeros(3)
         self.target_euler = np.zeros(3)
-        self.neutral_robot_obs = self.robot_obs()  # the Panda is built at CALVIN's neutral pose
+
+    def renew(self) -> None:
+        """Replace the physics client by a newly built one: afterwards the world steps exactly like a new
+        DeskWorld (about 40 ms, against 130 ms for a new DeskWorld with its cameras).
+
+        set_state does not make a used world a new one: the client keeps collision and solver bookkeeping
+        that no reset call reaches (neither restoreState of a snapshot taken when new nor moving every
+        body apart clears it), so the same actions from the same state can give results that differ by
+        ~1e-7 and grow. sim.collect renews a reused world before each recording, so that a recording does
+        not depend on what its worker ran before. Anything holding the old ``world.p`` must fetch it again."""
+        old = self.p
+        self._build_physics()
+        try:
+            old.disconnect()
+        except Exception:  # already gone
+            pass
 
     def close(self) -> None:
         self.static_composite.close()

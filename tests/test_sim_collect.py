@@ -10,6 +10,7 @@ import pytest
 from sim import collect
 from sim.dataset import CalvinSplit, CorruptFrame, SplitWriter, frame_path, open_dataset
 from sim.play import Frame, Recording, Window
+from sim.tasks import TASKS
 
 
 def _settings(**over) -> collect.Settings:
@@ -126,6 +127,32 @@ def test_generation_is_deterministic_and_resumable(tmp_path, instructions):
         np.testing.assert_array_equal(a.frame(i)["rgb_static"], b.frame(i)["rgb_static"])
 
 
+def test_a_recording_does_not_depend_on_what_the_worker_ran_before(tmp_path, monkeypatch, instructions):
+    """A worker keeps one world per scene (collect._WORLDS) and the units it is handed depend on scheduling,
+    so a unit recorded in a used world must come out exactly as in a new one. Recorded after itself, this
+    unit used to drift by ~1e-5 (PyBullet keeps state that set_state does not reset; see DeskWorld.renew)."""
+    monkeypatch.setattr(collect, "_WORLDS", {})
+    settings = collect.Settings(seed=0, instructions="test", **collect.PRESETS["default"])
+    unit = collect.Unit("validation", "D", "turn_off_lightbulb", 1)  # short (66 frames), and it used to drift
+    runs = []
+    try:
+        for i in range(2):  # the first in a new world, the second in the same world after the first
+            staging = tmp_path / str(i)
+            result = collect.run_unit((settings, unit, str(staging), instructions))
+            frames = [np.load(staging / f"{k:07d}.npz") for k in range(result["n_frames"])]
+            runs.append((result, frames))
+    finally:
+        for world in collect._WORLDS.values():
+            world.close()
+    (first, frames0), (second, frames1) = runs
+    assert first["n_frames"] == second["n_frames"] > 0
+    assert (first["windows"], first["attempts"], first["instructions"]) == (second["windows"], second["attempts"], second["instructions"])
+    for k, (a, b) in enumerate(zip(frames0, frames1)):
+        assert a.files == b.files
+        for key in a.files:
+            assert np.array_equal(a[key], b[key]), f"frame {k}: {key} differs after a recording in the same world"
+
+
 def test_writer_reader_round_trip(tmp_path):
     rng = np.random.default_rng(0)
     frames = [Frame(rng.normal(size=15), rng.normal(size=24), 1.0 if i < 3 else -1.0,
@@ -192,3 +219,21 @@ def test_reader_rejects_a_folder_that_is_not_a_split(tmp_path):
         CalvinSplit(tmp_path)
     with pytest.raises(FileNotFoundError, match="neither training/ nor validation/"):
         open_dataset(tmp_path)
+
+
+def test_cli_task_subset_with_extra_tasks_has_phrasings_for_them(tmp_path, monkeypatch):
+    # extra tasks are drawn from every task, not only --tasks: their instructions must be there too
+    seen = {}
+
+    def spy(out, settings, workers, instructions, **kw):
+        seen.update(instructions)
+        return {"seconds": 0.0, "new_recordings": 0, "recordings": 0, "new_frames": 0, "new_windows": 0}
+
+    monkeypatch.setattr(collect, "collect", spy)
+    assert collect.main(["--out", str(tmp_path / "x"), "--tasks", "turn_on_led", "--extra-tasks", "1",
+                         "--no-embed"]) == 0
+    assert set(seen) == set(TASKS)
+    seen.clear()
+    assert collect.main(["--out", str(tmp_path / "y"), "--tasks", "turn_on_led", "--extra-tasks", "0",
+                         "--no-embed"]) == 0
+    assert set(seen) == {"turn_on_led"}

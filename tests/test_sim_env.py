@@ -59,6 +59,22 @@ def test_seeded_reset_and_rollout_are_deterministic(env):
         other.close()
 
 
+def test_reset_after_steps_starts_a_new_physics_client(env):
+    # a used PyBullet client does not step exactly like a new one (DeskWorld.renew; the data-set test
+    # test_a_recording_does_not_depend_on_what_the_worker_ran_before shows the drift), so an episode
+    # must not depend on the episodes before it in the same env
+    world = env.unwrapped.world
+    env.reset(seed=1)
+    client = world.p
+    env.reset(seed=2)  # nothing stepped: the client is kept
+    assert world.p is client
+    env.step(env.action_space.sample())
+    env.reset(seed=1)
+    assert world.p is not client and world.p.isConnected() and not client.isConnected()
+    obs, *_ = env.step(np.zeros(7))
+    assert obs["rgb_static"].shape == (200, 200, 3)
+
+
 def test_reset_to_stored_state(env):
     obs, _ = env.reset(seed=1)
     stored = (obs["robot_obs"].copy(), obs["scene_obs"].copy())

@@ -1,0 +1,261 @@
+"""python -m policy.compare: segmenters side by side on one shared, seeded subset of every protocol.
+
+    python -m policy.compare runs/eval/hsv-tasks-ours-seed0 runs/eval/fastsam-tasks-ours-seed0 ... \\
+        --subset tasks=3,neutral=200,chains=100 --out results/policy/segmenters.md --readme results/README.md
+
+Runs of one protocol with the same seed hold the same episodes in the same places, whatever their
+size: in the tasks protocol rollout j of each task (j < N per task) has the same start state and
+instruction for every N, and neutral and chains episodes of a smaller run are a prefix of a larger
+one (policy.protocols). So a full run of a cheap segmenter and a small run of a slow one can be
+compared exactly on the episodes they share: the first ``k`` rollouts per task (tasks) or the first
+``k`` episodes (neutral, chains). Every run of a protocol must agree on the seed, the search, the
+step limit, the routing and the data set; a run that does not yet hold the whole subset is shown
+as partial. Success rates come with 95 % Wilson intervals, the chains' average length with a 95 %
+normal interval (it is the mean number of tasks completed in a row).
+
+Writes the Markdown table to ``--out``, a chart beside it (``<out stem>.png``), and with
+``--readme`` the table between the markers of that file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+from policy.summary import wilson
+
+PROTOCOLS = ("tasks", "neutral", "chains")
+DEFAULT_SUBSET = {"tasks": 3, "neutral": 200, "chains": 100}
+MUST_AGREE = ("seed", "search", "max_steps", "routing", "data")
+SEGMENTER_ORDER = ("hsv", "fastsam", "grounded", "oracle")
+BEGIN, END = "<!-- policy.compare: begin -->", "<!-- policy.compare: end -->"
+
+
+def parse_subset(text: str) -> dict[str, int]:
+    """``tasks=3,neutral=200,chains=100`` -> dict; a bad protocol or count is a ValueError naming it."""
+    out: dict[str, int] = {}
+    for part in filter(None, (p.strip() for p in text.split(","))):
+        name, eq, num = part.partition("=")
+        if name not in PROTOCOLS:
+            raise ValueError(f"--subset: unknown protocol {name!r}; choose from {', '.join(PROTOCOLS)}")
+        try:
+            k = int(num) if eq else -1
+        except ValueError:
+            k = -1
+        if k < 1:
+            raise ValueError(f"--subset: {part!r} needs a count >= 1, as in {name}={DEFAULT_SUBSET[name]}")
+        out[name] = k
+    if not out:
+        raise ValueError(f"--subset {text!r} names no protocol; e.g. tasks=3,neutral=200,chains=100")
+    return out
+
+
+def load_run(folder: str | Path) -> tuple[dict, list[dict]]:
+    """(config, per-episode rows) of a policy.eval run folder (finished or not)."""
+    folder = Path(folder)
+    cfg_path, rows_path = folder / "config.json", folder / "episodes.jsonl"
+    if not cfg_path.is_file():
+        raise ValueError(f"{folder} is not a policy.eval run folder (no config.json)")
+    cfg = json.loads(cfg_path.read_text())
+    rows = []
+    if rows_path.is_file():
+        for line in rows_path.read_text().splitlines():
+            if line.strip():
+                try:
+                    rows.append(json.loads(line))
+                except json.JSONDecodeError:  # a line cut by a kill; policy.eval reruns that episode
+                    continue
+    return cfg, rows
+
+
+def subset_ids(cfg: dict, k: int) -> tuple[set[int], int]:
+    """The episode ids of a run that form the shared subset, and how many the subset has."""
+    from sim.tasks import TASKS
+
+    protocol, n = cfg["protocol"], cfg.get("episodes_arg")
+    if protocol == "tasks":
+        n = n or 10
+        tasks = cfg.get("tasks") or TASKS
+        if n < k:
+            raise ValueError(f"run {cfg.get('_folder')}: {n} rollouts per task, fewer than the subset's {k}")
+        return {t * n + j for t in range(len(tasks)) for j in range(k)}, k * len(tasks)
+    n = n or 1000
+    if n < k:
+        raise ValueError(f"run {cfg.get('_folder')}: {n} episodes, fewer than the subset's {k}")
+    return set(range(k)), k
+
+
+def summarize_subset(cfg: dict, rows: list[dict], k: int) -> dict[str, Any]:
+    ids, planned = subset_ids(cfg, k)
+    chosen = {r["id"]: r for r in rows if r["id"] in ids}  # last row of an id wins (a rerun replaces it)
+    picked = list(chosen.values())
+    n = len(picked)
+    wins = sum(bool(r["success"]) for r in picked)
+    out: dict[str, Any] = {"segmenter": cfg["segmenter"], "protocol": cfg["protocol"], "episodes": n,
+                           "planned": planned, "complete": n == planned, "success_rate": wins / n if n else None,
+                           "success_ci95": list(wilson(wins, n))}
+    if cfg["protocol"] == "tasks" and cfg.get("tasks"):
+        out["tasks"] = list(cfg["tasks"])
+    if cfg["protocol"] == "chains":
+        lengths = [int(r["completed"]) for r in picked]
+        mean = sum(lengths) / n if n else 0.0
+        sd = math.sqrt(sum((x - mean) ** 2 for x in lengths) / (n - 1)) if n > 1 else 0.0
+        half = 1.959964 * sd / math.sqrt(n) if n else 0.0
+        out["avg_len"] = mean
+        out["avg_len_ci95"] = [max(0.0, mean - half), mean + half]
+        out["rates"] = [sum(x >= j for x in lengths) / n if n else 0.0 for j in range(1, 6)]
+    return out
+
+
+def compare(folders: list[str | Path], subset: dict[str, int]) -> list[dict]:
+    """One subset summary per run whose protocol is in ``subset``; runs of a protocol must agree."""
+    found: dict[str, list[tuple[dict, list[dict]]]] = {}
+    for f in folders:
+        cfg, rows = load_run(f)
+        cfg["_folder"] = str(f)
+        if cfg["protocol"] not in subset:
+            raise ValueError(f"{f}: protocol {cfg['protocol']!r} is not in --subset ({', '.join(subset)})")
+        found.setdefault(cfg["protocol"], []).append((cfg, rows))
+    out = []
+    for protocol, runs in found.items():
+        ref = runs[0][0]
+        for cfg, _ in runs[1:]:
+            for key in MUST_AGREE:
+                if cfg.get(key) != ref.get(key):
+                    raise ValueError(f"{protocol} runs disagree on {key}: {ref['_folder']} has {ref.get(key)!r}, "
+                                     f"{cfg['_folder']} has {cfg.get(key)!r}; compare runs of one setting")
+            if protocol == "tasks" and (cfg.get("tasks") or None) != (ref.get("tasks") or None):
+                raise ValueError(f"tasks runs disagree on --tasks: {ref['_folder']} and {cfg['_folder']}")
+        for cfg, rows in runs:
+            s = summarize_subset(cfg, rows, subset[protocol])
+            s["run"] = Path(cfg["_folder"]).name
+            s["search"] = cfg.get("search")
+            s["seed"] = cfg.get("seed")
+            out.append(s)
+    order = {name: i for i, name in enumerate(SEGMENTER_ORDER)}
+    out.sort(key=lambda s: (order.get(s["segmenter"].split(":")[0], len(order)), s["segmenter"],
+                            PROTOCOLS.index(s["protocol"])))
+    return out
+
+
+def _cell(s: dict | None) -> str:
+    if s is None:
+        return "-"
+    if not s["episodes"]:
+        return f"(0 of {s['planned']})"
+    lo, hi = s["success_ci95"]
+    text = f"{100 * s['success_rate']:.1f} % [{100 * lo:.0f}, {100 * hi:.0f}]"
+    if s["protocol"] == "chains":
+        a, b = s["avg_len_ci95"]
+        text = f"{s['avg_len']:.2f} [{a:.2f}, {b:.2f}]"
+    return text + ("" if s["complete"] else f" (partial: {s['episodes']} of {s['planned']})")
+
+
+def table(summaries: list[dict], subset: dict[str, int]) -> str:
+    segs = list(dict.fromkeys(s["segmenter"] for s in summaries))
+    by = {(s["segmenter"], s["protocol"]): s for s in summaries}
+    protos = [p for p in PROTOCOLS if p in subset]
+    head = {"tasks": f"tasks: success ({subset.get('tasks')} per task, {34 * subset.get('tasks', 0)} rollouts)",
+            "neutral": f"neutral: success ({subset.get('neutral')} episodes)",
+            "chains": f"chains: average length ({subset.get('chains')} chains)"}
+    lines = ["| segmenter | " + " | ".join(head[p] for p in protos) + " | chains: 1 / 2 / 3 / 4 / 5 in a row |",
+             "|---|" + "---|" * len(protos) + "---|"]
+    for seg in segs:
+        ch = by.get((seg, "chains"))
+        rates = " / ".join(f"{100 * r:.0f}" for r in ch["rates"]) + " %" if ch and ch["episodes"] else "-"
+        lines.append(f"| {seg} | " + " | ".join(_cell(by.get((seg, p))) for p in protos) + f" | {rates} |")
+    return "\n".join(lines) + "\n"
+
+
+def chart(summaries: list[dict], subset: dict[str, int], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    segs = list(dict.fromkeys(s["segmenter"] for s in summaries))
+    by = {(s["segmenter"], s["protocol"]): s for s in summaries}
+    rate_protos = [p for p in ("tasks", "neutral") if p in subset]
+    has_chains = "chains" in subset
+    fig, axes = plt.subplots(1, 1 + has_chains, figsize=(5 + 3.5 * has_chains, 4), squeeze=False,
+                             gridspec_kw={"width_ratios": [len(rate_protos) or 1] + [1] * has_chains})
+    width = 0.8 / max(len(segs), 1)
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    ax = axes[0, 0]
+    for k, seg in enumerate(segs):
+        xs, ys, lo, hi = [], [], [], []
+        for j, p in enumerate(rate_protos):
+            s = by.get((seg, p))
+            if s and s["episodes"]:
+                xs.append(j + (k - (len(segs) - 1) / 2) * width)
+                ys.append(100 * s["success_rate"])
+                lo.append(max(0.0, 100 * (s["success_rate"] - s["success_ci95"][0])))
+                hi.append(max(0.0, 100 * (s["success_ci95"][1] - s["success_rate"])))
+        ax.bar(xs, ys, width, yerr=[lo, hi], capsize=3, color=colors[k % len(colors)], label=seg)
+    ax.set_xticks(range(len(rate_protos)), [f"{p}\n({subset[p]}{' per task' if p == 'tasks' else ''})"
+                                            for p in rate_protos])
+    ax.set_ylabel("success % (95 % CI)")
+    ax.set_ylim(0, 100)
+    ax.legend(fontsize=8)
+    ax.set_title("single instructions, scene D")
+    if has_chains:
+        ax = axes[0, 1]
+        for k, seg in enumerate(segs):
+            s = by.get((seg, "chains"))
+            if s and s["episodes"]:
+                ax.bar(k, s["avg_len"], 0.7, yerr=[[max(0.0, s["avg_len"] - s["avg_len_ci95"][0])],
+                                                   [max(0.0, s["avg_len_ci95"][1] - s["avg_len"])]],
+                       capsize=3, color=colors[k % len(colors)])
+        ax.set_xticks(range(len(segs)), segs, rotation=20)
+        ax.set_ylabel("average length (95 % CI)")
+        ax.set_ylim(0, 5)
+        ax.set_title(f"chains of 5 ({subset['chains']})")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m policy.compare", description=__doc__.split("\n\n")[0])
+    ap.add_argument("runs", nargs="+", help="policy.eval run folders (any protocols, any sizes)")
+    ap.add_argument("--subset", default=",".join(f"{k}={v}" for k, v in DEFAULT_SUBSET.items()),
+                    help="the shared subset per protocol (default: %(default)s)")
+    ap.add_argument("--out", default="results/policy/segmenters.md", help="Markdown table (default: %(default)s)")
+    ap.add_argument("--readme", help="also put the table between the policy.compare markers of this file")
+    args = ap.parse_args(argv)
+    try:
+        subset = parse_subset(args.subset)
+        summaries = compare(args.runs, subset)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    from policy.report import insert
+    from sim.cache import atomic_write_text
+
+    cmd = "python -m policy.compare " + " ".join(argv if argv is not None else sys.argv[1:])
+    out = Path(args.out)
+    png = out.with_suffix(".png")
+    text = (f"Made by `{cmd}`. Each segmenter on the same episodes: the first {subset.get('tasks', '-')} rollouts "
+            f"per task, the first {subset.get('neutral', '-')} neutral episodes, the first "
+            f"{subset.get('chains', '-')} chains (search `{summaries[0]['search']}`, seed {summaries[0]['seed']}); "
+            f"95 % intervals in brackets. Chart: [{png.name}]({png.name}).\n\n" + table(summaries, subset))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out, "# Segmenters compared on a shared subset (scene D)\n\n" + text)
+    (out.with_suffix(".json")).write_text(json.dumps(summaries, indent=1))
+    chart(summaries, subset, png)
+    if args.readme:
+        import os
+
+        rel = Path(os.path.relpath(png, Path(args.readme).parent))
+        insert(Path(args.readme), text.replace(f"({png.name})", f"({rel})"), BEGIN, END)
+    print(f"wrote {out} and {png}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,80 @@
+"""policy.compare: the shared subset of runs of different sizes, the agreement checks, the report."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from policy.compare import compare, main, parse_subset, subset_ids, summarize_subset
+
+
+def _run(folder, segmenter, protocol, n, rows, tasks=None, seed=0):
+    folder.mkdir(parents=True)
+    cfg = {"segmenter": segmenter, "protocol": protocol, "episodes_arg": n, "tasks": tasks, "max_steps": 360,
+           "search": "ours", "seed": seed, "routing": "router", "data": "/data"}
+    (folder / "config.json").write_text(json.dumps(cfg))
+    (folder / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows) + '{"id": 9')  # cut line
+    return folder
+
+
+def _row(i, success, completed=None):
+    return {"id": i, "success": success, "completed": int(success) if completed is None else completed}
+
+
+def test_tasks_subset_takes_the_same_rollouts_of_runs_of_any_size(tmp_path):
+    tasks = ["open_drawer", "close_drawer"]
+    # big run: 5 per task (ids 0-4 task 0, 5-9 task 1); small run: 2 per task (ids 0-1, 2-3)
+    big = _run(tmp_path / "big", "hsv", "tasks", 5, [_row(i, i in (0, 5, 6, 3)) for i in range(10)], tasks)
+    small = _run(tmp_path / "small", "fastsam", "tasks", 2, [_row(0, True), _row(1, False), _row(2, False)], tasks)
+    ids, planned = subset_ids(json.loads((big / "config.json").read_text()), 2)
+    assert ids == {0, 1, 5, 6} and planned == 4
+    out = {s["segmenter"]: s for s in compare([big, small], {"tasks": 2})}
+    assert out["hsv"]["episodes"] == 4 and out["hsv"]["success_rate"] == 0.75 and out["hsv"]["complete"]
+    assert out["fastsam"]["episodes"] == 3 and not out["fastsam"]["complete"]  # id 3 not run yet
+    assert out["fastsam"]["success_rate"] == pytest.approx(1 / 3)
+    lo, hi = out["hsv"]["success_ci95"]
+    assert lo < 0.75 < hi
+
+
+def test_chains_average_length_is_the_mean_completed(tmp_path):
+    rows = [_row(i, c > 0, c) for i, c in enumerate([0, 1, 2, 5, 3, 3, 0, 0])]
+    run = _run(tmp_path / "c", "hsv", "chains", 8, rows)
+    cfg = json.loads((run / "config.json").read_text())
+    s = summarize_subset(cfg, rows, 4)
+    assert s["avg_len"] == pytest.approx(2.0) and s["rates"] == [0.75, 0.5, 0.25, 0.25, 0.25]
+    assert s["avg_len_ci95"][0] < 2.0 < s["avg_len_ci95"][1]
+    with pytest.raises(ValueError, match="8 episodes, fewer than the subset's 20"):
+        summarize_subset(cfg, rows, 20)
+
+
+def test_runs_that_disagree_or_are_not_runs_are_refused(tmp_path):
+    a = _run(tmp_path / "a", "hsv", "neutral", 10, [_row(0, True)])
+    b = _run(tmp_path / "b", "oracle", "neutral", 10, [_row(0, True)], seed=1)
+    with pytest.raises(ValueError, match=r"neutral runs disagree on seed: .* has 0, .* has 1"):
+        compare([a, b], {"neutral": 5})
+    with pytest.raises(ValueError, match="protocol 'neutral' is not in --subset"):
+        compare([a], {"tasks": 3})
+    with pytest.raises(ValueError, match="is not a policy.eval run folder"):
+        compare([tmp_path], {"neutral": 3})
+    with pytest.raises(ValueError, match="unknown protocol 'neutrl'; choose from tasks, neutral, chains"):
+        parse_subset("neutrl=3")
+    with pytest.raises(ValueError, match="needs a count >= 1"):
+        parse_subset("tasks=0")
+    assert parse_subset("tasks=3, chains=100") == {"tasks": 3, "chains": 100}
+
+
+def test_main_writes_table_chart_and_readme_block(tmp_path):
+    runs = [_run(tmp_path / "h", "hsv", "neutral", 4, [_row(i, i != 2) for i in range(4)]),
+            _run(tmp_path / "o", "oracle", "neutral", 4, [_row(i, True) for i in range(4)]),
+            _run(tmp_path / "hc", "hsv", "chains", 4, [_row(i, True, 2) for i in range(4)])]
+    readme = tmp_path / "README.md"
+    readme.write_text("# Results\n")
+    out = tmp_path / "res" / "segmenters.md"
+    assert main([str(r) for r in runs] + ["--subset", "neutral=4,chains=4", "--out", str(out),
+                                          "--readme", str(readme)]) == 0
+    text = out.read_text()
+    assert "| hsv | 75.0 % [" in text and "| oracle | 100.0 % [" in text and "2.00 [2.00, 2.00]" in text
+    assert out.with_suffix(".png").stat().st_size > 1000 and json.loads(out.with_suffix(".json").read_text())
+    assert "<!-- policy.compare: begin -->" in readme.read_text() and "res/segmenters.png" in readme.read_text()
+    assert main([str(runs[0]), "--subset", "tasks=x"]) == 2
