@@ -90,7 +90,7 @@ def summarise(rows: list[dict], scenes: list[str]) -> dict:
             "dead_ends": dead_ends}
 
 
-def report(s: dict, command: str, dataset: Path | None, seconds: float) -> str:
+def report(s: dict, command: str, dataset: Path | None, seconds: float, timed: Path | None = None) -> str:
     scenes = s["scenes"]
     lines = ["# Scripted experts", "", f"Command: `{command}`", "",
              "Each cell: successes / attempts of the task's expert (attempted as the focus of a recording or as a lead-in "
@@ -132,6 +132,11 @@ def report(s: dict, command: str, dataset: Path | None, seconds: float) -> str:
             lines += ["## The default data set", "", f"`{d['command']}`: {d['frames']} frames, {d['windows']} annotated windows, "
                       f"{d['bytes'] / 1e9:.2f} GB on disk, generated in {d['seconds'] / 60:.1f} minutes "
                       f"with {d['workers']} workers on this machine.", ""]
+    if timed is not None:
+        d = json.loads(Path(timed).read_text())
+        lines += [f"Generation time of the default preset, a fresh build timed on a quiet machine: "
+                  f"**{d['seconds'] / 60:.1f} minutes** with {d['workers']} workers (`{d['command']}`; "
+                  f"{d['frames']} frames; goal: 20 minutes).", ""]
     lines += [f"Recording time of these runs (physics only, no images): {seconds / 60:.1f} minutes.", ""]
     return "\n".join(lines)
 
@@ -159,6 +164,9 @@ def figure(s: dict, path: Path) -> None:
     plt.close(fig)
 
 
+NOTES = "<!-- notes below this line are kept when sim.expert_report rewrites the file -->"
+
+
 def main(argv=None) -> int:
     from sim.scene_spec import load_scene
 
@@ -170,6 +178,7 @@ def main(argv=None) -> int:
     ap.add_argument("--work", default="runs/expert_report", help="folder for the resumable JSONL of results")
     ap.add_argument("--out", default="results/experts.md")
     ap.add_argument("--dataset", help="a data set made by sim.collect, to report its size and generation time")
+    ap.add_argument("--timed", help="summary.json of a build of the default preset timed on a quiet machine")
     args = ap.parse_args(argv)
     scenes = [s.strip() for s in args.scenes.split(",") if s.strip()]
     for sc in scenes:
@@ -225,7 +234,11 @@ def main(argv=None) -> int:
     command = "python -m sim.expert_report " + " ".join(argv if argv is not None else sys.argv[1:])
     from sim.cache import atomic_write_text
 
-    atomic_write_text(out, report(s, command.strip(), Path(args.dataset) if args.dataset else None, total_seconds))
+    text = report(s, command.strip(), Path(args.dataset) if args.dataset else None, total_seconds,
+                  Path(args.timed) if args.timed else None)
+    if out.is_file() and NOTES in out.read_text():  # hand-written notes below the marker are kept
+        text = text.rstrip() + "\n\n" + NOTES + out.read_text().split(NOTES, 1)[1]
+    atomic_write_text(out, text)
     print(f"wrote {out} ({len(rows)} recordings; {time.perf_counter() - t0:.0f} s this run)")
     return 0
 
