@@ -13,13 +13,16 @@ Backends (the ``backend`` option):
   ``save_pretrained``). Nothing is downloaded: loading is ``local_files_only`` with
   HF_HUB_OFFLINE=1. Post-processing is the processor's
   ``post_process_grounded_object_detection`` with ``box_threshold`` / ``text_threshold``.
-- ``sim``: **not built yet** (issue 8, phase 2): a GLIP-style grounded detector trained on
-  renders of scenes A-C, the phrase embedded by lang's encoder and scored against region features,
-  with weights shipped in the repository. It will become the default (``DEFAULT_BACKEND``); until
-  then the default is ``gdino`` and building without ``model`` is a ValueError that says so.
+- ``sim`` (the default): the GLIP-style grounded model of ``segmenters.grounded_sim``, trained
+  on renders of scenes A-C by ``python -m segmenters.grounded_train``: the phrase, embedded by
+  lang's sentence encoder, is aligned with the region features of a small net; blobs of aligned
+  regions are the boxes. Weights ship as ``segmenters/weights/grounded_sim.pt`` (``weights=PATH``
+  for another). Its box-to-mask way ``heat`` keeps the aligned pixels in the box.
 
-A backend is an object with ``detect(image, text) -> (boxes (K, 4) xyxy pixels, scores (K,),
-labels [str])`` and ``identity() -> dict``; ``_BACKENDS`` maps the option's value to its loader.
+A backend is an object with ``detect(image, text, view) -> (boxes (K, 4) xyxy pixels, scores (K,),
+labels [str])`` and ``identity() -> dict`` (and ``mask_in_box`` when it has a ``heat`` mask);
+``_BACKENDS`` maps the option's value to its loader. ``box_mask=auto`` is the backend's own mask
+where it has one (sim: ``heat``), else GrabCut, each chosen by measurement (README, "grounded").
 """
 
 from __future__ import annotations
@@ -34,13 +37,15 @@ import numpy as np
 from segmenters.base import Option, Query, Requirements, Segmenter, check_image
 from segmenters.grounded_boxmask import BOX_MASKS, BoxToMask
 
-DEFAULT_BACKEND = "gdino"  # issue 8 phase 2: "sim" (the grounded model trained on A-C renders) replaces it
-DEFAULT_BOX_MASK = "grabcut"  # measured with python -m segmenters.grounded_boxmask (README, "grounded")
+DEFAULT_BACKEND = "sim"
+DEFAULT_BOX_MASK = "auto"
+GDINO_BOX_MASK = "grabcut"  # measured on ground-truth boxes with python -m segmenters.grounded_boxmask
+SIM_BOX_MASK = "heat"  # measured with python -m segmenters.bench (results/segmentation.md)
+GDINO_BOX_THRESHOLD = 0.35
+BOX_MASK_CHOICES = ("auto", "heat", *BOX_MASKS)
 GDINO_EXPECTED = ("a Grounding DINO checkpoint folder (config.json with model_type 'grounding-dino', the model "
                   "weights, and the processor's files: preprocessor / processor config and tokenizer), e.g. "
                   "IDEA-Research/grounding-dino-tiny written by save_pretrained")
-SIM_NOT_BUILT = ("the sim-trained grounded backend ('sim', issue 8 phase 2: a GLIP-style detector trained on A-C "
-                 "renders) is not built yet")
 
 
 # ------------------------------------------------------------------------------ helpers
@@ -120,9 +125,9 @@ class GroundingDinoBackend:
     def identity(self) -> dict[str, Any]:
         return {"model_sha1": self.digest}
 
-    def detect(self, image: np.ndarray, text: str) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    def detect(self, image: np.ndarray, text: str, view: str = "static") -> tuple[np.ndarray, np.ndarray, list[str]]:
         """Boxes (K, 4) [x1, y1, x2, y2] in the image's pixels, their scores (K,) and the matched text,
-        best first, for the boxes above the thresholds."""
+        best first, for the boxes above the thresholds (the view does not matter here)."""
         import torch
 
         kwargs: dict[str, Any] = {}
@@ -144,74 +149,107 @@ class GroundingDinoBackend:
 def _load_gdino(settings: Mapping[str, Any]) -> GroundingDinoBackend:
     if not settings["model"]:
         raise ValueError(f"grounded: backend 'gdino' needs a local Grounding DINO checkpoint folder: pass "
-                         f"model=/path/to/folder ({GDINO_EXPECTED}); nothing is downloaded; {SIM_NOT_BUILT}, "
-                         f"so there is no default model yet")
-    return GroundingDinoBackend(settings["model"], box_threshold=settings["box_threshold"],
+                         f"model=/path/to/folder ({GDINO_EXPECTED}); nothing is downloaded (the default backend "
+                         f"'sim' needs no folder)")
+    t = settings["box_threshold"]
+    return GroundingDinoBackend(settings["model"], box_threshold=GDINO_BOX_THRESHOLD if t < 0 else t,
                                 text_threshold=settings["text_threshold"], imgsz=settings["imgsz"],
                                 device=settings["device"])
 
 
 def _load_sim(settings: Mapping[str, Any]):
-    raise ValueError(f"grounded: {SIM_NOT_BUILT}; use backend=gdino with model=/path/to/a Grounding DINO folder")
+    from segmenters.grounded_sim import SimGroundingBackend
+
+    if settings["model"]:
+        raise ValueError(f"grounded: model={settings['model']!r} is a Grounding DINO folder, which backend 'sim' "
+                         f"does not read; pass backend=gdino with it, or weights=PATH for a sim checkpoint")
+    return SimGroundingBackend(settings["weights"], box_threshold=settings["box_threshold"],
+                               device=settings["device"])
 
 
-# the backend option's values -> loaders; phase 2 replaces _load_sim and sets DEFAULT_BACKEND = "sim"
-_BACKENDS: dict[str, Callable[[Mapping[str, Any]], Any]] = {"gdino": _load_gdino, "sim": _load_sim}
+# the backend option's values -> loaders
+_BACKENDS: dict[str, Callable[[Mapping[str, Any]], Any]] = {"sim": _load_sim, "gdino": _load_gdino}
 
 
 class GroundedSegmenter(Segmenter):
     name = "grounded"
-    summary = ("phrase grounding (GLIP / Grounding DINO): the phrase's best box -> a mask (backend gdino: a local "
-               "Grounding DINO folder; the sim-trained default is not built yet)")
+    summary = ("phrase grounding (GLIP / Grounding DINO): the phrase's best box -> a mask (default: a GLIP-style "
+               "model trained on A-C renders; backend gdino: a local Grounding DINO folder)")
     options = (
-        Option("backend", str, DEFAULT_BACKEND, "grounding model: 'gdino' (transformers Grounding DINO from the "
-                                                "model folder) or 'sim' (trained on A-C; not built yet)",
+        Option("backend", str, DEFAULT_BACKEND, "grounding model: 'sim' (GLIP-style, trained on A-C renders, shipped) "
+                                                "or 'gdino' (transformers Grounding DINO from the model folder)",
                choices=tuple(_BACKENDS)),
+        Option("weights", str, "sim", "backend sim: 'sim' (the shipped segmenters/weights/grounded_sim.pt) or a "
+                                      "checkpoint path written by python -m segmenters.grounded_train"),
         Option("model", str, "", "backend gdino: path to a local Grounding DINO checkpoint folder (save_pretrained "
-                                 "of model and processor); required"),
-        Option("prompt", str, "object", "text to ground: the query object's phrase ('the red block.') or the "
-                                        "query's instruction phrase", choices=("object", "phrase")),
-        Option("box_threshold", float, 0.35, "least box score kept (post_process_grounded_object_detection)"),
+                                 "of model and processor); required there"),
+        Option("prompt", str, "object", "text to ground: the query object's phrase ('the red block.'), the "
+                                        "query's instruction phrase, or (backend sim, for measuring) one of the "
+                                        "object's phrasings never used in training",
+               choices=("object", "phrase", "probe")),
+        Option("box_threshold", float, -1.0, "least box score kept (-1: the backend's own: 0.35 for gdino, the "
+                                             "calibrated one per view for sim)"),
         Option("text_threshold", float, 0.25, "least token score for a box's matched text"),
-        Option("box_mask", str, DEFAULT_BOX_MASK, "box -> mask: GrabCut in the box, k-means colour clusters in the "
-                                                  "box, FastSAM's box prompt, or the filled box", choices=BOX_MASKS),
+        Option("box_mask", str, DEFAULT_BOX_MASK, "box -> mask: auto (sim: heat, gdino: grabcut), the aligned pixels "
+                                                  "in the box (heat, backend sim), GrabCut in the box, k-means colour "
+                                                  "clusters in the box, FastSAM's box prompt, or the filled box",
+               choices=BOX_MASK_CHOICES),
         Option("fastsam_weights", str, "sim", "box_mask=fastsam: FastSAM checkpoint ('sim': the shipped one)"),
         Option("imgsz", int, 0, "backend gdino: resize images to this many pixels a side (0: the processor's own)"),
         Option("device", str, "cpu", "torch device: cpu, cuda, cuda:0, ..."),
     )
-    requirements = Requirements(weights=("a local Grounding DINO checkpoint folder (option model)",
+    requirements = Requirements(weights=("backend sim: segmenters/weights/grounded_sim.pt (shipped)",
+                                         "backend gdino: a local Grounding DINO checkpoint folder (option model)",
                                          "box_mask=fastsam: segmenters/weights/fastsam_sim.pt"),
                                 device="cpu or cuda", packages=("transformers", "opencv-python"))
 
     def __init__(self, **options: Any) -> None:
         super().__init__(**options)
         s = self.settings
-        for key in ("box_threshold", "text_threshold"):
-            if not 0.0 <= s[key] <= 1.0:
-                raise ValueError(f"grounded: {key}={s[key]} must lie in [0, 1]")
+        if s["box_threshold"] != -1.0 and not 0.0 <= s["box_threshold"] <= 1.0:
+            raise ValueError(f"grounded: box_threshold={s['box_threshold']} must be -1 (the backend's own) or lie "
+                             f"in [0, 1]")
+        if not 0.0 <= s["text_threshold"] <= 1.0:
+            raise ValueError(f"grounded: text_threshold={s['text_threshold']} must lie in [0, 1]")
+        if s["backend"] != "sim" and s["box_mask"] == "heat":
+            raise ValueError(f"grounded: box_mask='heat' needs backend 'sim' (backend {s['backend']!r} has no "
+                             f"alignment map); choose one of: auto, {', '.join(BOX_MASKS)}")
+        if s["backend"] != "sim" and s["prompt"] == "probe":
+            raise ValueError("grounded: prompt='probe' (phrasings never used in training) is for backend 'sim'")
         if s["imgsz"] < 0:
             raise ValueError(f"grounded: imgsz={s['imgsz']} must be 0 (the processor's) or positive")
-        self.box_to_mask = BoxToMask(s["box_mask"], s["fastsam_weights"], s["device"])
+        way = s["box_mask"] if s["box_mask"] != "auto" else SIM_BOX_MASK if s["backend"] == "sim" else GDINO_BOX_MASK
+        self.box_mask = way
+        self.box_to_mask = None if way == "heat" else BoxToMask(way, s["fastsam_weights"], s["device"])
         self.backend = _BACKENDS[s["backend"]](s)
 
     def identity(self) -> dict[str, Any]:
-        return {**super().identity(), **self.backend.identity(), **self.box_to_mask.identity()}
+        way = self.box_to_mask.identity() if self.box_to_mask is not None else {"box_mask": self.box_mask}
+        return {**super().identity(), **self.backend.identity(), **way}
 
-    def text_for(self, query: Query) -> str:
-        """The prompt: the object's phrase, or with ``prompt=phrase`` the instruction phrase (if any)."""
+    def text_for(self, query: Query, image: np.ndarray | None = None) -> str:
+        """The prompt: the object's phrase; with ``prompt=phrase`` the instruction phrase (if any); with
+        ``prompt=probe`` one of the object's unseen phrasings, picked by the image's hash."""
         from segmenters.fastsam_scorer import PHRASES
 
         if self.settings["prompt"] == "phrase" and query.phrase.strip():
             return prompt_text(query.phrase)
+        if self.settings["prompt"] == "probe":
+            from segmenters.grounded_sim import probe_phrase
+
+            return prompt_text(probe_phrase(query.object, image if image is not None else np.zeros(1, np.uint8)))
         return prompt_text(PHRASES[query.object][0])
 
     def detect(self, image: np.ndarray, view: str, query: Query) -> tuple[np.ndarray, np.ndarray, list[str]]:
         """The backend's boxes (K, 4) xyxy pixels, scores (K,) and matched text for the query, best first."""
         image = check_image(image, view)
-        return self.backend.detect(image, self.text_for(self._check_query(query)))
+        return self.backend.detect(image, self.text_for(self._check_query(query), image), view)
 
     def _segment(self, image: np.ndarray, view: str, query: Query, extras: Mapping[str, np.ndarray]) -> np.ndarray:
-        boxes, _, _ = self.backend.detect(image, self.text_for(query))
+        text = self.text_for(query, image)
+        boxes, _, _ = self.backend.detect(image, text, view)
         if not len(boxes):
             return np.zeros(image.shape[:2], bool)
+        if self.box_to_mask is None:
+            return self.backend.mask_in_box(image, view, text, boxes[0])
         return np.asarray(self.box_to_mask(image, view, boxes[0]), dtype=bool)

@@ -59,57 +59,64 @@ def tiny_gdino(tmp_path_factory):
 def test_registry_lists_grounded_and_names_bad_options(tiny_gdino):
     assert "grounded" in list_segmenters()
     text = describe("grounded")
-    assert "backend (str, default 'gdino'; one of gdino, sim)" in text and "model (str, default '')" in text
-    assert "box_mask (str, default 'grabcut'; one of grabcut, fastsam, cluster, box)" in text
-    with pytest.raises(ValueError, match=r"grounded: option box_mask='snake'; choose one of: grabcut, fastsam, "
-                                         r"cluster, box"):
-        get_segmenter("grounded", model=str(tiny_gdino), box_mask="snake")
-    with pytest.raises(ValueError, match=r"grounded: option backend='glip'; choose one of: gdino, sim"):
+    assert "backend (str, default 'sim'; one of sim, gdino)" in text and "model (str, default '')" in text
+    assert "box_mask (str, default 'auto'; one of auto, heat, grabcut, fastsam, cluster, box)" in text
+    with pytest.raises(ValueError, match=r"grounded: option box_mask='snake'; choose one of: auto, heat, grabcut, "
+                                         r"fastsam, cluster, box"):
+        get_segmenter("grounded", backend="gdino", model=str(tiny_gdino), box_mask="snake")
+    with pytest.raises(ValueError, match=r"grounded: option backend='glip'; choose one of: sim, gdino"):
         get_segmenter("grounded", backend="glip")
-    with pytest.raises(ValueError, match=r"unknown option\(s\) 'weights' for segmenter 'grounded'; valid options: "
-                                         r"backend \(str, default 'gdino'\), model"):
-        get_segmenter("grounded", weights="x")
+    with pytest.raises(ValueError, match=r"unknown option\(s\) 'checkpoint' for segmenter 'grounded'; valid options: "
+                                         r"backend \(str, default 'sim'\), weights"):
+        get_segmenter("grounded", checkpoint="x")
     with pytest.raises(ValueError, match="grounded: option box_threshold='high' is not a float"):
-        get_segmenter("grounded", model=str(tiny_gdino), box_threshold="high")
+        get_segmenter("grounded", backend="gdino", model=str(tiny_gdino), box_threshold="high")
     with pytest.raises(ValueError, match=r"grounded: text_threshold=1.5 must lie in \[0, 1\]"):
-        get_segmenter("grounded", model=str(tiny_gdino), text_threshold=1.5)
+        get_segmenter("grounded", backend="gdino", model=str(tiny_gdino), text_threshold=1.5)
+    with pytest.raises(ValueError, match=r"grounded: box_threshold=2.0 must be -1 \(the backend's own\) or lie in"):
+        get_segmenter("grounded", box_threshold=2.0)
 
 
-def test_default_needs_a_folder_and_sim_is_not_built():
+def test_gdino_needs_a_folder_and_options_must_fit_the_backend(tiny_gdino):
     with pytest.raises(ValueError, match=r"backend 'gdino' needs a local Grounding DINO checkpoint folder: pass "
-                                         r"model=/path/to/folder .*sim-trained grounded backend .* is not built yet"):
-        get_segmenter("grounded")
-    with pytest.raises(ValueError, match=r"grounded: the sim-trained grounded backend \('sim'.* is not built yet; "
-                                         r"use backend=gdino"):
-        get_segmenter("grounded", backend="sim")
+                                         r"model=/path/to/folder .*the default backend 'sim' needs no folder"):
+        get_segmenter("grounded", backend="gdino")
+    with pytest.raises(ValueError, match=r"grounded: model=.* is a Grounding DINO folder, which backend 'sim' does "
+                                         r"not read; pass backend=gdino"):
+        get_segmenter("grounded", model=str(tiny_gdino))
+    with pytest.raises(ValueError, match=r"grounded: box_mask='heat' needs backend 'sim'"):
+        get_segmenter("grounded", backend="gdino", model=str(tiny_gdino), box_mask="heat")
+    with pytest.raises(ValueError, match=r"grounded: prompt='probe' .* is for backend 'sim'"):
+        get_segmenter("grounded", backend="gdino", model=str(tiny_gdino), prompt="probe")
 
 
 def test_missing_and_non_checkpoint_folders_are_named(tmp_path, tiny_gdino):
     expected = "expected a Grounding DINO checkpoint folder"
     with pytest.raises(ValueError, match=rf"grounded: model folder '/nonexistent/gdino' does not exist; {expected}"):
-        get_segmenter("grounded", model="/nonexistent/gdino")
+        get_segmenter("grounded", backend="gdino", model="/nonexistent/gdino")
     with pytest.raises(ValueError, match=rf"grounded: model folder '{tmp_path}' has no config.json; {expected}"):
-        get_segmenter("grounded", model=str(tmp_path))
+        get_segmenter("grounded", backend="gdino", model=str(tmp_path))
     a_file = tmp_path / "model.safetensors"
     a_file.write_bytes(b"x")
     with pytest.raises(ValueError, match=rf"grounded: model '{a_file}' is not a folder; {expected}"):
-        get_segmenter("grounded", model=str(a_file))
+        get_segmenter("grounded", backend="gdino", model=str(a_file))
     bert = tmp_path / "bert"
     bert.mkdir()
     (bert / "config.json").write_text(json.dumps({"model_type": "bert"}))
     with pytest.raises(ValueError, match=rf"holds a 'bert' model, not 'grounding-dino'; {expected}"):
-        get_segmenter("grounded", model=str(bert))
+        get_segmenter("grounded", backend="gdino", model=str(bert))
     no_weights = tmp_path / "no_weights"
     no_weights.mkdir()
     shutil.copy(tiny_gdino / "config.json", no_weights / "config.json")
     with pytest.raises(ValueError, match=rf"grounded: model folder '{no_weights}' could not be loaded \(.*\); "
                                          rf"{expected}"):
-        get_segmenter("grounded", model=str(no_weights))
+        get_segmenter("grounded", backend="gdino", model=str(no_weights))
 
 
 def test_tiny_checkpoint_runs_loading_processing_and_box_to_mask(frames, tiny_gdino, tmp_path):
     # thresholds 0: a random model's boxes are meaningless, but one is always kept, so box-to-mask runs
-    seg = get_segmenter("grounded", model=str(tiny_gdino), box_threshold=0.0, text_threshold=0.0, box_mask="box")
+    seg = get_segmenter("grounded", backend="gdino", model=str(tiny_gdino), box_threshold=0.0, text_threshold=0.0,
+                        box_mask="box")
     ident = seg.identity()
     assert ident["name"] == "grounded" and ident["model_sha1"] == folder_digest(tiny_gdino)
     assert ident["box_mask"] == "box" and seg.label().startswith("grounded [")
@@ -127,14 +134,15 @@ def test_tiny_checkpoint_runs_loading_processing_and_box_to_mask(frames, tiny_gd
         assert batch.shape == (2, h, w) and np.array_equal(batch, looped)
     # the default box-to-mask, the instruction phrase as prompt, a resize, and FastSAM's box prompt
     for opts in ({}, {"prompt": "phrase", "imgsz": 96}, {"box_mask": "fastsam"}, {"box_mask": "cluster"}):
-        s = get_segmenter("grounded", model=str(tiny_gdino), box_threshold=0.0, text_threshold=0.0, **opts)
+        s = get_segmenter("grounded", backend="gdino", model=str(tiny_gdino), box_threshold=0.0, text_threshold=0.0,
+                          **opts)
         m = s.segment(frames.rgb_static[3], "static", Query.for_task("open_drawer", phrase="Pull the drawer open"))
         assert m.dtype == bool and m.shape == (200, 200)
     assert s.text_for(Query("red_block")) == "the red block." == prompt_text("The  red block")
-    assert get_segmenter("grounded", model=str(tiny_gdino), prompt="phrase").text_for(
+    assert get_segmenter("grounded", backend="gdino", model=str(tiny_gdino), prompt="phrase").text_for(
         Query("button", phrase="Press the button")) == "press the button."
     # an impossible threshold keeps no box: an all-False mask
-    none = get_segmenter("grounded", model=str(tiny_gdino), box_threshold=1.0, text_threshold=1.0)
+    none = get_segmenter("grounded", backend="gdino", model=str(tiny_gdino), box_threshold=1.0, text_threshold=1.0)
     assert not none.segment(frames.rgb_static[0], "static", Query("red_block")).any()
     # the identity follows the folder's files (a mask cache is keyed by it)
     copy = tmp_path / "copy"

@@ -22,10 +22,7 @@ def frames():
 def test_registry_lists_the_backends():
     names = list_segmenters()
     assert {"hsv", "oracle", "fastsam", "grounded"} <= set(names) and names == sorted(names)
-    # grounded needs a local Grounding DINO folder until its sim-trained default exists (issue 8)
-    assert all(isinstance(get_segmenter(n), Segmenter) for n in names if n != "grounded")
-    with pytest.raises(ValueError, match="folder"):
-        get_segmenter("grounded")
+    assert all(isinstance(get_segmenter(n), Segmenter) for n in names)
 
 
 def test_unknown_segmenter_lists_the_choices():

@@ -1,0 +1,151 @@
+"""grounded's default backend (sim): the shipped weights ground rendered scenes; a checkpoint written by
+the trainer loads through the same path; bad weights are named; the training CLI runs and resumes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from segmenters import Query, get_segmenter
+from segmenters.grounded_sim import (DEFAULT_WEIGHTS, PROBE_PHRASES, TRAIN_PHRASES, blobs, build_net,
+                                     check_objects_covered, normalize_phrase, probe_phrase, save_checkpoint)
+from segmenters.metrics import iou
+from segmenters.objects import OBJECTS, SIM_PART_IDS
+
+# Mean IoU of the shipped weights on the `frames` below (scene A, seed 7; objects with >= 10 px),
+# measured 0.926 / 0.825 (static / gripper; 84 / 25 scored masks), 5 of 62 absent gripper frames with a
+# mask; unseen phrasings of the slider handle and the lightbulb 0.9 (static). Floors leave a margin.
+SHIPPED_IOU_FLOOR = {"static": 0.85, "gripper": 0.70}
+
+
+@pytest.fixture(scope="module")
+def frames():
+    from segmenters.renders import load_renders
+
+    return load_renders(["A"], 10, seed=7)
+
+
+@pytest.fixture(scope="module")
+def tiny_ckpt(tmp_path_factory):
+    """A random net saved as a checkpoint, with random phrase embeddings for the canonical phrases."""
+    import torch
+
+    torch.manual_seed(0)
+    net = build_net(width=4, dim=8, text_dim=384)
+    rng = np.random.default_rng(0)
+    phrases = {normalize_phrase(TRAIN_PHRASES[o][0]): rng.normal(size=384).astype(np.float32) for o in OBJECTS}
+    path = tmp_path_factory.mktemp("gsim") / "tiny.pt"
+    save_checkpoint(path, net, thresholds={"static": 0.5, "gripper": 0.5}, encoder="minilm:test", phrases=phrases,
+                    meta={"note": "random"})
+    return path
+
+
+def test_phrase_sets_cover_every_object_and_the_probe_is_unseen():
+    check_objects_covered()
+    seen = {normalize_phrase(p) for ps in TRAIN_PHRASES.values() for p in ps}
+    assert all(normalize_phrase(p) not in seen for ps in PROBE_PHRASES.values() for p in ps)
+    assert normalize_phrase("The  Red block.") == "the red block"
+    img = np.zeros((4, 4, 3), np.uint8)
+    assert probe_phrase("red_block", img) == probe_phrase("red_block", img) in PROBE_PHRASES["red_block"]
+
+
+def test_blobs_are_boxes_of_connected_regions_best_first():
+    prob = np.zeros((20, 30), np.float32)
+    prob[2:5, 3:8] = 0.6
+    prob[10:15, 20:28] = 0.9
+    prob[18, 0] = 0.95  # one pixel: below the least blob size
+    boxes, scores, labels = blobs(prob, 0.5)
+    assert boxes.tolist() == [[20, 10, 28, 15], [3, 2, 8, 5]] and scores.tolist() == pytest.approx([0.9, 0.6])
+    assert (labels == 1).sum() == 40 and (labels == 2).sum() == 15
+    assert len(blobs(prob, 0.99)[0]) == 0
+
+
+def test_a_trainer_checkpoint_loads_and_runs_through_the_segmenter(frames, tiny_ckpt):
+    seg = get_segmenter("grounded", weights=str(tiny_ckpt), box_threshold=0.0)
+    ident = seg.identity()
+    assert ident["backend"] == "sim" and len(ident["weights_sha1"]) == 12 and ident["box_mask"] == "heat"
+    for view in ("static", "gripper"):
+        img = frames.rgb(view)[0]
+        boxes, scores, labels = seg.detect(img, view, Query("red_block"))
+        assert boxes.shape == (1, 4) and labels == ["the red block"]  # threshold 0: one blob, the whole image
+        mask = seg.segment(img, view, Query("red_block"))
+        assert mask.dtype == bool and mask.shape == img.shape[:2] and mask.all()
+        batch = seg.segment_batch(frames.rgb(view)[:2], view, Query("button"))
+        assert np.array_equal(batch, np.stack([seg.segment(im, view, Query("button")) for im in frames.rgb(view)[:2]]))
+    none = get_segmenter("grounded", weights=str(tiny_ckpt), box_threshold=1.0)
+    assert not none.segment(frames.rgb_static[0], "static", Query("red_block")).any()
+    grab = get_segmenter("grounded", weights=str(tiny_ckpt), box_threshold=0.0, box_mask="box")
+    assert grab.segment(frames.rgb_static[0], "static", Query("led")).all()
+    # a phrase outside the checkpoint's table needs the encoder the checkpoint names
+    with pytest.raises(ValueError, match=r"trained with encoder 'minilm:test', but 'minilm' here is"):
+        get_segmenter("grounded", weights=str(tiny_ckpt), prompt="phrase").segment(
+            frames.rgb_static[0], "static", Query("red_block", phrase="the crimson thing"))
+
+
+def test_bad_weights_are_named(tmp_path):
+    import torch
+
+    expected = "expected a grounded checkpoint"
+    with pytest.raises(ValueError, match=rf"grounded: weights '/nonexistent.pt' do not exist; {expected}"):
+        get_segmenter("grounded", weights="/nonexistent.pt")
+    junk = tmp_path / "junk.pt"
+    junk.write_bytes(b"not a torch file")
+    with pytest.raises(ValueError, match=rf"grounded: weights '{junk}' could not be read \(.*\); {expected}"):
+        get_segmenter("grounded", weights=str(junk))
+    other = tmp_path / "other.pt"
+    torch.save({"state_dict": {}}, other)
+    with pytest.raises(ValueError, match=rf"grounded: '{other}' is not a grounded checkpoint; {expected}"):
+        get_segmenter("grounded", weights=str(other))
+    old = tmp_path / "old.pt"
+    torch.save({"kind": "grounded-sim", "format": 0}, old)
+    with pytest.raises(ValueError, match=r"has format 0, this code reads 1; retrain it"):
+        get_segmenter("grounded", weights=str(old))
+
+
+@pytest.mark.skipif(not DEFAULT_WEIGHTS.is_file(), reason="shipped weights not built yet")
+def test_shipped_weights_ground_rendered_scenes(frames):
+    seg = get_segmenter("grounded")
+    assert seg.settings["backend"] == "sim" and seg.identity()["box_mask"] == "heat"
+    for view in ("static", "gripper"):
+        scores, absent_hits, absent = [], 0, 0
+        for i in range(len(frames)):
+            img, ids = frames.rgb(view)[i], frames.seg(view)[i]
+            for obj in OBJECTS:
+                gt = ids == SIM_PART_IDS[obj]
+                mask = seg.segment(img, view, Query(obj))
+                if gt.sum() >= 10:
+                    scores.append(float(iou(mask, gt)))
+                elif not gt.any():
+                    absent += 1
+                    absent_hits += bool(mask.any())
+        assert len(scores) >= 20 and np.mean(scores) >= SHIPPED_IOU_FLOOR[view], (view, np.mean(scores))
+        assert absent_hits <= 0.3 * max(absent, 1), (view, absent_hits, absent)
+    # unseen phrasings ("the handle of the sliding door", "the glass bulb", ...) still ground (unseen colour
+    # words such as "the crimson cube" do not: results/segmentation.md)
+    probe = get_segmenter("grounded", prompt="probe")
+    for obj in ("slider_handle", "lightbulb"):
+        hits = [iou(probe.segment(frames.rgb_static[i], "static", Query(obj)), frames.seg_static[i] == SIM_PART_IDS[obj])
+                for i in range(len(frames)) if (frames.seg_static[i] == SIM_PART_IDS[obj]).sum() >= 10]
+        assert len(hits) >= 5 and np.mean(hits) >= 0.6, (obj, hits)
+
+
+def test_training_cli_refuses_scene_d_and_other_settings_then_runs_tiny(tmp_path, monkeypatch):
+    from segmenters import grounded_train
+
+    with pytest.raises(SystemExit):
+        grounded_train.parse_args(["--out", str(tmp_path), "--scenes", "A,D"])
+    with pytest.raises(SystemExit):
+        grounded_train.parse_args(["--out", str(tmp_path), "--states", "0"])
+    monkeypatch.setattr(grounded_train, "THRESHOLDS", (0.5,))
+    args = ["--out", str(tmp_path / "run"), "--scenes", "A", "--states", "2", "--val-states", "1", "--epochs", "1",
+            "--width", "4", "--dim", "8", "--threads", "1"]
+    report = grounded_train.main(args)
+    assert report["epochs_done"] == 1 and report["thresholds"] == {"static": 0.5, "gripper": 0.5}
+    assert (tmp_path / "run" / "grounded.pt").is_file() and (tmp_path / "run" / "report.md").is_file()
+    assert set(report["validation"]) == {"canonical", "probe"}
+    again = grounded_train.main(args)  # resumes: nothing left to train
+    assert again["epochs_done"] == 1 and again["history"] == report["history"]
+    seg = get_segmenter("grounded", weights=str(tmp_path / "run" / "grounded.pt"))
+    assert seg.segment(np.zeros((84, 84, 3), np.uint8), "gripper", Query("switch")).shape == (84, 84)
+    with pytest.raises(SystemExit, match="holds a run with other settings"):
+        grounded_train.main([*args[:-2], "--threads", "1", "--lr", "0.01"])
