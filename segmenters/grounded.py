@@ -21,8 +21,9 @@ Backends (the ``backend`` option):
 
 A backend is an object with ``detect(image, text, view) -> (boxes (K, 4) xyxy pixels, scores (K,),
 labels [str])`` and ``identity() -> dict`` (and ``mask_in_box`` when it has a ``heat`` mask);
-``_BACKENDS`` maps the option's value to its loader. ``box_mask=auto`` is the backend's own mask
-where it has one (sim: ``heat``), else GrabCut, each chosen by measurement (README, "grounded").
+``_BACKENDS`` maps the option's value to its loader. ``box_mask=auto`` is, per view, the way
+measured best on A-C for the backend: for sim the aligned pixels (``heat``) in the static view and
+GrabCut in the gripper view (results/segmentation.md), for gdino GrabCut (on ground-truth boxes).
 """
 
 from __future__ import annotations
@@ -34,13 +35,15 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from segmenters.base import Option, Query, Requirements, Segmenter, check_image
+from segmenters.base import VIEWS, Option, Query, Requirements, Segmenter, check_image
 from segmenters.grounded_boxmask import BOX_MASKS, BoxToMask
 
 DEFAULT_BACKEND = "sim"
 DEFAULT_BOX_MASK = "auto"
 GDINO_BOX_MASK = "grabcut"  # measured on ground-truth boxes with python -m segmenters.grounded_boxmask
-SIM_BOX_MASK = "heat"  # measured with python -m segmenters.bench (results/segmentation.md)
+# per view, by the A-C columns of python -m segmenters.bench (results/segmentation.md): heat 0.908 / 0.826,
+# grabcut 0.869 / 0.882 (static / gripper IoU); scene D was not looked at for the choice
+SIM_BOX_MASK = {"static": "heat", "gripper": "grabcut"}
 GDINO_BOX_THRESHOLD = 0.35
 BOX_MASK_CHOICES = ("auto", "heat", *BOX_MASKS)
 GDINO_EXPECTED = ("a Grounding DINO checkpoint folder (config.json with model_type 'grounding-dino', the model "
@@ -190,7 +193,8 @@ class GroundedSegmenter(Segmenter):
         Option("box_threshold", float, -1.0, "least box score kept (-1: the backend's own: 0.35 for gdino, the "
                                              "calibrated one per view for sim)"),
         Option("text_threshold", float, 0.25, "least token score for a box's matched text"),
-        Option("box_mask", str, DEFAULT_BOX_MASK, "box -> mask: auto (sim: heat, gdino: grabcut), the aligned pixels "
+        Option("box_mask", str, DEFAULT_BOX_MASK, "box -> mask: auto (sim: heat in the static view, grabcut in the "
+                                                  "gripper view; gdino: grabcut), the aligned pixels "
                                                   "in the box (heat, backend sim), GrabCut in the box, k-means colour "
                                                   "clusters in the box, FastSAM's box prompt, or the filled box",
                choices=BOX_MASK_CHOICES),
@@ -218,13 +222,20 @@ class GroundedSegmenter(Segmenter):
             raise ValueError("grounded: prompt='probe' (phrasings never used in training) is for backend 'sim'")
         if s["imgsz"] < 0:
             raise ValueError(f"grounded: imgsz={s['imgsz']} must be 0 (the processor's) or positive")
-        way = s["box_mask"] if s["box_mask"] != "auto" else SIM_BOX_MASK if s["backend"] == "sim" else GDINO_BOX_MASK
-        self.box_mask = way
-        self.box_to_mask = None if way == "heat" else BoxToMask(way, s["fastsam_weights"], s["device"])
+        if s["box_mask"] != "auto":
+            self.box_mask = {v: s["box_mask"] for v in VIEWS}
+        else:
+            self.box_mask = dict(SIM_BOX_MASK) if s["backend"] == "sim" else {v: GDINO_BOX_MASK for v in VIEWS}
+        self.box_to_mask = {w: BoxToMask(w, s["fastsam_weights"], s["device"])
+                            for w in sorted(set(self.box_mask.values())) if w != "heat"}
         self.backend = _BACKENDS[s["backend"]](s)
 
     def identity(self) -> dict[str, Any]:
-        way = self.box_to_mask.identity() if self.box_to_mask is not None else {"box_mask": self.box_mask}
+        ways = set(self.box_mask.values())
+        way: dict[str, Any] = {}
+        for fn in self.box_to_mask.values():
+            way.update(fn.identity())
+        way["box_mask"] = ways.pop() if len(ways) == 1 else ",".join(f"{v}={w}" for v, w in self.box_mask.items())
         return {**super().identity(), **self.backend.identity(), **way}
 
     def text_for(self, query: Query, image: np.ndarray | None = None) -> str:
@@ -250,6 +261,7 @@ class GroundedSegmenter(Segmenter):
         boxes, _, _ = self.backend.detect(image, text, view)
         if not len(boxes):
             return np.zeros(image.shape[:2], bool)
-        if self.box_to_mask is None:
+        way = self.box_mask[view]
+        if way == "heat":
             return self.backend.mask_in_box(image, view, text, boxes[0])
-        return np.asarray(self.box_to_mask(image, view, boxes[0]), dtype=bool)
+        return np.asarray(self.box_to_mask[way](image, view, boxes[0]), dtype=bool)

@@ -13,7 +13,7 @@ from segmenters.metrics import iou
 from segmenters.objects import OBJECTS, SIM_PART_IDS
 
 # Mean IoU of the shipped weights on the `frames` below (scene A, seed 7; objects with >= 10 px),
-# measured 0.926 / 0.825 (static / gripper; 84 / 25 scored masks), 5 of 62 absent gripper frames with a
+# measured 0.926 / 0.831 (static / gripper; 84 / 25 scored masks), 5 of 62 absent gripper frames with a
 # mask; unseen phrasings of the slider handle and the lightbulb 0.9 (static). Floors leave a margin.
 SHIPPED_IOU_FLOOR = {"static": 0.85, "gripper": 0.70}
 
@@ -61,7 +61,11 @@ def test_blobs_are_boxes_of_connected_regions_best_first():
 
 
 def test_a_trainer_checkpoint_loads_and_runs_through_the_segmenter(frames, tiny_ckpt):
-    seg = get_segmenter("grounded", weights=str(tiny_ckpt), box_threshold=0.0)
+    default = get_segmenter("grounded", weights=str(tiny_ckpt), box_threshold=0.0)
+    assert default.identity()["box_mask"] == "static=heat,gripper=grabcut"  # auto: per view, by measurement
+    m = default.segment(frames.rgb_gripper[0], "gripper", Query("red_block"))  # GrabCut in the whole-image box
+    assert m.dtype == bool and m.shape == (84, 84)
+    seg = get_segmenter("grounded", weights=str(tiny_ckpt), box_threshold=0.0, box_mask="heat")
     ident = seg.identity()
     assert ident["backend"] == "sim" and len(ident["weights_sha1"]) == 12 and ident["box_mask"] == "heat"
     for view in ("static", "gripper"):
@@ -105,7 +109,7 @@ def test_bad_weights_are_named(tmp_path):
 @pytest.mark.skipif(not DEFAULT_WEIGHTS.is_file(), reason="shipped weights not built yet")
 def test_shipped_weights_ground_rendered_scenes(frames):
     seg = get_segmenter("grounded")
-    assert seg.settings["backend"] == "sim" and seg.identity()["box_mask"] == "heat"
+    assert seg.settings["backend"] == "sim" and seg.identity()["box_mask"] == "static=heat,gripper=grabcut"
     for view in ("static", "gripper"):
         scores, absent_hits, absent = [], 0, 0
         for i in range(len(frames)):
