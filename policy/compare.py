@@ -1,7 +1,7 @@
 """python -m policy.compare: segmenters side by side on one shared, seeded subset of every protocol.
 
     python -m policy.compare runs/eval/hsv-tasks-ours-seed0 runs/eval/fastsam-tasks-ours-seed0 ... \\
-        --subset tasks=3,neutral=200,chains=100 --out results/policy/segmenters.md --readme results/README.md
+        --subset tasks=3,neutral=100,chains=50 --out results/policy/segmenters.md --readme results/README.md
 
 Runs of one protocol with the same seed hold the same episodes in the same places, whatever their
 size: in the tasks protocol rollout j of each task (j < N per task) has the same start state and
@@ -29,7 +29,7 @@ from typing import Any
 from policy.summary import wilson
 
 PROTOCOLS = ("tasks", "neutral", "chains")
-DEFAULT_SUBSET = {"tasks": 3, "neutral": 200, "chains": 100}
+DEFAULT_SUBSET = {"tasks": 3, "neutral": 100, "chains": 50}
 MUST_AGREE = ("seed", "search", "max_steps", "routing", "data")
 SEGMENTER_ORDER = ("hsv", "fastsam", "grounded", "oracle")
 BEGIN, END = "<!-- policy.compare: begin -->", "<!-- policy.compare: end -->"
