@@ -25,6 +25,7 @@ its report to ``segmenters/weights/grounded_sim.*``.
 from __future__ import annotations
 
 import argparse
+import io
 import json
 import os
 import shlex
@@ -203,8 +204,6 @@ def train(args, out: Path, renders, table: dict[str, np.ndarray], log) -> tuple[
         history.append({"epoch": epoch + 1, "loss": float(np.mean(losses)), "seconds": seconds,
                         "lr": float(opt.param_groups[0]["lr"])})
         log(f"epoch {epoch + 1}: loss {history[-1]['loss']:.4f} in {seconds:.0f} s")
-        import io
-
         buf = io.BytesIO()
         torch.save({"net": net.state_dict(), "opt": opt.state_dict(), "sched": sched.state_dict(), "epoch": epoch + 1,
                     "history": history}, buf)

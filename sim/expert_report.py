@@ -180,6 +180,14 @@ def main(argv=None) -> int:
     ap.add_argument("--dataset", help="a data set made by sim.collect, to report its size and generation time")
     ap.add_argument("--timed", help="summary.json of a build of the default preset timed on a quiet machine")
     args = ap.parse_args(argv)
+    if args.timed:  # checked before any work, so a typo costs nothing
+        try:
+            d = json.loads(Path(args.timed).read_text())
+            missing = [k for k in ("seconds", "workers", "command", "frames") if k not in d]
+        except (OSError, ValueError) as e:
+            ap.error(f"--timed {args.timed!r}: not a readable summary.json of sim.collect ({e})")
+        if missing:
+            ap.error(f"--timed {args.timed!r}: a summary.json of sim.collect has {', '.join(missing)}; this one has not")
     scenes = [s.strip() for s in args.scenes.split(",") if s.strip()]
     for sc in scenes:
         try:
