@@ -7,7 +7,8 @@ privileged state). Every frame of the window is segmented in both views with tha
 and stored bit-packed, together with the frame's recorded actions, relative actions and robot_obs.
 
 The index is cached under ``$SEARCH_POLICY_CACHE/index/<key>`` where the key hashes the split's
-identity (its manifest, or a real CALVIN folder's annotation and episode files) and the
+identity (its manifest, which holds a digest of each recording's frames, or a real CALVIN
+folder's annotation and episode files) and the
 segmenter's identity (name, options, the content of any file an option names). A changed data
 set or segmenter gives a new key, so a stale index is never read. Building runs in worker
 processes with a progress bar; finished chunks are kept, so a killed build resumes.

@@ -134,7 +134,7 @@ def run_unit(args) -> dict:
     the bytes of their files."""
     settings, unit, staging, instructions = args
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    from sim.dataset import frame_arrays, frame_file_bytes, write_frame
+    from sim.dataset import frame_arrays, frame_file_bytes, frames_digest, write_frame
     from sim.play import record_session
     from sim.world import DeskWorld
 
@@ -148,6 +148,7 @@ def run_unit(args) -> dict:
     rec = record_session(world, rng, unit.focus, extra_tasks=settings.extra_tasks if unit.split == "training" else 0,
                          render=True, depth=settings.depth)
     frame_bytes = None
+    digest = frames_digest(frame_arrays(rec.frames, i) for i in range(len(rec.frames)))
     if staging is None:
         frame_bytes = [frame_file_bytes(frame_arrays(rec.frames, i)) for i in range(len(rec.frames))]
     else:
@@ -158,7 +159,7 @@ def run_unit(args) -> dict:
         for i in range(len(rec.frames)):
             write_frame(staging / f"{i:07d}.npz", frame_arrays(rec.frames, i))
     phrasing = {w.task: instructions[w.task][int(rng.integers(len(instructions[w.task])))] for w in rec.windows}
-    return {"unit": unit, "n_frames": len(rec.frames), "scene": rec.scene, "frame_bytes": frame_bytes,
+    return {"unit": unit, "n_frames": len(rec.frames), "scene": rec.scene, "frame_bytes": frame_bytes, "digest": digest,
             "windows": [(w.task, w.start, w.end) for w in rec.windows], "attempts": rec.attempts,
             "instructions": phrasing, "seconds": time.perf_counter() - t0}
 
@@ -180,7 +181,7 @@ def _commit(writer, result: dict, staging: Path) -> None:
     rec = Recording(scene=result["scene"], windows=[Window(*w) for w in result["windows"]],
                     attempts=[tuple(a) for a in result["attempts"]])
     rec.frames = [None] * result["n_frames"]  # frames are already in place
-    writer.add(unit.key, rec, result["instructions"], frames_written=True)
+    writer.add(unit.key, rec, result["instructions"], frames_written=True, digest=result["digest"])
     shutil.rmtree(staging, ignore_errors=True)
 
 

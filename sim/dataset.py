@@ -33,6 +33,20 @@ class CorruptFrame(ValueError):
     """A frame file that is missing, truncated or lacks keys."""
 
 
+def frames_digest(arrays: "Iterator[dict[str, np.ndarray]]") -> str:
+    """sha1 (16 hex) of a recording's stored arrays, frame by frame (names, dtypes, shapes, bytes): it goes
+    into the manifest, so that anything keyed by the manifest (mask indexes) follows the frames' content."""
+    import hashlib
+
+    h = hashlib.sha1()
+    for frame in arrays:
+        for k in sorted(frame):
+            v = np.ascontiguousarray(frame[k])
+            h.update(f"{k}\0{v.dtype.str}\0{v.shape}\0".encode())
+            h.update(v.tobytes())
+    return h.hexdigest()[:16]
+
+
 def frame_path(split_dir: Path, index: int) -> Path:
     return Path(split_dir) / f"episode_{index:07d}.npz"
 
@@ -97,11 +111,13 @@ class SplitWriter:
     def done_keys(self) -> set[str]:
         return {r["key"] for r in self.manifest["recordings"]}
 
-    def add(self, key: str, recording, instructions: dict[str, str], frames_written: bool = False) -> None:
+    def add(self, key: str, recording, instructions: dict[str, str], frames_written: bool = False,
+            digest: str | None = None) -> None:
         """Commit one recording: write its frames (atomically each), then the manifest and index files.
 
         ``instructions`` maps each window's task to the instruction annotated for it. With
-        ``frames_written`` the frames are already in place under their global ids.
+        ``frames_written`` the frames are already in place under their global ids, and ``digest`` is
+        their ``frames_digest`` (computed here otherwise).
         """
         if key in self.done_keys:
             return
@@ -111,11 +127,14 @@ class SplitWriter:
                  "attempts": [list(a) for a in recording.attempts]}
         if recording.frames:
             if not frames_written:
+                digest = frames_digest(frame_arrays(recording.frames, i) for i in range(len(recording.frames)))
                 for i in range(len(recording.frames)):
                     write_frame(frame_path(self.dir, start + i), frame_arrays(recording.frames, i))
             self.manifest["next_frame"] = start + len(recording.frames)
         else:
             entry["end"] = start - 1
+        if digest is not None:
+            entry["digest"] = digest
         self.manifest["recordings"].append(entry)
         self._save()
 

@@ -172,6 +172,31 @@ def test_writer_reader_round_trip(tmp_path):
     np.testing.assert_array_equal(got["actions"][:6], frames[3].robot_obs[:6])
 
 
+def test_the_manifest_holds_a_digest_of_each_recordings_frames(tmp_path):
+    import json
+
+    from policy.index import split_identity
+    from sim.dataset import frames_digest
+
+    rng = np.random.default_rng(1)
+    frames = [Frame(rng.normal(size=15), rng.normal(size=24), 1.0, rng.integers(0, 255, (200, 200, 3), dtype=np.uint8),
+                    rng.integers(0, 255, (84, 84, 3), dtype=np.uint8)) for _ in range(4)]
+    idents, digests = [], []
+    for name, change in (("a", False), ("b", True)):
+        if change:  # one pixel of one frame differs
+            frames[2].rgb_static[5, 5, 0] ^= 1
+        SplitWriter(tmp_path / name, {"s": 1}).add("k", Recording(scene="A", frames=frames,
+                                                                  windows=[Window("turn_on_led", 0, 3)]),
+                                                   {"turn_on_led": "press the button"})
+        (entry,) = json.loads((tmp_path / name / "manifest.json").read_text())["recordings"]
+        split = CalvinSplit(tmp_path / name)
+        stored = [dict(np.load(frame_path(tmp_path / name, i))) for i in range(len(split))]
+        assert entry["digest"] == frames_digest(stored)  # what is on disk, read back
+        digests.append(entry["digest"])
+        idents.append(split_identity(tmp_path / name))
+    assert digests[0] != digests[1] and idents[0] != idents[1]  # so a mask index keyed by it is not reused
+
+
 def test_corrupt_or_missing_frame_is_a_clear_error(tmp_path):
     rec = Recording(scene="A", frames=[Frame(np.zeros(15), np.zeros(24), 1.0, np.zeros((200, 200, 3), np.uint8),
                                              np.zeros((84, 84, 3), np.uint8)) for _ in range(3)],
