@@ -167,7 +167,7 @@ def _load_sim(settings: Mapping[str, Any]):
         raise ValueError(f"grounded: model={settings['model']!r} is a Grounding DINO folder, which backend 'sim' "
                          f"does not read; pass backend=gdino with it, or weights=PATH for a sim checkpoint")
     return SimGroundingBackend(settings["weights"], box_threshold=settings["box_threshold"],
-                               device=settings["device"])
+                               device=settings["device"], unseen=settings["unseen"])
 
 
 # the backend option's values -> loaders
@@ -190,6 +190,10 @@ class GroundedSegmenter(Segmenter):
                                         "query's instruction phrase, or (backend sim, for measuring) one of the "
                                         "object's phrasings never used in training",
                choices=("object", "phrase", "probe")),
+        Option("unseen", str, "nearest", "backend sim: a phrase not trained on is grounded as the trained phrase "
+                                         "nearest to it by the encoder's cosine similarity (nearest), or by the "
+                                         "learned projection of its own embedding (raw)",
+               choices=("nearest", "raw")),
         Option("box_threshold", float, -1.0, "least box score kept (-1: the backend's own: 0.35 for gdino, the "
                                              "calibrated one per view for sim)"),
         Option("text_threshold", float, 0.25, "least token score for a box's matched text"),
@@ -220,6 +224,8 @@ class GroundedSegmenter(Segmenter):
                              f"alignment map); choose one of: auto, {', '.join(BOX_MASKS)}")
         if s["backend"] != "sim" and s["prompt"] == "probe":
             raise ValueError("grounded: prompt='probe' (phrasings never used in training) is for backend 'sim'")
+        if s["backend"] != "sim" and s["unseen"] != "nearest":
+            raise ValueError(f"grounded: unseen={s['unseen']!r} is for backend 'sim' (gdino reads the phrase itself)")
         if s["imgsz"] < 0:
             raise ValueError(f"grounded: imgsz={s['imgsz']} must be 0 (the processor's) or positive")
         if s["box_mask"] != "auto":

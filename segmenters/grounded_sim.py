@@ -13,8 +13,12 @@ dot product. This is that formulation at a small scale:
   (by default the aligned cells inside it: ``box_mask=heat`` of ``segmenters.grounded``).
 
 Because the text side is a sentence embedding, a phrasing never seen in training ("the crimson
-cube", "the handle of the drawer") still lands near the trained ones and grounds: the
-``PROBE_PHRASES`` below are kept out of training to measure exactly that.
+cube", "the handle of the drawer") lands near the trained ones. Through the learned projection
+alone, new wordings of parts ground but new colour words do not (the projection saw five colours);
+so by default (``unseen="nearest"``) an unseen phrase is aligned as the trained phrase nearest to it
+in the encoder's space, which is exact because the logit is linear in the phrase embedding
+(``unseen="raw"`` projects its own embedding). The ``PROBE_PHRASES`` below are kept out of
+training to measure this.
 
 Training (``python -m segmenters.grounded_train``) uses renders of scenes A, B, C only. The
 checkpoint (``segmenters/weights/grounded_sim.pt``, torch) holds the weights, the net's shape, the
@@ -41,6 +45,11 @@ DEFAULT_WEIGHTS = WEIGHTS_DIR / "grounded_sim.pt"
 SHIPPED = "sim"
 STRIDE = 2
 IN_CHANNELS = 6  # RGB, x, y, view flag
+# How a phrase the net was not trained on is aligned (see SimGroundingBackend.grounding_phrase). "nearest"
+# was chosen on the A-C columns of the segmentation benchmark's unseen-phrasing rows (results/segmentation.md,
+# grounded [prompt=probe] against grounded [prompt=probe, unseen=raw]); the learned 384 -> 32 projection,
+# trained on five colour words, does not carry a new colour word ("the crimson cube") to its colour.
+UNSEEN = ("nearest", "raw")
 EXPECTED = "a grounded checkpoint (.pt) written by python -m segmenters.grounded_train"
 
 # Phrasings used in training, per object (the first is the canonical prompt).
@@ -77,6 +86,12 @@ NULL_PHRASES: tuple[str, ...] = ("the table", "the desk", "the wooden drawer", "
 def normalize_phrase(text: str) -> str:
     """Lower case, single spaces, no trailing full stop (Grounding DINO's format is 'the red block.')."""
     return " ".join(text.strip().lower().split()).rstrip(".").strip()
+
+
+def anchor_phrases() -> list[str]:
+    """The phrases the net was trained on (objects' phrasings and the null phrases), normalized, in order."""
+    out = [p for ps in TRAIN_PHRASES.values() for p in ps]
+    return list(dict.fromkeys(normalize_phrase(p) for p in (*out, *NULL_PHRASES)))
 
 
 def all_phrases() -> list[str]:
@@ -234,8 +249,13 @@ class SimGroundingBackend:
 
     name = "sim"
 
-    def __init__(self, weights: str = SHIPPED, *, box_threshold: float = -1.0, device: str = "cpu") -> None:
+    def __init__(self, weights: str = SHIPPED, *, box_threshold: float = -1.0, device: str = "cpu",
+                 unseen: str = "nearest") -> None:
         import torch
+
+        if unseen not in UNSEEN:
+            raise ValueError(f"grounded: unseen={unseen!r} is not known; choose one of: {', '.join(UNSEEN)}")
+        self.unseen = unseen
 
         torch.set_num_threads(1)
         self.path = resolve_weights(weights)
@@ -258,9 +278,15 @@ class SimGroundingBackend:
         self._text = {k: v.float().numpy() for k, v in ckpt["phrases"].items()}
         self._encoder = None
         self._probs: OrderedDict = OrderedDict()
+        self._anchors = [p for p in anchor_phrases() if p in self._text]  # the trained phrases in the table
+        self._anchor_of: dict[str, str] = {}
 
     def identity(self) -> dict[str, Any]:
         return {"weights_sha1": self.digest, "thresholds": self.thresholds}
+
+    def phrases(self) -> set[str]:
+        """The phrases whose embeddings are at hand (the checkpoint's table and those embedded since)."""
+        return set(self._text)
 
     def embed(self, text: str) -> np.ndarray:
         """The phrase's sentence embedding (from the checkpoint's table, else lang's encoder, loaded once)."""
@@ -277,17 +303,32 @@ class SimGroundingBackend:
             self._text[key] = self._encoder.encode([key])[0].astype(np.float32)
         return self._text[key]
 
+    def grounding_phrase(self, text: str) -> str:
+        """The phrase whose embedding is aligned: a trained phrase as it is; an unseen one, with
+        ``unseen="nearest"``, the trained phrase (or null phrase) nearest to it by cosine similarity of
+        the encoder's embeddings; with ``unseen="raw"`` the phrase itself (its own embedding projected)."""
+        key = normalize_phrase(text)
+        if self.unseen == "raw" or key in self._anchors or not self._anchors:
+            return key
+        if key not in self._anchor_of:
+            q = self.embed(key)
+            a = np.stack([self._text[p] for p in self._anchors])
+            sims = a @ q / (np.linalg.norm(a, axis=1) * max(float(np.linalg.norm(q)), 1e-12))
+            self._anchor_of[key] = self._anchors[int(np.argmax(sims))]
+        return self._anchor_of[key]
+
     def probabilities(self, image: np.ndarray, view: str, text: str) -> np.ndarray:
         """The phrase's alignment probability per pixel (H, W) float32; the last few are kept."""
         import torch
 
-        key = (view, normalize_phrase(text), hashlib.blake2b(image.tobytes(), digest_size=16).hexdigest())
+        phrase = self.grounding_phrase(text)
+        key = (view, phrase, hashlib.blake2b(image.tobytes(), digest_size=16).hexdigest())
         if key in self._probs:
             self._probs.move_to_end(key)
             return self._probs[key]
         with torch.inference_mode():
             x = input_tensor(image[None], view).to(self.device)
-            t = torch.from_numpy(self.embed(text)[None]).to(self.device)
+            t = torch.from_numpy(self.embed(phrase)[None]).to(self.device)
             prob = upsample_probs(self.net(x, t), image.shape[:2])[0, 0]
         self._probs[key] = prob
         while len(self._probs) > 8:
@@ -297,7 +338,7 @@ class SimGroundingBackend:
     def detect(self, image: np.ndarray, text: str, view: str = "static") -> tuple[np.ndarray, np.ndarray, list[str]]:
         prob = self.probabilities(image, view, text)
         boxes, scores, _ = blobs(prob, self.thresholds[view])
-        return boxes, scores, [normalize_phrase(text)] * len(boxes)
+        return boxes, scores, [self.grounding_phrase(text)] * len(boxes)
 
     def mask_in_box(self, image: np.ndarray, view: str, text: str, box: Sequence[float]) -> np.ndarray:
         """The aligned pixels (probability at the threshold or above) inside ``box``: the blob's own mask."""

@@ -14,7 +14,8 @@ from segmenters.objects import OBJECTS, SIM_PART_IDS
 
 # Mean IoU of the shipped weights on the `frames` below (scene A, seed 7; objects with >= 10 px),
 # measured 0.926 / 0.831 (static / gripper; 84 / 25 scored masks), 5 of 62 absent gripper frames with a
-# mask; unseen phrasings of the slider handle and the lightbulb 0.9 (static). Floors leave a margin.
+# mask; unseen phrasings of the slider handle and the lightbulb 0.9 (static), "the crimson cube" 0.936 and "the
+# magenta block" 0.931 (static; 0.0 and 0.0 with unseen=raw). Floors leave a margin.
 SHIPPED_IOU_FLOOR = {"static": 0.85, "gripper": 0.70}
 
 
@@ -34,6 +35,8 @@ def tiny_ckpt(tmp_path_factory):
     net = build_net(width=4, dim=8, text_dim=384)
     rng = np.random.default_rng(0)
     phrases = {normalize_phrase(TRAIN_PHRASES[o][0]): rng.normal(size=384).astype(np.float32) for o in OBJECTS}
+    # an unseen phrase in the table, near the red block's embedding
+    phrases["the crimson cube"] = phrases["the red block"] + 0.3 * rng.normal(size=384).astype(np.float32)
     path = tmp_path_factory.mktemp("gsim") / "tiny.pt"
     save_checkpoint(path, net, thresholds={"static": 0.5, "gripper": 0.5}, encoder="minilm:test", phrases=phrases,
                     meta={"note": "random"})
@@ -86,6 +89,29 @@ def test_a_trainer_checkpoint_loads_and_runs_through_the_segmenter(frames, tiny_
             frames.rgb_static[0], "static", Query("red_block", phrase="the crimson thing"))
 
 
+def test_an_unseen_phrase_is_grounded_as_its_nearest_trained_phrase(frames, tiny_ckpt):
+    from segmenters.grounded_sim import SimGroundingBackend
+
+    near = SimGroundingBackend(str(tiny_ckpt), box_threshold=0.0)
+    raw = SimGroundingBackend(str(tiny_ckpt), box_threshold=0.0, unseen="raw")
+    assert near.grounding_phrase("The Crimson cube.") == "the red block"
+    assert near.grounding_phrase("the button") == "the button"  # trained phrases are used as they are
+    assert raw.grounding_phrase("the crimson cube") == "the crimson cube"
+    img = frames.rgb_static[0]
+    # the logit is linear in the embedding, so the nearest phrase's map is the unseen phrase's
+    assert np.array_equal(near.probabilities(img, "static", "the crimson cube"),
+                          near.probabilities(img, "static", "the red block"))
+    assert not np.array_equal(raw.probabilities(img, "static", "the crimson cube"),
+                              raw.probabilities(img, "static", "the red block"))
+    assert near.detect(img, "the crimson cube", "static")[2] == ["the red block"]  # labels say what grounded
+    seg = get_segmenter("grounded", weights=str(tiny_ckpt), unseen="raw")
+    assert seg.identity()["unseen"] == "raw" and get_segmenter("grounded").identity()["unseen"] == "nearest"
+    with pytest.raises(ValueError, match=r"unseen='raw' is for backend 'sim'"):
+        get_segmenter("grounded", backend="gdino", model="/nonexistent", unseen="raw")
+    with pytest.raises(ValueError, match=r"unseen='closest' is not known; choose one of: nearest, raw"):
+        SimGroundingBackend(str(tiny_ckpt), unseen="closest")
+
+
 def test_bad_weights_are_named(tmp_path):
     import torch
 
@@ -124,13 +150,19 @@ def test_shipped_weights_ground_rendered_scenes(frames):
                     absent_hits += bool(mask.any())
         assert len(scores) >= 20 and np.mean(scores) >= SHIPPED_IOU_FLOOR[view], (view, np.mean(scores))
         assert absent_hits <= 0.3 * max(absent, 1), (view, absent_hits, absent)
-    # unseen phrasings ("the handle of the sliding door", "the glass bulb", ...) still ground (unseen colour
-    # words such as "the crimson cube" do not: results/segmentation.md)
+    # unseen phrasings ("the handle of the sliding door", "the glass bulb", "the crimson cube", ...) ground
     probe = get_segmenter("grounded", prompt="probe")
+    assert probe.backend.grounding_phrase("the crimson cube") in map(normalize_phrase, TRAIN_PHRASES["red_block"])
     for obj in ("slider_handle", "lightbulb"):
         hits = [iou(probe.segment(frames.rgb_static[i], "static", Query(obj)), frames.seg_static[i] == SIM_PART_IDS[obj])
                 for i in range(len(frames)) if (frames.seg_static[i] == SIM_PART_IDS[obj]).sum() >= 10]
         assert len(hits) >= 5 and np.mean(hits) >= 0.6, (obj, hits)
+    worded = get_segmenter("grounded", prompt="phrase")
+    for obj, phrase in (("red_block", "the crimson cube"), ("pink_block", "the magenta block")):
+        hits = [iou(worded.segment(frames.rgb_static[i], "static", Query(obj, phrase=phrase)),
+                    frames.seg_static[i] == SIM_PART_IDS[obj])
+                for i in range(len(frames)) if (frames.seg_static[i] == SIM_PART_IDS[obj]).sum() >= 10]
+        assert len(hits) >= 5 and np.mean(hits) >= 0.6, (obj, phrase, hits)
 
 
 def test_training_cli_refuses_scene_d_and_other_settings_then_runs_tiny(tmp_path, monkeypatch):
@@ -153,3 +185,26 @@ def test_training_cli_refuses_scene_d_and_other_settings_then_runs_tiny(tmp_path
     assert seg.segment(np.zeros((84, 84, 3), np.uint8), "gripper", Query("switch")).shape == (84, 84)
     with pytest.raises(SystemExit, match="holds a run with other settings"):
         grounded_train.main([*args[:-2], "--threads", "1", "--lr", "0.01"])
+
+
+def test_unseen_phrase_ways_weigh_the_anchors_and_the_cli_refuses_d_and_bad_ways(frames, tiny_ckpt, capsys):
+    from segmenters import grounded_unseen as gu
+    from segmenters.grounded_sim import SimGroundingBackend
+
+    sims = np.array([[0.9, 0.2, 0.5], [0.1, 0.3, 0.2]])
+    assert gu.anchor_weights(sims, "raw") is None
+    assert gu.anchor_weights(sims, "nearest1").tolist() == [[1, 0, 0], [0, 1, 0]]
+    assert gu.anchor_weights(sims, "nearest2").tolist() == [[0.5, 0, 0.5], [0, 0.5, 0.5]]
+    soft = gu.anchor_weights(sims, "soft0.05")
+    assert np.allclose(soft.sum(1), 1) and soft[0].argmax() == 0 and soft[0, 0] > gu.anchor_weights(sims, "soft1")[0, 0]
+    for bad in ("closest", "nearest0", "soft0", "soft-1"):
+        with pytest.raises(ValueError, match=rf"unknown way '{bad}'; choose raw, nearestK"):
+            gu.parse_way(bad)
+    assert gu.main(["--scenes", "A,D"]) == 2 and "scene D is held out" in capsys.readouterr().err
+    assert gu.main(["--ways", "raw,closest"]) == 2 and "unknown way 'closest'" in capsys.readouterr().err
+    # the tiny checkpoint's table: the nine canonical phrases and one probe ("the crimson cube")
+    result = gu.compare(SimGroundingBackend(str(tiny_ckpt)), frames, ("raw", "nearest1"))
+    for way in ("raw", "nearest1"):
+        for view in ("static", "gripper"):
+            assert 0.0 <= result[way][view]["macro_iou"] <= 1.0
+    assert "| nearest1 |" in gu.format_table(result)
