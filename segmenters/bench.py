@@ -197,11 +197,20 @@ def render_report(results: list[dict], render_info: dict, stale: list[str]) -> s
     L += ["Made by (each segmenter's rows by the command that made them; re-running it adds or replaces rows):", ""]
     L += [f"    {c}" for c in cmds] + [""]
     ri = render_info
-    L += [f"Render set: {ri['n_per_scene']} states per scene in {', '.join(ri['scenes'])} (seed {ri['seed']}; "
-          f"renders {ri['renders_digest']}): random resets with the robot's TCP put 10-28 cm above an "
-          f"object of interest (cycling through {', '.join(OBJECTS)}, and one in ten at the neutral pose), "
-          f"both cameras at their native 200 x 200 and 84 x 84. The HSV parameters were tuned on a different "
-          f"render set (seed 1) of A-C; **scene D is held out** and reported apart. IoU and Dice are means over "
+    if ri.get("states") == "demos":
+        states = (f"Render set: {ri['n_per_scene']} frames per scene in {', '.join(ri['scenes'])} (seed {ri['seed']}; "
+                  f"renders {ri['renders_digest']}), drawn from the annotated windows of the demonstrations of "
+                  f"`{ri['data']}` (A-C from training/, D from validation/) and re-rendered from their recorded "
+                  f"robot_obs and scene_obs with ground truth: the states a policy meets, grasp and carry close-ups "
+                  f"included, both cameras at their native 200 x 200 and 84 x 84. Nothing was tuned on them. The HSV "
+                  f"parameters were tuned on other renders (seed 1) of A-C; ")
+    else:
+        states = (f"Render set: {ri['n_per_scene']} states per scene in {', '.join(ri['scenes'])} (seed {ri['seed']}; "
+                  f"renders {ri['renders_digest']}): random resets with the robot's TCP put 10-28 cm above an "
+                  f"object of interest (cycling through {', '.join(OBJECTS)}, and one in ten at the neutral pose), "
+                  f"both cameras at their native 200 x 200 and 84 x 84. The HSV parameters were tuned on a different "
+                  f"render set (seed 1) of A-C; ")
+    L += [states + f"**scene D is held out** and reported apart. IoU and Dice are means over "
           f"frames whose ground truth has at least {MIN_GT_PIXELS} pixels; *FP* is the share of frames without "
           f"the object where the mask is not empty; *ms* is one `segment` call on one image (this machine's "
           f"CPU, shared, single process). Macro means average the objects equally. Rows marked "
@@ -295,15 +304,25 @@ def main(argv: list[str] | None = None) -> int:
                                  epilog="segmenters:\n" + "\n".join(describe(n) for n in list_segmenters()))
     ap.add_argument("--segmenters", default="hsv,oracle",
                     help="comma-separated specs NAME[:OPTION=VALUE...] (default: %(default)s)")
-    ap.add_argument("--out", default="results/segmentation.md", help="report path (default: %(default)s)")
+    ap.add_argument("--out", default=None, help="report path (default: results/segmentation.md, with --states "
+                                                "demos results/segmentation_demos.md)")
     ap.add_argument("--scenes", default="A,B,C,D", help="scenes (default: %(default)s)")
     ap.add_argument("--n", type=int, default=80, help="states per scene (default: %(default)s)")
     ap.add_argument("--seed", type=int, default=0, help="render seed (default: %(default)s)")
-    ap.add_argument("--first-steps", type=int, default=20,
-                    help="first frames per block-free task and scene for the block-choice table; 0 skips it")
+    ap.add_argument("--states", default="aimed", choices=("aimed", "demos"),
+                    help="aimed: random resets with the gripper aimed at each object (results/segmentation.md); "
+                         "demos: frames of the data set's demonstrations re-rendered (results/segmentation_demos.md)")
+    ap.add_argument("--data", default="data/calvin_like", help="--states demos: the data set (default: %(default)s)")
+    ap.add_argument("--first-steps", type=int, default=None,
+                    help="first frames per block-free task and scene for the block-choice table; 0 skips it "
+                         "(default: 20 with --states aimed, 0 with demos)")
     ap.add_argument("--no-figure", action="store_true", help="skip the failure figures")
     ap.add_argument("--debug", action="store_true", help="a tiny run (4 states per scene, 2 first frames) in seconds")
     args = ap.parse_args(argv)
+    if args.out is None:
+        args.out = "results/segmentation.md" if args.states == "aimed" else "results/segmentation_demos.md"
+    if args.first_steps is None:
+        args.first_steps = 20 if args.states == "aimed" else 0
     if args.debug:
         args.n, args.first_steps = 4, 2
     try:
@@ -316,10 +335,17 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    from segmenters.renders import FIRST_STEP_TASKS, load_first_steps, load_renders, sim_fingerprint
+    from segmenters.renders import FIRST_STEP_TASKS, load_demo_states, load_first_steps, load_renders, sim_fingerprint
 
     t0 = time.time()
-    renders = load_renders(scenes, args.n, args.seed)
+    if args.states == "demos":
+        try:
+            renders = load_demo_states(args.data, scenes, args.n, args.seed)
+        except ValueError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+    else:
+        renders = load_renders(scenes, args.n, args.seed)
     first = load_first_steps(scenes, FIRST_STEP_TASKS, args.first_steps, args.seed) if args.first_steps else {}
     print(f"renders: {len(renders)} states, {sum(len(r) for r in first.values())} first frames "
           f"({time.time() - t0:.1f} s)", file=sys.stderr)
@@ -328,6 +354,8 @@ def main(argv: list[str] | None = None) -> int:
     digest = "+".join([renders.digest(), *(first[t].digest() for t in sorted(first))])
     render_info = {"scenes": scenes, "n_per_scene": args.n, "seed": args.seed, "first_steps": args.first_steps,
                    "renders_digest": hashlib.sha1(digest.encode()).hexdigest()[:12], "format": FORMAT}
+    if args.states == "demos":  # (aimed records keep their old render_info, so they stay comparable)
+        render_info.update(states="demos", data=args.data)
     out = Path(args.out)
     data_dir = out.with_suffix("")  # results/segmentation.md -> results/segmentation/
     command = "python -m segmenters.bench " + shlex.join(argv)

@@ -10,6 +10,9 @@ data: library code never imports it. Two kinds of state:
   state in ten keeps the robot at the neutral pose. Aims cycle through ``AIMS``.
 - ``first_step_states``: first frames of the tasks that name no block, with the block the task
   is about known, for measuring block-choice rules (segmenters.block_choice).
+- ``demo_states``: frames of a data set's demonstrations (sim.collect), re-rendered from their
+  recorded robot_obs and scene_obs with ground truth: the states a policy meets, including the
+  close-ups of grasping and carrying that the aimed states above (10-28 cm) never show.
 
 Renders are cached as .npz under the project cache ($SEARCH_POLICY_CACHE or
 ~/.cache/search-policy), keyed by the request and a hash of the simulator's source and scene
@@ -231,6 +234,66 @@ def first_step_states(scene: str, task: str, n: int, seed: int) -> RenderSet:
 
 
 # ------------------------------------------------------------------------------ caching
+# ------------------------------------------------------------------- demonstration frames
+def demo_frames(data_root: str | Path, scene: str, n: int, seed: int) -> list[tuple[int, str, str]]:
+    """``n`` frames (or all, if fewer) drawn without replacement from the annotated windows of
+    ``scene`` in a data set: sorted (frame id, split, task) with rng([seed, scene, 17])."""
+    from sim.dataset import CalvinSplit
+
+    root = Path(data_root)
+    pool: dict[tuple[int, str], str] = {}
+    for split in ("training", "validation"):
+        if not (root / split / "manifest.json").is_file() and not (root / split / "ep_start_end_ids.npy").is_file():
+            continue
+        for w in CalvinSplit(root / split).windows:
+            if w.scene == scene:
+                for i in range(w.start, w.end + 1):
+                    pool.setdefault((i, split), w.task)
+    if not pool:
+        raise ValueError(f"{root} holds no annotated windows of scene {scene!r} (make a data set with "
+                         f"python -m sim.collect, or pass another data folder)")
+    keys = sorted(pool)
+    rng = np.random.default_rng([seed, ord(scene[0]), 17])
+    pick = np.sort(rng.choice(len(keys), size=min(n, len(keys)), replace=False))
+    return [(keys[k][0], keys[k][1], pool[keys[k]]) for k in pick]
+
+
+def demo_states(data_root: str | Path, scene: str, n: int, seed: int) -> RenderSet:
+    """``demo_frames`` re-rendered with ground truth (``aim`` holds each frame's task)."""
+    from sim.dataset import CalvinSplit
+    from sim.world import DeskWorld
+
+    picks = demo_frames(data_root, scene, n, seed)
+    splits = {sp: CalvinSplit(Path(data_root) / sp) for sp in {sp for _, sp, _ in picks}}
+    world = DeskWorld(scene)
+    try:
+        rows = []
+        for i, sp, _task in picks:
+            f = splits[sp].frame(i, keys=("robot_obs", "scene_obs"))
+            world.set_state(f["robot_obs"], f["scene_obs"])
+            rows.append(_render(world))
+        return _stack(scene, [t for _, _, t in picks], rows)
+    finally:
+        world.close()
+
+
+def load_demo_states(data_root: str | Path, scenes: Iterable[str], n: int, seed: int,
+                     cache: bool = True) -> RenderSet:
+    """``demo_states`` per scene, from the cache when there (keyed by the data set's manifests too)."""
+    root = Path(data_root)
+    data_id = hashlib.sha1()
+    for split in ("training", "validation"):
+        m = root / split / "manifest.json"
+        if m.is_file():
+            data_id.update(m.read_bytes())
+    sets = []
+    for scene in scenes:
+        make = lambda scene=scene: demo_states(root, scene, n, seed)
+        request = (scene, n, seed, data_id.hexdigest()[:16])
+        sets.append(_cached("demo-states", request, make) if cache else make())
+    return RenderSet.concat(sets)
+
+
 def sim_fingerprint() -> str:
     """Hash of the simulator's Python sources and scene files: renders change only when these do."""
     import sim

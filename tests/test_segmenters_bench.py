@@ -74,3 +74,36 @@ def test_render_cache_round_trip(tmp_path, monkeypatch):
     from segmenters.objects import SIM_PART_IDS
 
     assert (a.seg_gripper[0] == SIM_PART_IDS["red_block"]).sum() > 20
+
+
+def test_demo_states_re_render_the_data_sets_frames_and_bench_on_them(tiny, tmp_path, monkeypatch, capsys):
+    from segmenters.renders import demo_frames, load_demo_states
+    from sim.dataset import CalvinSplit
+
+    monkeypatch.setenv("SEARCH_POLICY_CACHE", str(tmp_path / "cache"))
+    data, _ = tiny
+    picks = demo_frames(data, "D", 4, seed=0)
+    assert len(picks) == 4 and all(sp == "validation" for _, sp, _ in picks)
+    assert picks == demo_frames(data, "D", 4, seed=0) and [p[0] for p in picks] == sorted(p[0] for p in picks)
+    states = load_demo_states(data, ["D"], 4, seed=0)
+    split = CalvinSplit(data / "validation")
+    for k, (i, _, task) in enumerate(picks):
+        assert states.aim[k] == task and states.scene[k] == "D"
+        stored = split.frame(i)
+        np.testing.assert_allclose(states.robot_obs[k], stored["robot_obs"], atol=1e-6)
+        for view in ("static", "gripper"):  # the re-render shows what the camera saw when it was recorded
+            diff = np.abs(states.rgb(view)[k].astype(int) - stored[f"rgb_{view}"].astype(int)).max(-1)
+            assert (diff <= 8).mean() > 0.98, (i, view, (diff <= 8).mean())
+    assert len(list((tmp_path / "cache" / "segmentation").glob("demo-states-*.npz"))) == 1
+    with pytest.raises(ValueError, match=r"holds no annotated windows of scene 'B'"):
+        demo_frames(data, "B", 4, seed=0)
+    out = tmp_path / "demos.md"
+    args = ["--states", "demos", "--data", str(data), "--scenes", "A,D", "--n", "3", "--out", str(out), "--no-figure"]
+    assert bench.main(["--segmenters", "oracle", *args]) == 0
+    text = out.read_text()
+    assert "drawn from the annotated windows of the demonstrations" in text and "| oracle (privileged) | 1.000 |" in text
+    record = json.loads((tmp_path / "demos" / "oracle.json").read_text())
+    assert record["render_set"]["states"] == "demos" and "block_choice" not in record  # no first steps by default
+    assert bench.main(["--segmenters", "oracle", "--states", "demos", "--data", str(tmp_path / "none"),
+                       "--out", str(out)]) == 2
+    assert "holds no annotated windows of scene 'A'" in capsys.readouterr().err
