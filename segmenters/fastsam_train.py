@@ -5,7 +5,10 @@
 
 1. Renders (``segmenters.renders.load_renders``: random resets, the gripper aimed at each object in
    turn, both views) of the training scenes, seed ``--seed``, and a validation set of the same
-   scenes with another seed. Scene D, the zero-shot split, is refused.
+   scenes with another seed. Scene D, the zero-shot split, is refused. With ``--demo-share F`` a
+   share F of them are frames of the data set's A-C demonstrations re-rendered with ground truth
+   (``load_demo_states``: grasp and carry close-ups, which the aimed states never show); training
+   and validation take them from alternate windows.
 2. Ground-truth instance masks from the simulator's part-id images (the nine objects of interest,
    the drawer and the slider door; one instance per part) become YOLO-seg polygon labels of one
    class, "object" (FastSAM is class-agnostic).
@@ -47,16 +50,23 @@ MATCH_IOU, UNMATCHED_IOU = 0.5, 0.2
 
 
 # ------------------------------------------------------------------------------ data
-def split_renders(scenes: list[str], images: int, seed: int):
-    """Renders of ``scenes`` giving at least ``images`` images (two per state: both views)."""
-    from segmenters.renders import load_renders
+def split_renders(scenes: list[str], images: int, seed: int, demo_share: float = 0.0, data: str | Path = "",
+                  part: int = 0):
+    """Renders of ``scenes`` giving at least ``images`` images (two per state: both views): aimed
+    states, and with ``demo_share`` > 0 that share of them demonstration frames of the data set
+    ``data`` re-rendered (``segmenters.renders.load_demo_states``; ``part`` 0 / 1: even / odd windows,
+    so training and validation share no demonstration)."""
+    from segmenters.renders import RenderSet, load_demo_states, load_renders
     from tqdm import tqdm
 
     per_scene = max(1, math.ceil(images / (2 * len(scenes))))
-    sets = [load_renders([s], per_scene, seed) for s in tqdm(scenes, desc=f"render {per_scene}/scene seed {seed}",
-                                                              leave=False)]
-    from segmenters.renders import RenderSet
-
+    n_demo = int(round(per_scene * demo_share))
+    sets = []
+    for s in tqdm(scenes, desc=f"render {per_scene}/scene seed {seed}", leave=False):
+        if per_scene - n_demo > 0:
+            sets.append(load_renders([s], per_scene - n_demo, seed))
+        if n_demo:
+            sets.append(load_demo_states(data, [s], n_demo, seed, part=part))
     return RenderSet.concat(sets)
 
 
@@ -345,6 +355,10 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--batch", type=int, default=16)
     p.add_argument("--seed", type=int, default=2, help="render and training seed (the benchmark renders seed 0)")
     p.add_argument("--scenes", default="A,B,C", help="training scenes (A, B, C; D is refused)")
+    p.add_argument("--demo-share", type=float, default=0.0,
+                   help="share of the renders that are demonstration frames of --data re-rendered (grasp and carry "
+                        "close-ups; A-C only), the rest aimed states (default 0)")
+    p.add_argument("--data", default="data/calvin_like", help="--demo-share: the data set (default: %(default)s)")
     p.add_argument("--model", default="yolov8n-seg.yaml", help="ultralytics model YAML (built offline)")
     p.add_argument("--hours", type=float, default=0.0, help="stop training after this many hours (ultralytics' time=)")
     p.add_argument("--scorer-epochs", type=int, default=300)
@@ -358,6 +372,8 @@ def parse_args(argv=None) -> argparse.Namespace:
         p.error(f"--imgsz {a.imgsz} must be a positive multiple of 32")
     if a.images < 1 or a.epochs < 1:
         p.error("--images and --epochs must be >= 1")
+    if not 0.0 <= a.demo_share <= 1.0:
+        p.error(f"--demo-share {a.demo_share} must lie in [0, 1]")
     return a
 
 
@@ -378,8 +394,11 @@ def main(argv=None) -> dict:
     seconds = {}
     t0 = time.time()
     val_images = args.val_images or max(6, args.images // 5)
-    train_r = split_renders(scenes, args.images, args.seed)
-    val_r = split_renders(scenes, val_images, args.seed + VAL_SEED_OFFSET)
+    try:
+        train_r = split_renders(scenes, args.images, args.seed, args.demo_share, args.data, part=0)
+        val_r = split_renders(scenes, val_images, args.seed + VAL_SEED_OFFSET, args.demo_share, args.data, part=1)
+    except ValueError as e:
+        raise SystemExit(f"error: {e}") from e
     root = out / "data"
     data = {"train": write_split(root, "train", train_r), "val": write_split(root, "val", val_r)}
     data_yaml = root / "data.yaml"
@@ -422,7 +441,8 @@ def main(argv=None) -> dict:
     scorer = PromptScorer.load(out / "fastsam.scorer.json")
     accuracy = scorer_accuracy(scorer, val_frames or candidate_frames(model, val_r, args.imgsz, args.conf, 0.7, "val"))
     seconds["scorer"] = time.time() - t0
-    report = {"command": command, "scenes": scenes, "seed": args.seed, "model": args.model, "imgsz": args.imgsz,
+    report = {"command": command, "scenes": scenes, "seed": args.seed, "demo_share": args.demo_share,
+              "model": args.model, "imgsz": args.imgsz,
               "batch": args.batch, "epochs": args.epochs, "hours": args.hours, "data": data, "yolo": yolo,
               "validation": validation, "weights_mb": weights.stat().st_size / 1e6, "weights_sha1": file_digest(weights),
               "scorer": {"train": counts, "accuracy": accuracy, "calibration": calibration,

@@ -235,9 +235,12 @@ def first_step_states(scene: str, task: str, n: int, seed: int) -> RenderSet:
 
 # ------------------------------------------------------------------------------ caching
 # ------------------------------------------------------------------- demonstration frames
-def demo_frames(data_root: str | Path, scene: str, n: int, seed: int) -> list[tuple[int, str, str]]:
+def demo_frames(data_root: str | Path, scene: str, n: int, seed: int,
+                part: int | None = None) -> list[tuple[int, str, str]]:
     """``n`` frames (or all, if fewer) drawn without replacement from the annotated windows of
-    ``scene`` in a data set: sorted (frame id, split, task) with rng([seed, scene, 17])."""
+    ``scene`` in a data set: sorted (frame id, split, task) with rng([seed, scene, 17]). ``part``
+    0 or 1 keeps only the scene's even or odd windows (in data-set order), so that two sets drawn
+    with parts 0 and 1 (training and validation renders) share no demonstration."""
     from sim.dataset import CalvinSplit
 
     root = Path(data_root)
@@ -245,8 +248,9 @@ def demo_frames(data_root: str | Path, scene: str, n: int, seed: int) -> list[tu
     for split in ("training", "validation"):
         if not (root / split / "manifest.json").is_file() and not (root / split / "ep_start_end_ids.npy").is_file():
             continue
-        for w in CalvinSplit(root / split).windows:
-            if w.scene == scene:
+        windows = [w for w in CalvinSplit(root / split).windows if w.scene == scene]
+        for k, w in enumerate(windows):
+            if part is None or k % 2 == part:
                 for i in range(w.start, w.end + 1):
                     pool.setdefault((i, split), w.task)
     if not pool:
@@ -258,12 +262,12 @@ def demo_frames(data_root: str | Path, scene: str, n: int, seed: int) -> list[tu
     return [(keys[k][0], keys[k][1], pool[keys[k]]) for k in pick]
 
 
-def demo_states(data_root: str | Path, scene: str, n: int, seed: int) -> RenderSet:
+def demo_states(data_root: str | Path, scene: str, n: int, seed: int, part: int | None = None) -> RenderSet:
     """``demo_frames`` re-rendered with ground truth (``aim`` holds each frame's task)."""
     from sim.dataset import CalvinSplit
     from sim.world import DeskWorld
 
-    picks = demo_frames(data_root, scene, n, seed)
+    picks = demo_frames(data_root, scene, n, seed, part)
     splits = {sp: CalvinSplit(Path(data_root) / sp) for sp in {sp for _, sp, _ in picks}}
     world = DeskWorld(scene)
     try:
@@ -278,7 +282,7 @@ def demo_states(data_root: str | Path, scene: str, n: int, seed: int) -> RenderS
 
 
 def load_demo_states(data_root: str | Path, scenes: Iterable[str], n: int, seed: int,
-                     cache: bool = True) -> RenderSet:
+                     cache: bool = True, part: int | None = None) -> RenderSet:
     """``demo_states`` per scene, from the cache when there (keyed by the data set's manifests too)."""
     root = Path(data_root)
     data_id = hashlib.sha1()
@@ -288,8 +292,8 @@ def load_demo_states(data_root: str | Path, scenes: Iterable[str], n: int, seed:
             data_id.update(m.read_bytes())
     sets = []
     for scene in scenes:
-        make = lambda scene=scene: demo_states(root, scene, n, seed)
-        request = (scene, n, seed, data_id.hexdigest()[:16])
+        make = lambda scene=scene: demo_states(root, scene, n, seed, part)
+        request = (scene, n, seed, data_id.hexdigest()[:16]) + (() if part is None else (part,))
         sets.append(_cached("demo-states", request, make) if cache else make())
     return RenderSet.concat(sets)
 

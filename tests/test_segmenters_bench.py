@@ -107,3 +107,20 @@ def test_demo_states_re_render_the_data_sets_frames_and_bench_on_them(tiny, tmp_
     assert bench.main(["--segmenters", "oracle", "--states", "demos", "--data", str(tmp_path / "none"),
                        "--out", str(out)]) == 2
     assert "holds no annotated windows of scene 'A'" in capsys.readouterr().err
+
+
+def test_fastsam_training_renders_mix_in_demonstration_frames_from_alternate_windows(tiny, tmp_path, monkeypatch):
+    from segmenters.fastsam_train import parse_args, split_renders
+    from segmenters.renders import demo_frames
+
+    monkeypatch.setenv("SEARCH_POLICY_CACHE", str(tmp_path / "cache"))
+    data, _ = tiny
+    even, odd = demo_frames(data, "A", 10_000, 0, part=0), demo_frames(data, "A", 10_000, 0, part=1)
+    assert even and odd and not {i for i, _, _ in even} & {i for i, _, _ in odd}
+    assert len(even) + len(odd) == len(demo_frames(data, "A", 10_000, 0))
+    r = split_renders(["A"], 8, seed=3, demo_share=0.5, data=data, part=1)
+    assert len(r) == 4 and list(r.aim[:2]) != list(r.aim[2:])  # 2 aimed states, then 2 demonstration frames
+    assert set(r.aim[2:]) <= {t for _, _, t in odd}
+    assert len(split_renders(["A"], 8, seed=3)) == 4
+    with pytest.raises(SystemExit):
+        parse_args(["--out", str(tmp_path), "--demo-share", "1.5"])
