@@ -243,10 +243,11 @@ def main(argv=None) -> int:
     text = (f"Made by `{cmd}`. Each segmenter on the same episodes: the first {subset.get('tasks', '-')} rollouts "
             f"per task, the first {subset.get('neutral', '-')} neutral episodes, the first "
             f"{subset.get('chains', '-')} chains (search `{summaries[0]['search']}`, seed {summaries[0]['seed']}); "
-            f"95 % intervals in brackets. Chart: [{png.name}]({png.name}).\n\n" + table(summaries, subset))
+            f"95 % intervals in brackets.\n\n" + table(summaries, subset).rstrip()
+            + f"\n\n![the segmenters side by side on the shared subset]({png.name})\n")
     out.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out, "# Segmenters compared on a shared subset (scene D)\n\n" + text)
-    (out.with_suffix(".json")).write_text(json.dumps(summaries, indent=1))
+    atomic_write_text(out.with_suffix(".json"), json.dumps(summaries, indent=1))
     chart(summaries, subset, png)
     if args.readme:
         import os

@@ -76,5 +76,5 @@ def test_main_writes_table_chart_and_readme_block(tmp_path):
     text = out.read_text()
     assert "| hsv | 75.0 % [" in text and "| oracle | 100.0 % [" in text and "2.00 [2.00, 2.00]" in text
     assert out.with_suffix(".png").stat().st_size > 1000 and json.loads(out.with_suffix(".json").read_text())
-    assert "<!-- policy.compare: begin -->" in readme.read_text() and "res/segmenters.png" in readme.read_text()
+    assert "<!-- policy.compare: begin -->" in readme.read_text() and "side by side on the shared subset](res/segmenters.png)" in readme.read_text()
     assert main([str(runs[0]), "--subset", "tasks=x"]) == 2
