@@ -37,6 +37,7 @@ import numpy as np
 
 from segmenters.base import VIEWS, Option, Query, Requirements, Segmenter, check_image
 from segmenters.grounded_boxmask import BOX_MASKS, BoxToMask
+from segmenters.grounded_sim import UNSEEN
 
 DEFAULT_BACKEND = "sim"
 DEFAULT_BOX_MASK = "auto"
@@ -193,7 +194,7 @@ class GroundedSegmenter(Segmenter):
         Option("unseen", str, "nearest", "backend sim: a phrase not trained on is grounded as the trained phrase "
                                          "nearest to it by the encoder's cosine similarity (nearest), or by the "
                                          "learned projection of its own embedding (raw)",
-               choices=("nearest", "raw")),
+               choices=UNSEEN),
         Option("box_threshold", float, -1.0, "least box score kept (-1: the backend's own: 0.35 for gdino, the "
                                              "calibrated one per view for sim)"),
         Option("text_threshold", float, 0.25, "least token score for a box's matched text"),

@@ -58,7 +58,8 @@ def compare(backend, renders, ways=DEFAULT_WAYS, batch: int = 16) -> dict:
     import torch
     import torch.nn.functional as F
 
-    from segmenters.grounded_sim import PROBE_PHRASES, anchor_phrases, blobs, input_tensor, normalize_phrase
+    from segmenters.grounded_sim import PROBE_PHRASES, anchor_phrases, input_tensor, normalize_phrase
+    from segmenters.grounded_train import best_blob_mask
     from segmenters.metrics import iou
     from segmenters.objects import SIM_PART_IDS
 
@@ -86,12 +87,7 @@ def compare(backend, renders, ways=DEFAULT_WAYS, batch: int = 16) -> dict:
                 gt = seg == SIM_PART_IDS[obj]
                 scores = []
                 for n in np.where(gt.sum((1, 2)) >= 10)[0]:
-                    boxes, _, _ = blobs(prob[n, j], thr)
-                    mask = np.zeros(gt.shape[1:], bool)
-                    if len(boxes):
-                        x1, y1, x2, y2 = boxes[0].astype(int)
-                        mask[y1:y2, x1:x2] = prob[n, j, y1:y2, x1:x2] >= thr
-                    scores.append(float(iou(mask, gt[n])))
+                    scores.append(float(iou(best_blob_mask(prob[n, j], thr), gt[n])))
                 per[phrase] = float(np.mean(scores)) if scores else float("nan")
             vals = [v for v in per.values() if np.isfinite(v)]
             out[way][view] = {"macro_iou": float(np.mean(vals)) if vals else float("nan"), "phrases": per}
