@@ -13,6 +13,10 @@ step limit, the routing and the data set; a run that does not yet hold the whole
 as partial. Success rates come with 95 % Wilson intervals, the chains' average length with a 95 %
 normal interval (it is the mean number of tasks completed in a row).
 
+A run is named by its segmenter spec (``fastsam``); ``LABEL=FOLDER`` names it otherwise, e.g. to
+set two weights of one segmenter side by side (``"fastsam (first weights)=runs/eval/..."``). Two
+runs of one protocol under one name are refused.
+
 Writes the Markdown table to ``--out``, a chart beside it (``<out stem>.png``), and with
 ``--readme`` the table between the markers of that file.
 """
@@ -111,12 +115,34 @@ def summarize_subset(cfg: dict, rows: list[dict], k: int) -> dict[str, Any]:
     return out
 
 
+def split_label(arg: str | Path) -> tuple[str | None, str | Path]:
+    """``LABEL=FOLDER`` -> (LABEL, FOLDER); a plain folder (or one whose name holds ``=`` and exists)
+    -> (None, folder)."""
+    text = str(arg)
+    if isinstance(arg, Path) or "=" not in text or Path(text).exists():
+        return None, arg
+    label, folder = text.split("=", 1)
+    if not label.strip():
+        raise ValueError(f"{text!r}: an empty label; write LABEL=FOLDER or just FOLDER")
+    return label.strip(), folder
+
+
 def compare(folders: list[str | Path], subset: dict[str, int]) -> list[dict]:
-    """One subset summary per run whose protocol is in ``subset``; runs of a protocol must agree."""
+    """One subset summary per run whose protocol is in ``subset``; runs of a protocol must agree.
+    A folder may be given as ``LABEL=FOLDER`` to name its row (default: its segmenter spec)."""
     found: dict[str, list[tuple[dict, list[dict]]]] = {}
-    for f in folders:
+    named: dict[tuple[str, str], str] = {}
+    for arg in folders:
+        label, f = split_label(arg)
         cfg, rows = load_run(f)
         cfg["_folder"] = str(f)
+        cfg["_label"] = label or cfg["segmenter"]
+        if cfg["protocol"] in subset:
+            key = (cfg["_label"], cfg["protocol"])
+            if key in named:
+                raise ValueError(f"two {cfg['protocol']} runs named {cfg['_label']!r}: {named[key]} and {f}; "
+                                 f"name one with LABEL=FOLDER")
+            named[key] = str(f)
         if cfg["protocol"] not in subset:
             raise ValueError(f"{f}: protocol {cfg['protocol']!r} is not in --subset ({', '.join(subset)})")
         found.setdefault(cfg["protocol"], []).append((cfg, rows))
@@ -132,12 +158,14 @@ def compare(folders: list[str | Path], subset: dict[str, int]) -> list[dict]:
                 raise ValueError(f"tasks runs disagree on --tasks: {ref['_folder']} and {cfg['_folder']}")
         for cfg, rows in runs:
             s = summarize_subset(cfg, rows, subset[protocol])
+            s["segmenter"] = cfg["_label"]
+            s["spec"] = cfg["segmenter"]
             s["run"] = Path(cfg["_folder"]).name
             s["search"] = cfg.get("search")
             s["seed"] = cfg.get("seed")
             out.append(s)
     order = {name: i for i, name in enumerate(SEGMENTER_ORDER)}
-    out.sort(key=lambda s: (order.get(s["segmenter"].split(":")[0], len(order)), s["segmenter"],
+    out.sort(key=lambda s: (order.get(s["spec"].split(":")[0], len(order)), s["segmenter"],
                             PROTOCOLS.index(s["protocol"])))
     return out
 
@@ -222,7 +250,7 @@ def chart(summaries: list[dict], subset: dict[str, int], path: Path) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m policy.compare", description=__doc__.split("\n\n")[0])
-    ap.add_argument("runs", nargs="+", help="policy.eval run folders (any protocols, any sizes)")
+    ap.add_argument("runs", nargs="+", help="policy.eval run folders (any protocols, any sizes); LABEL=FOLDER names a row")
     ap.add_argument("--subset", default=",".join(f"{k}={v}" for k, v in DEFAULT_SUBSET.items()),
                     help="the shared subset per protocol (default: %(default)s)")
     ap.add_argument("--out", default="results/policy/segmenters.md", help="Markdown table (default: %(default)s)")

@@ -78,3 +78,18 @@ def test_main_writes_table_chart_and_readme_block(tmp_path):
     assert out.with_suffix(".png").stat().st_size > 1000 and json.loads(out.with_suffix(".json").read_text())
     assert "<!-- policy.compare: begin -->" in readme.read_text() and "side by side on the shared subset](res/segmenters.png)" in readme.read_text()
     assert main([str(runs[0]), "--subset", "tasks=x"]) == 2
+
+
+def test_label_names_a_row_and_two_runs_under_one_name_are_refused(tmp_path):
+    old = _run(tmp_path / "old", "fastsam", "neutral", 4, [_row(i, i == 0) for i in range(4)])
+    new = _run(tmp_path / "new", "fastsam", "neutral", 4, [_row(i, i < 3) for i in range(4)])
+    with pytest.raises(ValueError, match=r"two neutral runs named 'fastsam': .*old and .*new; name one with LABEL=FOLDER"):
+        compare([old, new], {"neutral": 4})
+    out = compare([f"fastsam (first weights)={old}", str(new)], {"neutral": 4})
+    assert [(s["segmenter"], s["spec"], s["success_rate"]) for s in out] == [
+        ("fastsam", "fastsam", 0.75), ("fastsam (first weights)", "fastsam", 0.25)]
+    with pytest.raises(ValueError, match="an empty label"):
+        compare([f"={old}"], {"neutral": 4})
+    md = tmp_path / "s.md"
+    assert main([f"fastsam (first weights)={old}", str(new), "--subset", "neutral=4", "--out", str(md)]) == 0
+    assert "| fastsam (first weights) | 25.0 % [" in md.read_text() and "| fastsam | 75.0 % [" in md.read_text()
