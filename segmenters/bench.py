@@ -382,8 +382,7 @@ def main(argv: list[str] | None = None) -> int:
             records.append(rec)
         else:
             stale.append(path.name)
-    order = {slug(s.label()): k for k, s in enumerate(segmenters)}
-    records.sort(key=lambda r: (r["privileged"], order.get(slug(r["label"]), len(order)), r["label"]))
+    records.sort(key=lambda r: (r["privileged"], r["label"]))  # one order whatever was run last: diffs stay small
     _write_text(out, render_report(records, render_info, stale))
     print(f"wrote {out} ({len(records)} segmenters) in {time.time() - t0:.1f} s", file=sys.stderr)
     return 0

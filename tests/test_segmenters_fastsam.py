@@ -13,7 +13,7 @@ from segmenters.fastsam import DEFAULT_WEIGHTS, scorer_path_for
 
 SHIPPED = DEFAULT_WEIGHTS.is_file() and scorer_path_for(DEFAULT_WEIGHTS).is_file()
 needs_shipped = pytest.mark.skipif(not SHIPPED, reason=f"no shipped weights at {DEFAULT_WEIGHTS}")
-# Mean IoU over the nine objects on the `frames` below with the shipped weights: static 0.82, gripper 0.71
+# Mean IoU over the nine objects on the `frames` below with the shipped weights: static 0.83, gripper 0.72
 # (measured; segmenters/weights/fastsam_sim.md has the validation numbers). Floors leave a margin.
 IOU_FLOOR = {"static": 0.70, "gripper": 0.55}
 
@@ -219,6 +219,45 @@ def test_shipped_weights_give_nothing_for_an_object_out_of_view():
             assert iou(red, out["seg"] == SIM_PART_IDS["red_block"]) > 0.7, view
     finally:
         w.close()
+
+
+# Mean IoU on the grasp close-ups below (TCP 0-1 cm above the block's centre, scene A), measured:
+# the shipped weights 0.83; the first shipped ones (aimed renders only, 10-28 cm) 0.25, with IoU 0 for
+# four of the six frames (no candidate mask covered a block of 900-1450 pixels).
+CLOSE_UP_FLOOR = 0.6
+
+
+@needs_shipped
+def test_shipped_weights_segment_blocks_in_grasp_close_ups():
+    """The close-up weakness of the first weights stays fixed: blocks filling the gripper camera."""
+    from sim.start_states import random_scene_obs
+    from sim.world import DeskWorld
+
+    from segmenters.metrics import iou
+    from segmenters.objects import SIM_PART_IDS
+    from segmenters.renders import object_position, robot_obs_at
+
+    seg = get_segmenter("fastsam")
+    w = DeskWorld("A")
+    ious, areas = [], []
+    try:
+        for i in range(6):
+            rng = np.random.default_rng([5, i])
+            scene = random_scene_obs(w.scene, rng)
+            block = ("red_block", "blue_block", "pink_block")[i % 3]
+            w.set_state(w.neutral_robot_obs, scene)
+            robot, miss = robot_obs_at(w, object_position(w, scene, block) + [0, 0, 0.01 * (i // 3)],
+                                       yaw=rng.uniform(-1, 1))
+            assert miss < 0.01
+            w.set_state(robot, scene)
+            out = w.render_gripper(segmentation=True)
+            gt = out["seg"] == SIM_PART_IDS[block]
+            areas.append(int(gt.sum()))
+            ious.append(float(iou(seg.segment(out["rgb"], "gripper", Query(block)), gt)))
+    finally:
+        w.close()
+    assert min(areas) > 600  # close-ups: the block covers more than the first weights could find
+    assert np.mean(ious) > CLOSE_UP_FLOOR, np.round(ious, 2)
 
 
 @needs_shipped

@@ -16,7 +16,7 @@ from segmenters.metrics import iou
 from segmenters.objects import BLOCKS, SIM_PART_IDS
 
 # Mean IoU of the mask made from a block's ground-truth box on the `frames` below (scene A, seed 7),
-# measured: grabcut 1.00 / 1.00 (static / gripper), cluster 0.99 / 1.00, fastsam 0.89 / 0.90, box 0.64 / 0.66.
+# measured: grabcut 1.00 / 1.00 (static / gripper), cluster 0.99 / 1.00, fastsam 0.88 / 0.89, box 0.64 / 0.66.
 # Floors leave a margin.
 BLOCK_IOU_FLOOR = {"grabcut": 0.90, "cluster": 0.90, "fastsam": 0.75}
 
