@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import shlex
 import sys
 from pathlib import Path
 from typing import Any
@@ -228,8 +229,10 @@ def chart(summaries: list[dict], subset: dict[str, int], path: Path) -> None:
                                             for p in rate_protos])
     ax.set_ylabel("success % (95 % CI)")
     ax.set_ylim(0, 100)
-    ax.legend(fontsize=8)
     ax.set_title("single instructions, scene D")
+    # one legend under the axes (inside, it hid bars once there were five segmenters)
+    fig.legend(*ax.get_legend_handles_labels(), loc="lower center", ncol=min(len(segs), 5), fontsize=8,
+               frameon=False)
     if has_chains:
         ax = axes[0, 1]
         for k, seg in enumerate(segs):
@@ -238,11 +241,11 @@ def chart(summaries: list[dict], subset: dict[str, int], path: Path) -> None:
                 ax.bar(k, s["avg_len"], 0.7, yerr=[[max(0.0, s["avg_len"] - s["avg_len_ci95"][0])],
                                                    [max(0.0, s["avg_len_ci95"][1] - s["avg_len"])]],
                        capsize=3, color=colors[k % len(colors)])
-        ax.set_xticks(range(len(segs)), segs, rotation=20)
+        ax.set_xticks(range(len(segs)), segs, rotation=30, ha="right", rotation_mode="anchor", fontsize=8)
         ax.set_ylabel("average length (95 % CI)")
         ax.set_ylim(0, 5)
         ax.set_title(f"chains of 5 ({subset['chains']})")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -265,7 +268,7 @@ def main(argv=None) -> int:
     from policy.report import insert
     from sim.cache import atomic_write_text
 
-    cmd = "python -m policy.compare " + " ".join(argv if argv is not None else sys.argv[1:])
+    cmd = "python -m policy.compare " + shlex.join(argv if argv is not None else sys.argv[1:])
     out = Path(args.out)
     png = out.with_suffix(".png")
     text = (f"Made by `{cmd}`. Each segmenter on the same episodes: the first {subset.get('tasks', '-')} rollouts "

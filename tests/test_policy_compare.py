@@ -92,4 +92,6 @@ def test_label_names_a_row_and_two_runs_under_one_name_are_refused(tmp_path):
         compare([f"={old}"], {"neutral": 4})
     md = tmp_path / "s.md"
     assert main([f"fastsam (first weights)={old}", str(new), "--subset", "neutral=4", "--out", str(md)]) == 0
-    assert "| fastsam (first weights) | 25.0 % [" in md.read_text() and "| fastsam | 75.0 % [" in md.read_text()
+    text = md.read_text()
+    assert "| fastsam (first weights) | 25.0 % [" in text and "| fastsam | 75.0 % [" in text
+    assert f"'fastsam (first weights)={old}'" in text  # the command quotes the label: copy-pasteable
