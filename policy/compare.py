@@ -138,14 +138,13 @@ def compare(folders: list[str | Path], subset: dict[str, int]) -> list[dict]:
         cfg, rows = load_run(f)
         cfg["_folder"] = str(f)
         cfg["_label"] = label or cfg["segmenter"]
-        if cfg["protocol"] in subset:
-            key = (cfg["_label"], cfg["protocol"])
-            if key in named:
-                raise ValueError(f"two {cfg['protocol']} runs named {cfg['_label']!r}: {named[key]} and {f}; "
-                                 f"name one with LABEL=FOLDER")
-            named[key] = str(f)
         if cfg["protocol"] not in subset:
             raise ValueError(f"{f}: protocol {cfg['protocol']!r} is not in --subset ({', '.join(subset)})")
+        key = (cfg["_label"], cfg["protocol"])
+        if key in named:
+            raise ValueError(f"two {cfg['protocol']} runs named {cfg['_label']!r}: {named[key]} and {f}; "
+                             f"name one with LABEL=FOLDER")
+        named[key] = str(f)
         found.setdefault(cfg["protocol"], []).append((cfg, rows))
     out = []
     for protocol, runs in found.items():

@@ -202,6 +202,18 @@ def format_table(result: dict) -> str:
     return "\n".join(lines)
 
 
+def training_scenes(text: str) -> list[str]:
+    """The scenes of a ``--scenes`` list for a measurement on training scenes: scene D (held out) and
+    unknown scenes are refused, naming the valid ones."""
+    scenes = [s.strip().upper() for s in text.split(",") if s.strip()]
+    if "D" in scenes:
+        raise ValueError("scene D is held out; use A, B, C")
+    bad = [s for s in scenes if s not in ("A", "B", "C")] or ([] if scenes else ["(none)"])
+    if bad:
+        raise ValueError(f"unknown scene {bad[0]!r} in --scenes {text!r}; use A, B, C")
+    return scenes
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scenes", default="A,B,C", help="training scenes only (D is refused)")
@@ -211,9 +223,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--fastsam-weights", default="sim")
     ap.add_argument("--json", default="", help="also write the numbers here")
     args = ap.parse_args(argv)
-    scenes = [s.strip() for s in args.scenes.split(",") if s.strip()]
-    if "D" in scenes:
-        print("scene D is held out; use A, B, C", file=sys.stderr)
+    try:
+        scenes = training_scenes(args.scenes)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
         return 2
     import torch
 

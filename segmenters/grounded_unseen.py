@@ -117,9 +117,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--weights", default="sim", help="grounded sim checkpoint ('sim': the shipped one)")
     ap.add_argument("--out", default="", help="write the tables here as Markdown, with the command (and a .json)")
     args = ap.parse_args(argv)
-    scenes = [s.strip() for s in args.scenes.split(",") if s.strip()]
-    if "D" in scenes:
-        print("error: scene D is held out; use A, B, C", file=sys.stderr)
+    from segmenters.grounded_boxmask import training_scenes
+
+    try:
+        scenes = training_scenes(args.scenes)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
         return 2
     ways = [w.strip() for w in args.ways.split(",") if w.strip()]
     try:

@@ -233,7 +233,6 @@ def first_step_states(scene: str, task: str, n: int, seed: int) -> RenderSet:
         world.close()
 
 
-# ------------------------------------------------------------------------------ caching
 # ------------------------------------------------------------------- demonstration frames
 def demo_frames(data_root: str | Path, scene: str, n: int, seed: int,
                 part: int | None = None) -> list[tuple[int, str, str]]:
@@ -298,6 +297,7 @@ def load_demo_states(data_root: str | Path, scenes: Iterable[str], n: int, seed:
     return RenderSet.concat(sets)
 
 
+# ------------------------------------------------------------------------------ caching
 def sim_fingerprint() -> str:
     """Hash of the simulator's Python sources and scene files: renders change only when these do."""
     import sim

@@ -184,3 +184,12 @@ def test_box_to_mask_edge_cases():
         BoxToMask("snake")
     with pytest.raises(ValueError, match=r"box must be \[x1, y1, x2, y2\]"):
         BoxToMask("box")(img, "static", [1, 2, 3])
+
+
+def test_box_to_mask_cli_measures_on_training_scenes_only(capsys):
+    from segmenters.grounded_boxmask import main, training_scenes
+
+    assert training_scenes("a, B") == ["A", "B"]
+    with pytest.raises(ValueError, match="unknown scene 'E' in --scenes 'A,E'; use A, B, C"):
+        training_scenes("A,E")
+    assert main(["--scenes", "A,D"]) == 2 and "scene D is held out; use A, B, C" in capsys.readouterr().err
