@@ -3,7 +3,10 @@
     for result in parallel_map(fn, jobs, workers=4, executor="ray", address="auto"):
         write(result)                      # results come back to this process: one writer
 
-``fn`` and ``initializer`` must be importable module-level functions. Each worker (a spawned
+``fn`` and ``initializer`` must be importable module-level functions. Those of a module run as
+``python -m pkg.mod`` live in ``__main__``: they are sent as ``pkg.mod``'s own, so that a Ray
+worker's initializer and ``fn`` share that module's state (pickled by value, each would carry its
+own copy of the module's globals and the initializer's work would be lost). Each worker (a spawned
 process, or a Ray actor holding one CPU) calls ``initializer(*initargs)`` once, then ``fn(job)``
 for the jobs it is handed; so per-job results must not depend on which worker ran them or in
 what order, which is what makes the two executors give the same results.
@@ -18,7 +21,9 @@ what order, which is what makes the two executors give the same results.
 
 from __future__ import annotations
 
+import importlib
 import os
+import sys
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from typing import Any
 
@@ -42,6 +47,19 @@ def _noop(*_: Any) -> None:
     return None
 
 
+def importable(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """``fn`` itself, or, for a function of the module run as ``python -m pkg.mod`` (``__main__``), the
+    same function of ``pkg.mod`` imported by name, so that workers pickle it by reference."""
+    if getattr(fn, "__module__", None) != "__main__":
+        return fn
+    spec = getattr(sys.modules.get("__main__"), "__spec__", None)
+    name = getattr(spec, "name", None)
+    if not name or name == "__main__":  # a script run by path: there is no module to import it from
+        return fn
+    found = getattr(importlib.import_module(name), fn.__qualname__, None)
+    return found if callable(found) else fn
+
+
 def parallel_map(fn: Callable[[Any], Any], jobs: Sequence[Any], *, workers: int = 1, executor: str = "local",
                  address: str | None = None, initializer: Callable[..., None] | None = None,
                  initargs: Iterable[Any] = (), ordered: bool = False) -> Iterator[Any]:
@@ -51,7 +69,8 @@ def parallel_map(fn: Callable[[Any], Any], jobs: Sequence[Any], *, workers: int 
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
     jobs = list(jobs)
-    initializer = initializer or _noop
+    fn = importable(fn)
+    initializer = importable(initializer or _noop)
     initargs = tuple(initargs)
     if not jobs:
         return

@@ -107,3 +107,19 @@ def test_collect_on_ray_writes_the_same_data_set(tmp_path, instructions, local_r
         fa, fb = a.frame(i), b.frame(i)
         for k in ("robot_obs", "scene_obs", "actions", "rgb_static", "rgb_gripper"):
             np.testing.assert_array_equal(fa[k], fb[k])
+
+
+def test_functions_of_a_module_run_with_dash_m_are_sent_as_that_modules_own(monkeypatch):
+    """``python -m tests.test_executor`` would make _square ``__main__._square``: it is sent by name."""
+    import sys
+    import types
+
+    from sim.executor import importable
+
+    fake = types.FunctionType(_square.__code__, {}, "_square")
+    fake.__module__, fake.__qualname__ = "__main__", "_square"
+    monkeypatch.setattr(sys.modules["__main__"], "__spec__", types.SimpleNamespace(name=__name__), raising=False)
+    assert importable(fake) is _square
+    assert importable(_shifted) is _shifted  # an importable function is left as it is
+    monkeypatch.setattr(sys.modules["__main__"], "__spec__", None, raising=False)  # a script run by path
+    assert importable(fake) is fake
