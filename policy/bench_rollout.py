@@ -3,7 +3,7 @@
 One control step here is everything a policy.eval step does: the policy segments both live
 views, scores them (tracking, and a search when it fires), picks an action; the simulator steps
 the physics, renders both cameras and checks the tasks. The episodes are the tasks protocol's
-first ``--episodes`` (round-robin over the tasks, scene D, ``--search`` preset), each cut at
+first ``--episodes`` (round-robin over the tasks, live scene ``--scene``, default D, ``--search`` preset), each cut at
 ``--max-steps``, so every segmenter runs the same starts.
 
 - one process: steps per second (wall and this process's CPU time), with a breakdown: physics,
@@ -55,7 +55,8 @@ class Timers:
         setattr(obj, name, timed)
 
 
-def _init(index_folder: str, spec: str, search: str, max_steps: int, profile: bool) -> None:
+def _init(index_folder: str, spec: str, search: str, max_steps: int, profile: bool, scene: str = "D",
+          search_scenes=None) -> None:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     import torch
 
@@ -68,8 +69,9 @@ def _init(index_folder: str, spec: str, search: str, max_steps: int, profile: bo
     from sim.env import CalvinLikeEnv
 
     segmenter = from_spec(spec)
-    env = CalvinLikeEnv("D", action_mode="mixed", segmentation="seg" in segmenter.requirements.inputs)
-    policy = SearchPolicy(MaskIndex(index_folder), segmenter, parse_search(search))
+    env = CalvinLikeEnv(scene, action_mode="mixed", segmentation="seg" in segmenter.requirements.inputs)
+    policy = SearchPolicy(MaskIndex(index_folder), segmenter, parse_search(search), live_scene=scene,
+                          search_scenes=search_scenes)
     timers = Timers()
     if profile:
         timers.wrap(env.world, "step", "physics")
@@ -97,11 +99,12 @@ def _episode(args) -> dict:
             "start": start, "end": start + wall}
 
 
-def measure(index_folder: str, spec: str, search: str, jobs: list, max_steps: int, processes: int) -> dict:
+def measure(index_folder: str, spec: str, search: str, jobs: list, max_steps: int, processes: int,
+            scene: str = "D", search_scenes=None) -> dict:
     from sim.executor import parallel_map
 
     init = (index_folder, spec, search, max_steps)
-    _init(*init, True)
+    _init(*init, True, scene, search_scenes)
     one = [_episode(j) for j in jobs]
     steps = sum(r["steps"] for r in one)
     wall, cpu = sum(r["wall"] for r in one), sum(r["cpu"] for r in one)
@@ -114,7 +117,8 @@ def measure(index_folder: str, spec: str, search: str, jobs: list, max_steps: in
            "one_process": {"wall_s": wall, "cpu_s": cpu, "steps_per_s": steps / wall, "steps_per_cpu_s": steps / cpu,
                            "ms_per_step": {k: 1e3 * parts.get(k, 0.0) / steps for k in PARTS}}}
     if processes > 1:
-        rows = list(parallel_map(_episode, jobs, workers=processes, initializer=_init, initargs=(*init, False)))
+        rows = list(parallel_map(_episode, jobs, workers=processes, initializer=_init,
+                                initargs=(*init, False, scene, search_scenes)))
         # from the first episode's start to the last one's end: worker start-up is not counted
         wall_all = max(r["end"] for r in rows) - min(r["start"] for r in rows)
         out["all_cores"] = {"processes": processes, "wall_s": wall_all, "steps_per_s": steps / wall_all,
@@ -132,6 +136,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--processes", type=int, default=os.cpu_count() or 1, help="for the all-cores figure (default: all)")
     ap.add_argument("--data", default="data/calvin_like")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--scene", default="D", help="live scene: a name or a .json path (default D)")
+    ap.add_argument("--search-scenes", help="comma-separated searched scenes (default: every training scene but the live one)")
     ap.add_argument("--json", default="results/performance/rollout.json")
     ap.add_argument("--md", default="results/performance.md")
     a = ap.parse_args(argv)
@@ -142,26 +148,31 @@ def main(argv: list[str] | None = None) -> int:
     from segmenters.registry import from_spec
 
     specs = [s.strip() for s in a.segmenters.split(",") if s.strip()]
+    from policy.protocols import scene_name
+
     try:
         parse_search(a.search)
         for s in specs:
             from_spec(s)
-    except ValueError as e:
+        scene = scene_name(a.scene)
+    except (ValueError, FileNotFoundError) as e:
         ap.error(str(e))
+    search_scenes = sorted({x.strip() for x in a.search_scenes.split(",") if x.strip()}) if a.search_scenes else None
     command = " ".join(["python -m policy.bench_rollout", *(shlex.quote(x) for x in (argv if argv is not None else sys.argv[1:]))])
     from policy.eval import _test_instructions, ensure_data
     from policy.index import build_index
-    from policy.protocols import episodes
+    from policy.protocols import episodes, live_windows
+    from policy.search_policy import searched_scenes
     from sim.tasks import TASKS
 
     data = Path(a.data)
     ensure_data(data, workers=min(2, os.cpu_count() or 1))
-    from sim.dataset import CalvinSplit
-
-    have = {w.task for w in CalvinSplit(data / "validation").windows}
+    have = {w.task for _, w in live_windows(data, scene)}
     tasks = tuple(t for t in TASKS if t in have)  # all 34 in the default data set
+    if not tasks:
+        ap.error(f"the data set {data} has no demonstration in scene {scene} to start from")
     per_task = -(-a.episodes // len(tasks))
-    eps = episodes("tasks", per_task, a.seed, data, _test_instructions(), tasks)
+    eps = episodes("tasks", per_task, a.seed, data, _test_instructions(), tasks, scene)
     # round-robin over tasks: the first rollout of every task, then the second, ...
     order = sorted(range(len(eps)), key=lambda i: (i % per_task, tasks.index(eps[i].tasks[0])))
     eps = [eps[i] for i in order][: a.episodes]
@@ -170,10 +181,15 @@ def main(argv: list[str] | None = None) -> int:
     results = []
     for spec in specs:
         index = build_index(data, spec, workers=min(2, os.cpu_count() or 1))
+        try:
+            searched_scenes(index, scene, search_scenes)
+        except ValueError as e:
+            ap.error(str(e))
         print(f"{spec}: {len(jobs)} episodes, one process, then {a.processes} processes", file=sys.stderr)
-        results.append(measure(str(index.folder), spec, a.search, jobs, a.max_steps, a.processes))
+        results.append(measure(str(index.folder), spec, a.search, jobs, a.max_steps, a.processes, scene,
+                               search_scenes))
     payload = {"command": command, "machine": f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}",
-               "load_at_start": load0, "search": a.search, "max_steps": a.max_steps, "results": results}
+               "load_at_start": load0, "search": a.search, "scene": scene, "max_steps": a.max_steps, "results": results}
     from policy.bench_search import write_results
 
     write_results(payload, Path(a.json), Path(a.md), markdown, BEGIN, END)
@@ -183,7 +199,8 @@ def main(argv: list[str] | None = None) -> int:
 def markdown(p: dict, json_path: Path) -> str:
     L = ["## Rollout throughput", "",
          f"Command: `{p['command']}` (raw numbers: [{json_path.name}]({json_path.as_posix().removeprefix('results/')}))  ",
-         f"Machine: {p['machine']}, load average at start {p['load_at_start']:.2f}. Search `{p['search']}`, scene D, "
+         f"Machine: {p['machine']}, load average at start {p['load_at_start']:.2f}. Search `{p['search']}`, "
+         f"scene {p.get('scene', 'D')}, "
          f"tasks-protocol starts, at most {p['max_steps']} steps per episode. A step: both live views segmented, "
          "scored (and searched when the policy searches), physics, both renders, task check.", "",
          "| segmenter | episodes | steps | steps/s, one process (wall) | steps/s per CPU second | "

@@ -1,6 +1,7 @@
-"""python -m policy.eval: evaluate the search policy with a segmenter on one protocol in scene D.
+"""python -m policy.eval: evaluate the search policy with a segmenter on one protocol in a live scene (default D).
 
     python -m policy.eval --segmenter hsv                       # protocol tasks, 34 x 10 rollouts
+    python -m policy.eval --segmenter hsv --scene A --search-scenes B,C   # a held-out training scene
     python -m policy.eval --segmenter hsv --protocol chains --episodes 100 --workers 2
     python -m policy.eval --segmenter hsv --protocol chains --executor ray --address auto --workers 64
 
@@ -9,8 +10,13 @@ config.json, episodes.jsonl (one line per finished episode, appended as episodes
 end summary.json and summary.md. A rerun with the same settings continues: finished episodes are
 kept, a half-written last line is dropped, nothing is duplicated. Finished episodes whose
 instructions the router now routes otherwise (it was refitted since) are run again; their old
-rows move to episodes.rerouted.jsonl. When the data set (``--data``)
-does not exist, the default one is built first (``python -m sim.collect``).
+rows move to episodes.rerouted.jsonl. When the default data set (``data/calvin_like``) does not
+exist, it is built first (``python -m sim.collect``); any other ``--data`` must exist (or pass
+``--build-data`` to build the default preset there).
+
+The live scene (``--scene``: a name or a .json path, through sim's scene loader) and the searched
+scenes (``--search-scenes``, default every training scene of the data set but the live one) are
+options; the live scene's own windows are never searched unless ``--search-live-scene`` says so.
 """
 
 from __future__ import annotations
@@ -29,11 +35,14 @@ STALE_FILE = "episodes.rerouted.jsonl"  # rows set aside because the router now 
 SUMMARY_EVERY = 20  # episodes between partial summaries
 
 _worker: dict[str, Any] = {}
+# config.json keys added since runs were first written, with the behaviour of those runs
+CONFIG_DEFAULTS = {"scene": "D", "search_scenes": None, "search_live_scene": False, "instructions": "test"}
 
 
 # ----------------------------------------------------------------------------------------- workers
 def _init_worker(index_folder: str, spec: str, search: str, max_steps: int, video_dir: str | None,
-                 videos: int, trace_dir: str | None) -> None:
+                 videos: int, trace_dir: str | None, scene: str = "D", search_scenes=None,
+                 search_live: bool = False) -> None:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     import torch
 
@@ -47,8 +56,9 @@ def _init_worker(index_folder: str, spec: str, search: str, max_steps: int, vide
     segmenter = from_spec(spec)
     needs_seg = "seg" in segmenter.requirements.inputs
     _worker.update(
-        env=CalvinLikeEnv("D", action_mode="mixed", segmentation=needs_seg),
-        policy=SearchPolicy(MaskIndex(index_folder), segmenter, parse_search(search)),
+        env=CalvinLikeEnv(scene, action_mode="mixed", segmentation=needs_seg),
+        policy=SearchPolicy(MaskIndex(index_folder), segmenter, parse_search(search), live_scene=scene,
+                            search_scenes=search_scenes, search_live=search_live),
         max_steps=max_steps, video_dir=video_dir, videos=videos, trace_dir=trace_dir)
 
 
@@ -144,8 +154,18 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
     ap.add_argument("--executor", default="local", help="local (processes on this machine, default) or ray")
     ap.add_argument("--address", help="Ray cluster address, e.g. auto (with --executor ray; default: a local Ray)")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--data", default=DEFAULT_DATA, help=f"data-set folder (default {DEFAULT_DATA}; built if missing)")
+    ap.add_argument("--seed", type=int, default=0, help="episode seed (0: the development seed; 1: reported runs in D)")
+    ap.add_argument("--scene", default="D", help="live scene: a name (A-D, or one in $SIM_SCENE_PATH) or a .json path "
+                    "(default D, the unseen one)")
+    ap.add_argument("--search-scenes", help="comma-separated scenes whose windows are searched (default: every "
+                    "training scene of the data set but the live one)")
+    ap.add_argument("--search-live-scene", action="store_true",
+                    help="ablation only: allow searching the live scene's own windows (not zero-shot)")
+    ap.add_argument("--instructions", default="test", choices=("test", "train"),
+                    help="phrasings drawn for the episodes: test (held out, default) or train (validation runs)")
+    ap.add_argument("--data", default=DEFAULT_DATA, help=f"data-set folder (default {DEFAULT_DATA}, built if missing)")
+    ap.add_argument("--build-data", action="store_true",
+                    help="build the default data-set preset at --data when it does not exist")
     ap.add_argument("--out", help="run folder (default runs/eval/<segmenter>-<protocol>-<search>-seed<seed>)")
     ap.add_argument("--videos", type=int, default=0, help="save rollout GIFs and traces of the first K episodes")
     ap.add_argument("--routing", default="router", choices=("router", "task"),
@@ -213,15 +233,38 @@ def main(argv=None) -> int:
         bad = [t for t in tasks if t not in TASKS]
         if bad:
             return _fail(f"unknown task(s) {bad}; choose from: {', '.join(TASKS)}")
+    try:
+        from policy.protocols import scene_name
+
+        scene = scene_name(args.scene)
+    except (ValueError, FileNotFoundError) as e:
+        return _fail(f"--scene: {e}")
+    search_scenes = None
+    if args.search_scenes is not None:
+        try:
+            search_scenes = sorted({scene_name(x.strip()) if x.strip().endswith(".json") else x.strip()
+                                    for x in args.search_scenes.split(",") if x.strip()})
+        except (ValueError, FileNotFoundError) as e:
+            return _fail(f"--search-scenes: {e}")
+        if not search_scenes:
+            return _fail("--search-scenes is empty; give scenes such as A,B")
+        if scene in search_scenes and not args.search_live_scene:
+            return _fail(f"--search-scenes {','.join(search_scenes)} includes the live scene {scene}: searching its "
+                         "windows is not zero-shot (pass --search-live-scene for an ablation)")
+    data = Path(args.data)
+    if not _is_default_data(data) and not args.build_data and not (data.is_dir() and any(data.iterdir())):
+        return _fail(f"--data {args.data}: no data set there. Build one with python -m sim.collect --out {args.data} "
+                     f"(or pass --build-data to build the default preset there); the default data set is {DEFAULT_DATA}")
     n = args.episodes or DEFAULT_EPISODES[args.protocol]
-    out = Path(args.out or f"runs/eval/{_slug(args.segmenter)}-{args.protocol}-{_slug(args.search)}-seed{args.seed}")
+    out = Path(args.out or default_out(args.segmenter, args.protocol, args.search, args.seed, scene, search_scenes))
     config = {"segmenter": args.segmenter, "segmenter_identity": segmenter.identity(), "protocol": args.protocol,
               "episodes_arg": n, "tasks": list(tasks) if tasks else None, "max_steps": args.max_steps,
               "search": args.search, "search_config": search.as_dict(), "seed": args.seed, "routing": args.routing,
-              "data": str(Path(args.data).resolve())}
+              "data": str(Path(args.data).resolve()), "scene": scene, "search_scenes": search_scenes,
+              "search_live_scene": args.search_live_scene, "instructions": args.instructions}
     cfg_path = out / "config.json"
     if cfg_path.is_file():
-        old = json.loads(cfg_path.read_text())
+        old = {**CONFIG_DEFAULTS, **json.loads(cfg_path.read_text())}  # keys added since: their old behaviour
         if isinstance(old.get("search_config"), dict):  # options added since: their defaults are the old behaviour
             from policy.config import SearchConfig
 
@@ -231,15 +274,26 @@ def main(argv=None) -> int:
             return _fail(f"{out} holds a run with other settings ({', '.join(diff)} differ); "
                          "give another --out or the same settings to resume it")
 
-    data = Path(args.data)
     ensure_data(data, args.workers)
+    if search_scenes:
+        from sim.dataset import CalvinSplit
+
+        have = sorted({w.scene for w in CalvinSplit(data / "training").windows if w.scene})
+        bad = [x for x in search_scenes if x not in have]
+        if bad:
+            return _fail(f"--search-scenes: scene(s) {', '.join(bad)} not in the data set {data}; "
+                         f"its training scenes: {', '.join(have)}")
     from policy.index import build_index
     from policy.protocols import episodes
+    from policy.search_policy import searched_scenes
     from sim.cache import atomic_write_text
 
     index = build_index(data, args.segmenter, workers=args.workers)
-    test_set = _test_instructions()
-    eps = episodes(args.protocol, n, args.seed, data, test_set, tasks)
+    try:
+        searched = searched_scenes(index, scene, search_scenes, search_live=args.search_live_scene)
+        eps = episodes(args.protocol, n, args.seed, data, _instructions(args.instructions), tasks, scene)
+    except ValueError as e:
+        return _fail(str(e))
     routes = _routes(eps, args.routing)
     out.mkdir(parents=True, exist_ok=True)
     if not cfg_path.is_file():
@@ -254,15 +308,17 @@ def main(argv=None) -> int:
         drop_rows(results, out / STALE_FILE, {r["id"] for r in stale})
         done = {r["id"]: r for r in read_rows(results)}
     todo = [e for e in eps if e.id not in done]
-    print(f"{args.protocol}: {len(eps)} episodes, {len(done)} already done; segmenter {segmenter.label()}, "
-          f"index {index.folder.name} ({len(index)} windows, {index.rows} frames)", file=sys.stderr)
+    print(f"{args.protocol} in scene {scene}: {len(eps)} episodes, {len(done)} already done; segmenter "
+          f"{segmenter.label()}, index {index.folder.name} ({len(index)} windows, {index.rows} frames), "
+          f"searching scenes {', '.join(searched)}", file=sys.stderr)
     from tqdm import tqdm
 
     video_dir = str(out / "videos") if args.videos else None
     trace_dir = str(out / "traces") if args.videos else None
     for d in filter(None, (video_dir, trace_dir)):
         Path(d).mkdir(parents=True, exist_ok=True)
-    init = (str(index.folder), args.segmenter, args.search, args.max_steps, video_dir, args.videos, trace_dir)
+    init = (str(index.folder), args.segmenter, args.search, args.max_steps, video_dir, args.videos, trace_dir,
+            args.scene, search_scenes, args.search_live_scene)
     jobs = [(e, {i: routes[i] for i in e.instructions}) for e in todo]
     old = out / "summary.json"
     wall_before = json.loads(old.read_text()).get("wall_seconds", 0.0) if old.is_file() else 0.0
@@ -307,7 +363,9 @@ def write_summary(out: Path, config: dict, rows, wall_total: float, workers: int
     command = "python -m policy.eval " + " ".join(argv if argv is not None else sys.argv[1:])
     meta = {"segmenter": config["segmenter"], "segmenter_label": label, "protocol": config["protocol"],
             "search": config["search"], "search_config": config["search_config"], "seed": config["seed"],
-            "max_steps": config["max_steps"], "routing": config["routing"], "scene": "D", "workers": workers,
+            "max_steps": config["max_steps"], "routing": config["routing"], "scene": config.get("scene", "D"),
+            "search_scenes": config.get("search_scenes"), "instructions": config.get("instructions", "test"),
+            "workers": workers,
             "wall_seconds": wall_total, "command": command.strip(), "planned_episodes": planned,
             "complete": planned is None or len(rows) >= planned}
     s = summarize(rows, meta)
@@ -316,9 +374,28 @@ def write_summary(out: Path, config: dict, rows, wall_total: float, workers: int
 
 
 def _test_instructions() -> dict[str, list[str]]:
-    from lang.instructions import TEST_PATH, load_instructions
+    return _instructions("test")
 
-    return load_instructions(TEST_PATH)
+
+def _instructions(which: str) -> dict[str, list[str]]:
+    """The phrasings episodes draw from: ``test`` (held out; reported runs) or ``train`` (validation runs)."""
+    from lang.instructions import TEST_PATH, TRAIN_PATH, load_instructions
+
+    return load_instructions(TEST_PATH if which == "test" else TRAIN_PATH)
+
+
+def _is_default_data(data: Path) -> bool:
+    return data.resolve() == Path(DEFAULT_DATA).resolve()
+
+
+def default_out(segmenter: str, protocol: str, search: str, seed: int, scene: str = "D", search_scenes=None) -> str:
+    """runs/eval/<segmenter>-<protocol>-<search>-seed<seed>, with -scene<S> (and -search<S...>) off the defaults."""
+    out = f"runs/eval/{_slug(segmenter)}-{protocol}-{_slug(search)}-seed{seed}"
+    if scene != "D":
+        out += f"-scene{_slug(scene)}"
+    if search_scenes:
+        out += f"-search{''.join(search_scenes)}"
+    return out
 
 
 def _routes(eps, routing: str) -> dict[str, str]:

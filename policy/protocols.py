@@ -1,7 +1,9 @@
-"""The evaluation protocols, all in scene D (zero-shot): which episodes a run holds, and one rollout.
+"""The evaluation protocols, in a live scene (default D, zero-shot): which episodes a run holds, and one rollout.
 
 - ``tasks``   (the paper's setting 1): each of the 34 tasks x N rollouts, each reset to the first
-              frame of an unseen scene-D demonstration of that task (the data set's validation/).
+              frame of a demonstration of that task in the live scene, wherever the data set holds
+              it (for D the validation/ split; for a held-out training scene, training/, whose
+              windows of that scene are then not searched).
 - ``neutral`` (the paper's setting 2): N single instructions; robot at the neutral pose, the scene
               from a symbolic start state; task = the first task of CALVIN-style chain k.
 - ``chains``  (CALVIN's long-horizon protocol): N chains of 5 instructions, no reset between
@@ -22,7 +24,8 @@ import numpy as np
 
 PROTOCOLS = ("tasks", "neutral", "chains")
 DEFAULT_EPISODES = {"tasks": 10, "neutral": 1000, "chains": 1000}  # tasks: per task
-LIVE_SCENE = "D"
+LIVE_SCENE = "D"  # the default live scene: the unseen one
+SPLITS = ("validation", "training")
 
 
 @dataclass(frozen=True)
@@ -51,37 +54,60 @@ def check_protocol(name: str) -> str:
     return name
 
 
+def scene_name(scene) -> str:
+    """The name of a scene given by name, $SIM_SCENE_PATH name or .json path (sim's scene loader)."""
+    from sim.scene_spec import load_scene
+
+    return load_scene(scene).name
+
+
+def live_windows(data_root, scene: str, task: str | None = None) -> list[tuple[str, Any]]:
+    """(split, window) of every demonstration in ``scene`` (of ``task``), in the data set's splits."""
+    from pathlib import Path
+
+    from sim.dataset import CalvinSplit
+
+    out = []
+    for split in SPLITS:
+        if (Path(data_root) / split / "lang_annotations").is_dir():
+            out += [(split, w) for w in CalvinSplit(Path(data_root) / split).windows_for(task, scene)]
+    return out
+
+
 def episodes(protocol: str, n: int, seed: int, data_root, test_instructions: dict[str, list[str]],
-             tasks: tuple[str, ...] | None = None) -> list[Episode]:
-    """The episodes of a run, deterministic in (protocol, n, seed); ``tasks`` filters the task protocol."""
+             tasks: tuple[str, ...] | None = None, scene: str = LIVE_SCENE) -> list[Episode]:
+    """The episodes of a run, deterministic in (protocol, n, seed, scene); ``tasks`` filters the task
+    protocol. ``test_instructions`` gives the phrasings drawn (held-out ones for reported runs)."""
     from sim.tasks import TASKS
 
     check_protocol(protocol)
     if n < 1:
         raise ValueError(f"episodes must be >= 1, got {n}")
+    scene = scene_name(scene)
     phr = lambda task, rng: str(rng.choice(test_instructions[task]))  # noqa: E731
     out: list[Episode] = []
     if protocol == "tasks":
         from sim.dataset import CalvinSplit
 
-        val = CalvinSplit(f"{data_root}/validation")
+        splits: dict[str, CalvinSplit] = {}
         for task in tasks or TASKS:
-            wins = val.windows_for(task, LIVE_SCENE)
+            wins = live_windows(data_root, scene, task)
             if not wins:
-                raise ValueError(f"the validation split has no scene-{LIVE_SCENE} demonstration of {task!r}; "
-                                 f"build the data set with validation recordings of every task")
+                raise ValueError(f"the data set {data_root} has no scene-{scene} demonstration of {task!r} to start "
+                                 "from; build it with recordings of every task in that scene")
             if len(wins) < n:
                 import sys
 
-                print(f"warning: {task} has {len(wins)} scene-{LIVE_SCENE} validation demonstrations for {n} "
-                      "rollouts: start states repeat (build a data set with more --val-per-task)", file=sys.stderr)
-            rng = _rng(seed, "tasks", task)
+                print(f"warning: {task} has {len(wins)} scene-{scene} demonstrations for {n} "
+                      "rollouts: start states repeat (build a data set with more of them)", file=sys.stderr)
+            rng = _rng(seed, "tasks", task) if scene == LIVE_SCENE else _rng(seed, "tasks", task, scene)
             order = rng.permutation(len(wins))
-            for k in range(n):  # n unseen demonstrations; with fewer than n, each is reused in turn
-                w = wins[int(order[k % len(wins)])]
-                f = val.frame(w.start, ("robot_obs", "scene_obs"))
+            for k in range(n):  # n demonstrations; with fewer than n, each is reused in turn
+                split, w = wins[int(order[k % len(wins)])]
+                sp = splits.get(split) or splits.setdefault(split, CalvinSplit(f"{data_root}/{split}"))
+                f = sp.frame(w.start, ("robot_obs", "scene_obs"))
                 out.append(Episode(len(out), (task,), (phr(task, rng),), {"robot_obs": f["robot_obs"],
-                                   "scene_obs": f["scene_obs"]}, seed, f"validation frame {w.start}"))
+                                   "scene_obs": f["scene_obs"]}, seed, f"{split} frame {w.start}"))
         return out
     from sim.chains import chains
 

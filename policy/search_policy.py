@@ -3,8 +3,9 @@
 Per episode (``reset``) the policy gets the routed task, the instruction and the first
 observation; it decides which object to segment (the task's object; for tasks that name no block,
 the block chosen from the first frame by ``segmenters.block_choice``) and which demonstration
-windows to search (that task's windows in scenes A-C; blocks matched across scenes by size or by
-colour). Each step (``act``):
+windows to search (that task's windows in the searched scenes: every training scene but the live
+one, A-C for D; blocks matched across scenes by size or by colour). The live scene's own windows
+are never searched unless an ablation asks for it. Each step (``act``):
 
 1. segment the live frame (both views) and score it against the frame of the pursued trajectory
    at the current action index; keep the last two scores;
@@ -62,16 +63,43 @@ def is_grasping(robot_obs: np.ndarray) -> bool:
     return bool(robot_obs[LAST_GRIPPER] < 0 and robot_obs[WIDTH] > GRASP_WIDTH)
 
 
+def searched_scenes(index: MaskIndex, live_scene: str, search_scenes=None, *, search_live: bool = False) -> tuple[str, ...]:
+    """The scenes whose windows are searched: ``search_scenes`` (default: every indexed scene but the
+    live one; with ``search_live``, an ablation, every indexed scene). The live scene's own windows
+    are refused (zero-shot) unless ``search_live``."""
+    indexed = sorted({w.scene for w in index.windows})
+    data = index.meta.get("data", str(index.folder))
+    if search_scenes is None:
+        chosen = [s for s in indexed if s != live_scene or search_live]
+    else:
+        chosen = list(dict.fromkeys(search_scenes))
+        bad = [s for s in chosen if s not in indexed]
+        if bad:
+            raise ValueError(f"search scene(s) {', '.join(bad)} not in the data set {data}; "
+                             f"its training scenes: {', '.join(indexed)}")
+    if live_scene in chosen and not search_live:
+        raise ValueError(f"scene {live_scene} is the live scene and the data set {data} holds windows of it: "
+                         "searching them is not zero-shot; leave it out of the search scenes "
+                         "(or, for an ablation, pass --search-live-scene)")
+    if not chosen:
+        raise ValueError(f"no scene left to search in the data set {data} (training scenes: {', '.join(indexed)}; "
+                         f"live scene {live_scene})")
+    return tuple(sorted(chosen))
+
+
 class SearchPolicy:
     def __init__(self, index: MaskIndex, segmenter, config: SearchConfig | None = None, *,
-                 live_scene: str = "D", block_rule: str | None = None) -> None:
+                 live_scene: str = "D", block_rule: str | None = None, search_scenes=None,
+                 search_live: bool = False) -> None:
         from segmenters.block_choice import DEFAULT_RULE
         from sim.scene_spec import load_scene
 
         self.index, self.segmenter = index, segmenter
         self.config = config or SearchConfig()
         self.block_rule = block_rule or DEFAULT_RULE
-        self.live_sizes = load_scene(live_scene).block_sizes
+        live = load_scene(live_scene)
+        self.live_scene, self.live_sizes = live.name, live.block_sizes
+        self.search_scenes = searched_scenes(index, live.name, search_scenes, search_live=search_live)
         self._cands: dict[tuple, Candidates] = {}
         self._windows_cache: dict[tuple, list[int]] = {}
         self.task: str | None = None
@@ -95,10 +123,9 @@ class SearchPolicy:
         """Windows to search for ``task`` in the live scene, about ``block`` (a colour) when it has one."""
         from sim.tasks import task_block
 
-        scenes = sorted({w.scene for w in self.index.windows})
         named = task_block(task)
         out: list[int] = []
-        for scene in scenes:
+        for scene in self.search_scenes:
             if named is not None and self.config.block_match == "size":
                 from sim.scene_spec import load_scene
 

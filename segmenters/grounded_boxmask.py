@@ -205,13 +205,9 @@ def format_table(result: dict) -> str:
 def training_scenes(text: str) -> list[str]:
     """The scenes of a ``--scenes`` list for a measurement on training scenes: scene D (held out) and
     unknown scenes are refused, naming the valid ones."""
-    scenes = [s.strip().upper() for s in text.split(",") if s.strip()]
-    if "D" in scenes:
-        raise ValueError("scene D is held out; use A, B, C")
-    bad = [s for s in scenes if s not in ("A", "B", "C")] or ([] if scenes else ["(none)"])
-    if bad:
-        raise ValueError(f"unknown scene {bad[0]!r} in --scenes {text!r}; use A, B, C")
-    return scenes
+    from segmenters.renders import training_scenes as check
+
+    return check(text)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -40,7 +40,7 @@ from segmenters.base import VIEWS
 from segmenters.objects import OBJECTS, SIM_PART_IDS
 
 TRAIN_SCENES = ("A", "B", "C")
-FORBIDDEN_SCENES = ("D",)
+
 VAL_SEED_OFFSET = 1000
 MIN_GT_PIXELS = 10
 THRESHOLDS = tuple(np.round(np.arange(0.2, 0.81, 0.05), 2))
@@ -68,16 +68,12 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--encoder", default="minilm", help="lang encoder of the phrases (default: %(default)s)")
     ap.add_argument("--install", action="store_true", help="copy the result to segmenters/weights/grounded_sim.*")
     args = ap.parse_args(argv)
-    scenes = [s.strip().upper() for s in args.scenes.split(",") if s.strip()]
-    bad = [s for s in scenes if s in FORBIDDEN_SCENES]
-    if bad:
-        ap.error(f"--scenes {args.scenes!r}: scene {bad[0]} is the held-out test scene and must not be trained on; "
-                 f"choose from {', '.join(TRAIN_SCENES)}")
-    unknown = [s for s in scenes if s not in TRAIN_SCENES]
-    if unknown or not scenes:
-        ap.error(f"--scenes {args.scenes!r}: unknown scene {unknown[0] if unknown else '(none)'}; choose from "
-                 f"{', '.join(TRAIN_SCENES)}")
-    args.scenes = scenes
+    from segmenters.renders import training_scenes
+
+    try:
+        args.scenes = training_scenes(args.scenes)
+    except ValueError as e:
+        ap.error(f"--scenes {args.scenes!r}: {e}")
     for key in ("states", "val_states", "epochs", "width", "dim", "threads"):
         if getattr(args, key) < 1:
             ap.error(f"--{key.replace('_', '-')} must be >= 1, got {getattr(args, key)}")
@@ -372,7 +368,9 @@ def main(argv=None) -> dict:
     check_objects_covered()
     renders = RenderSet.concat([load_renders([s], args.states, args.seed) for s in args.scenes])
     val = RenderSet.concat([load_renders([s], args.val_states, args.seed + VAL_SEED_OFFSET) for s in args.scenes])
-    assert not np.isin(np.concatenate([renders.scene, val.scene]), FORBIDDEN_SCENES).any()
+    from segmenters.renders import HELD_OUT_SCENES
+
+    assert not np.isin(np.concatenate([renders.scene, val.scene]), HELD_OUT_SCENES).any()
     table, enc_id = phrase_table(args.encoder)
     net, trained = train(args, out, renders, table, log)
     canon = np.stack([table[normalize_phrase(TRAIN_PHRASES[o][0])] for o in OBJECTS])

@@ -36,17 +36,14 @@ from segmenters.metrics import MIN_GT_PIXELS, score_masks
 from segmenters.objects import OBJECTS, SIM_PART_IDS
 
 TRAIN_SCENES = ("A", "B", "C")
-HELD_OUT = ("D",)
 _PART_NAMES = {v: k for k, v in SIM_PART_IDS.items()}
 
 
 def check_training_scenes(scenes: list[str]) -> list[str]:
-    held = [s for s in scenes if s in HELD_OUT]
-    if held:
-        raise ValueError(f"scene(s) {', '.join(held)} are held out for testing; tune on {', '.join(TRAIN_SCENES)}")
-    if not scenes:
-        raise ValueError(f"no scenes given; choose from {', '.join(TRAIN_SCENES)}")
-    return scenes
+    """``segmenters.renders.training_scenes``: held-out scenes (by the loaded scene's name) are refused."""
+    from segmenters.renders import training_scenes
+
+    return training_scenes(scenes)
 
 
 def fit_report(seg: HSVSegmenter, renders, objects=OBJECTS, stats: bool = False) -> list[str]:

@@ -161,7 +161,8 @@ def test_summary_rates_intervals_and_chains():
 
 @pytest.mark.slow
 def test_policy_replays_a_demonstration_from_its_own_start_state(instructions, tmp_path):
-    """With the demonstrations of the live scene in the index, the policy finds and copies them (success)."""
+    """With the demonstrations of the live scene in the index (an ablation: refused by default), the
+    policy finds and copies them (success)."""
     from policy.config import parse_search
     from policy.protocols import Episode, run_episode
     from policy.search_policy import SearchPolicy
@@ -175,7 +176,12 @@ def test_policy_replays_a_demonstration_from_its_own_start_state(instructions, t
     ix = build_index(tmp_path / "d", "hsv", cache=tmp_path / "cache", quiet=True)
     split = CalvinSplit(tmp_path / "d" / "training")
     env = CalvinLikeEnv("D", action_mode="mixed")
-    policy = SearchPolicy(ix, from_spec("hsv"), parse_search("full"))
+    # the live scene's own windows: refused (naming the scene and the data set) unless an ablation asks
+    with pytest.raises(ValueError, match=r"no scene left to search in the data set .*d \(training scenes: D; live scene D\)"):
+        SearchPolicy(ix, from_spec("hsv"), parse_search("full"))
+    with pytest.raises(ValueError, match=r"scene D is the live scene and the data set .*d holds windows of it"):
+        SearchPolicy(ix, from_spec("hsv"), parse_search("full"), search_scenes=("D",))
+    policy = SearchPolicy(ix, from_spec("hsv"), parse_search("full"), search_live=True)
     try:
         for k, w in enumerate(split.windows):
             f = split.frame(w.start, ("robot_obs", "scene_obs"))
@@ -263,3 +269,78 @@ def test_only_reached_subtasks_count_when_checking_routes():
     row = {"instructions": ["a", "b", "c"], "routed": ["t1", "t2", "t3"], "completed": 1}
     assert ev.rerouted([row], {"a": "t1", "b": "t2", "c": "other"}) == []  # c was never reached
     assert ev.rerouted([row], {"a": "t1", "b": "x", "c": "t3"}) == [row]
+
+
+# ------------------------------------------------------------------ live scene and searched scenes
+@pytest.fixture(scope="module")
+def two_scenes(tmp_path_factory, instructions):
+    """Training scenes A and B, two tasks, no validation split: a held-out-training-scene fold."""
+    from sim import collect
+
+    out = tmp_path_factory.mktemp("two") / "ab"
+    settings = collect.Settings(train_scenes=("A", "B"), val_scenes=(), per_task=1, val_per_task=0, extra_tasks=0,
+                                tasks=("open_drawer", "turn_on_led"), seed=0, instructions="test")
+    collect.collect(out, settings, workers=1, instructions=instructions, embed=False)
+    return out
+
+
+def test_a_held_out_training_scene_is_live_and_its_windows_are_not_searched(two_scenes, tmp_path, monkeypatch):
+    monkeypatch.setenv("SEARCH_POLICY_CACHE", str(tmp_path / "cache"))
+    eps = episodes("tasks", 1, 0, two_scenes, ev._instructions("train"), ("open_drawer", "turn_on_led"), "A")
+    train = CalvinSplit(two_scenes / "training")
+    starts = {w.start: w for w in train.windows}
+    for e in eps:  # start states: scene A's own demonstrations, found in the training split
+        assert e.source.startswith("training frame ")
+        assert starts[int(e.source.split()[-1])].scene == "A"
+    common = ["--data", str(two_scenes), "--tasks", "open_drawer,turn_on_led", "--episodes", "1", "--max-steps", "6",
+              "--routing", "task", "--workers", "1", "--instructions", "train"]
+    out = tmp_path / "foldA"
+    assert ev.main([*common, "--scene", "A", "--out", str(out), "--videos", "2"]) == 0
+    config = json.loads((out / "config.json").read_text())
+    assert config["scene"] == "A" and config["search_scenes"] is None and config["instructions"] == "train"
+    assert json.loads((out / "summary.json").read_text())["scene"] == "A"
+    ix = build_index(two_scenes, "hsv", quiet=True)
+    for k in (0, 1):  # every searched and tracked window is one of scene B's
+        traces = json.loads((out / "traces" / f"episode_{k:05d}.json").read_text())["traces"]
+        assert {ix.windows[r["window"]].scene for t in traces for r in t} == {"B"}
+    # the same run by a scene file's path: the scene is resolved by name, and the run resumes
+    scene_file = tmp_path / "A.json"
+    from sim.scene_spec import BUILTIN_DIR
+
+    scene_file.write_text((BUILTIN_DIR / "A.json").read_text())
+    assert ev.main([*common, "--scene", str(scene_file), "--out", str(out), "--videos", "2"]) == 0
+    assert len((out / ev.RESULT_FILE).read_text().splitlines()) == 2
+    assert ev.default_out("hsv", "tasks", "ours", 0, "A", ["B", "C"]) == "runs/eval/hsv-tasks-ours-seed0-sceneA-searchBC"
+
+
+def test_searching_the_live_scene_is_refused_unless_asked_for(two_scenes, tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("SEARCH_POLICY_CACHE", str(tmp_path / "cache"))
+    common = ["--data", str(two_scenes), "--tasks", "open_drawer", "--episodes", "1", "--max-steps", "3",
+              "--routing", "task", "--workers", "1"]
+    assert ev.main([*common, "--scene", "A", "--search-scenes", "A,B", "--out", str(tmp_path / "x")]) == 2
+    assert "includes the live scene A: searching its windows is not zero-shot" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
+    assert ev.main([*common, "--scene", "A", "--search-scenes", "C", "--out", str(tmp_path / "y")]) == 2
+    err = capsys.readouterr().err
+    assert "scene(s) C not in the data set" in err and "its training scenes: A, B" in err
+    assert ev.main([*common, "--scene", "E"]) == 2
+    assert "unknown scene 'E'; choose one of: A, B, C, D" in capsys.readouterr().err
+    out = tmp_path / "ablation"
+    assert ev.main([*common, "--scene", "A", "--search-scenes", "A", "--search-live-scene", "--out", str(out)]) == 0
+    assert json.loads((out / "config.json").read_text())["search_live_scene"] is True
+
+
+def test_a_data_path_that_does_not_exist_is_an_error_not_a_build(tmp_path, capsys, monkeypatch):
+    from sim import collect
+
+    monkeypatch.setattr(collect, "main", lambda argv: pytest.fail(f"a build was started: {argv}"))
+    typo = tmp_path / "data" / "calvin_lik"
+    assert ev.main(["--data", str(typo)]) == 2
+    err = capsys.readouterr().err
+    assert f"--data {typo}: no data set there" in err and f"python -m sim.collect --out {typo}" in err
+    assert "--build-data" in err and not typo.exists()
+    calls = []
+    monkeypatch.setattr(collect, "main", lambda argv: calls.append(argv) or 1)
+    with pytest.raises(SystemExit):  # asked for: the default preset is built there
+        ev.main(["--data", str(typo), "--build-data", "--workers", "1"])
+    assert calls == [["--out", str(typo), "--workers", "1"]]

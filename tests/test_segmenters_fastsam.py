@@ -85,7 +85,7 @@ def test_offline_setup():
 def test_training_refuses_the_held_out_scene(tmp_path):
     from segmenters.fastsam_train import main
 
-    with pytest.raises(ValueError, match="scene\\(s\\) D are held out"):
+    with pytest.raises(ValueError, match="scene D is held out"):
         main(["--out", str(tmp_path), "--scenes", "A,D", "--images", "2"])
 
 

@@ -190,6 +190,6 @@ def test_box_to_mask_cli_measures_on_training_scenes_only(capsys):
     from segmenters.grounded_boxmask import main, training_scenes
 
     assert training_scenes("a, B") == ["A", "B"]
-    with pytest.raises(ValueError, match="unknown scene 'E' in --scenes 'A,E'; use A, B, C"):
+    with pytest.raises(ValueError, match="unknown scene 'E' in --scenes: .*; use A, B, C"):
         training_scenes("A,E")
     assert main(["--scenes", "A,D"]) == 2 and "scene D is held out; use A, B, C" in capsys.readouterr().err
