@@ -284,8 +284,13 @@ def two_scenes(tmp_path_factory, instructions):
     return out
 
 
-def test_a_held_out_training_scene_is_live_and_its_windows_are_not_searched(two_scenes, tmp_path, monkeypatch):
-    monkeypatch.setenv("SEARCH_POLICY_CACHE", str(tmp_path / "cache"))
+@pytest.fixture(scope="module")
+def two_cache(tmp_path_factory):
+    return tmp_path_factory.mktemp("two_cache")
+
+
+def test_a_held_out_training_scene_is_live_and_its_windows_are_not_searched(two_scenes, two_cache, tmp_path, monkeypatch):
+    monkeypatch.setenv("SEARCH_POLICY_CACHE", str(two_cache))
     eps = episodes("tasks", 1, 0, two_scenes, ev._instructions("train"), ("open_drawer", "turn_on_led"), "A")
     train = CalvinSplit(two_scenes / "training")
     starts = {w.start: w for w in train.windows}
@@ -313,8 +318,8 @@ def test_a_held_out_training_scene_is_live_and_its_windows_are_not_searched(two_
     assert ev.default_out("hsv", "tasks", "ours", 0, "A", ["B", "C"]) == "runs/eval/hsv-tasks-ours-seed0-sceneA-searchBC"
 
 
-def test_searching_the_live_scene_is_refused_unless_asked_for(two_scenes, tmp_path, monkeypatch, capsys):
-    monkeypatch.setenv("SEARCH_POLICY_CACHE", str(tmp_path / "cache"))
+def test_searching_the_live_scene_is_refused_unless_asked_for(two_scenes, two_cache, tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("SEARCH_POLICY_CACHE", str(two_cache))
     common = ["--data", str(two_scenes), "--tasks", "open_drawer", "--episodes", "1", "--max-steps", "3",
               "--routing", "task", "--workers", "1"]
     assert ev.main([*common, "--scene", "A", "--search-scenes", "A,B", "--out", str(tmp_path / "x")]) == 2
@@ -344,3 +349,79 @@ def test_a_data_path_that_does_not_exist_is_an_error_not_a_build(tmp_path, capsy
     with pytest.raises(SystemExit):  # asked for: the default preset is built there
         ev.main(["--data", str(typo), "--build-data", "--workers", "1"])
     assert calls == [["--out", str(typo), "--workers", "1"]]
+
+
+@pytest.mark.slow
+def test_validation_protocol_leaves_one_training_scene_out(two_scenes, two_cache, tmp_path, monkeypatch, capsys):
+    from policy import validate
+
+    monkeypatch.setenv("SEARCH_POLICY_CACHE", str(two_cache))
+    out = tmp_path / "val"
+    args = ["--folds", "A,B", "--protocols", "tasks", "--tasks", "open_drawer,turn_on_led", "--tasks-per", "1",
+            "--max-steps", "6", "--workers", "1", "--data", str(two_scenes), "--out", str(out)]
+    assert validate.main(args) == 0
+    for fold, other in (("A", ["B"]), ("B", ["A"])):
+        cfg = json.loads((out / f"{fold}-tasks" / "config.json").read_text())
+        assert (cfg["scene"], cfg["search_scenes"], cfg["instructions"]) == (fold, other, "train")
+    s = json.loads((out / "validation.json").read_text())
+    assert s["folds"] == ["A", "B"] and s["smoke"] and s["complete"]
+    per = [s["per_fold"][f]["tasks"] for f in ("A", "B")]
+    assert [p["episodes"] for p in per] == [2, 2]
+    assert s["pooled"]["tasks"]["episodes"] == 4
+    assert s["pooled"]["tasks"]["successes"] == sum(p["successes"] for p in per)
+    assert s["pooled"]["both"] == s["pooled"]["tasks"]
+    md = (out / "validation.md").read_text()
+    assert "SMOKE RUN" in md and "| **pooled** |" in md and "python -m policy.validate --folds A,B" in md
+    keys = validate.outcomes(out, ("A", "B"), ("tasks",))
+    assert sorted(keys) == ["A/tasks/0", "A/tasks/1", "B/tasks/0", "B/tasks/1"]
+    before = (out / "A-tasks" / ev.RESULT_FILE).read_text()
+    assert validate.main(args) == 0 and (out / "A-tasks" / ev.RESULT_FILE).read_text() == before  # resumed: nothing rerun
+    capsys.readouterr()
+    assert validate.main([*args[:-2], "--folds", "A,D", "--out", str(tmp_path / "bad")]) == 2
+    assert "scene D is held out" in capsys.readouterr().err and not (tmp_path / "bad").exists()
+
+
+@pytest.mark.slow
+def test_sweep_runs_each_value_pairs_it_with_the_base_and_chooses(two_scenes, two_cache, tmp_path, monkeypatch):
+    from policy import sweep
+
+    monkeypatch.setenv("SEARCH_POLICY_CACHE", str(two_cache))
+    monkeypatch.setitem(sweep.GRID, "give_up", (0,))
+    md = tmp_path / "validation.md"
+    args = ["--fields", "give_up", "--references", "", "--folds", "A,B", "--protocols", "tasks", "--tasks",
+            "open_drawer,turn_on_led", "--tasks-per", "1", "--max-steps", "6", "--workers", "1",
+            "--data", str(two_scenes), "--runs", str(tmp_path / "runs"), "--out", str(md)]
+    assert sweep.main(args) == 0
+    p = json.loads(md.with_suffix(".json").read_text())
+    names = [r["spec"] for r in p["settings"]]
+    assert names[:2] == ["ours", "ours:give_up=0"]
+    base, var = p["settings"][0], p["settings"][1]
+    assert base["pooled"]["tasks"]["episodes"] == var["pooled"]["tasks"]["episodes"] == 4
+    v = var["vs_base"]
+    assert v["paired"] == 4 and 0.0 <= v["p"] <= 1.0
+    assert v["diff"] == pytest.approx((var["pooled"]["both"]["successes"] - base["pooled"]["both"]["successes"]) / 4)
+    assert p["chosen"]["give_up"] in (0, 3)
+    if p["chosen"]["give_up"] == 0:  # a changed choice: the validated preset ran too
+        assert p["validated_spec"] == "ours:give_up=0"
+    assert p["smoke"] and "SMOKE RUN" in md.read_text() and md.with_suffix(".png").is_file()
+    rows_before = (tmp_path / "runs" / "hsv-ours-seed0" / "A-tasks" / ev.RESULT_FILE).read_text()
+    assert sweep.main([*args, "--report-only"]) == 0  # the report of what has run, nothing run again
+    again = json.loads(md.with_suffix(".json").read_text())
+    assert [r["pooled"] for r in again["settings"]] == [r["pooled"] for r in p["settings"]]
+    assert (tmp_path / "runs" / "hsv-ours-seed0" / "A-tasks" / ev.RESULT_FILE).read_text() == rows_before
+    assert sweep.main(["--fields", "nope", "--report-only"]) == 2
+
+
+def test_sweep_specs_and_mcnemar():
+    from policy import sweep
+
+    assert sweep.spec_of("ours", {"alpha": 0.8}) == "ours:alpha=0.8"
+    assert sweep.spec_of("ours:alpha=0.8", {"alpha": 0.99, "lost_search": False}) == "ours:alpha=0.99,lost_search=false"
+    sets = sweep.settings("ours", ["give_up", "lost_search"], ["paper"])
+    assert [s["spec"] for s in sets] == ["ours", "ours:give_up=0", "ours:give_up=6", "ours:lost_search=false", "paper"]
+    a = {f"k{i}": i < 10 for i in range(20)}
+    b = {f"k{i}": i < 18 for i in range(20)}
+    m = sweep.mcnemar(a, b)
+    assert (m["paired"], m["only_base"], m["only_this"]) == (20, 0, 8) and m["diff"] == pytest.approx(0.4)
+    assert m["p"] == pytest.approx(2 * 0.5 ** 8)
+    assert sweep.mcnemar(a, a)["p"] == 1.0

@@ -1,0 +1,207 @@
+"""python -m policy.validate: the validation protocol on the training scenes alone (leave one scene out).
+
+    python -m policy.validate --segmenter hsv --search ours                     # 3 folds x (tasks, neutral)
+    python -m policy.validate --segmenter hsv --search ours:switch_margin=0 --tasks-per 3 --neutral 100
+
+Scene D is the test scene: no choice may be made by looking at it. This protocol makes them on
+A, B and C only. Each fold holds one training scene out as the live scene and searches the other
+two (fold A: live A, search B and C; likewise B and C), on the tasks protocol (``--tasks-per``
+rollouts per task, started from the held-out scene's own demonstrations, which are then not
+searched) and the neutral protocol (``--neutral`` episodes from symbolic start states). Episodes
+draw their phrasings from the train instruction set (``lang/data/train.json``), so the held-out
+test phrasings stay unread; they are routed by lang's router as in a reported run.
+
+Every fold and protocol is an ordinary ``policy.eval`` run folder under ``--out`` (``A-tasks``,
+``A-neutral``, ...): it streams, resumes after a kill and refuses other settings. At the end
+``validation.json`` and ``validation.md`` in ``--out`` give the success per fold and pooled over
+the folds, per protocol and both together, with 95 % Wilson intervals.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+FOLDS = ("A", "B", "C")
+PROTOCOLS = ("tasks", "neutral")
+DEFAULTS = {"tasks_per": 3, "neutral": 100}
+MIN = {"tasks_per": 3, "neutral": 100}  # the protocol's floor: fewer is a smoke run, said so in the report
+
+
+def run_folder(out: Path, fold: str, protocol: str) -> Path:
+    return Path(out) / f"{fold}-{protocol}"
+
+
+def eval_args(segmenter: str, search: str, fold: str, folds, protocol: str, n: int, seed: int, data: str,
+              workers: int, max_steps: int, out: Path, tasks: str | None = None) -> list[str]:
+    """The policy.eval command line of one fold and protocol."""
+    others = [s for s in folds if s != fold]
+    args = ["--segmenter", segmenter, "--search", search, "--scene", fold, "--search-scenes", ",".join(others),
+            "--protocol", protocol, "--episodes", str(n), "--instructions", "train", "--seed", str(seed),
+            "--data", data, "--workers", str(workers), "--max-steps", str(max_steps),
+            "--out", str(run_folder(out, fold, protocol))]
+    return args + (["--tasks", tasks] if tasks and protocol == "tasks" else [])
+
+
+def read_fold(folder: Path) -> list[dict]:
+    from policy.eval import RESULT_FILE, read_rows
+
+    return read_rows(Path(folder) / RESULT_FILE)
+
+
+def outcomes(out: Path, folds=FOLDS, protocols=PROTOCOLS) -> dict[str, bool]:
+    """``"A/tasks/17" -> success`` for every finished episode of a validation folder: the keys pair
+    the episodes of two settings run with the same protocol sizes and seed."""
+    res = {}
+    for fold in folds:
+        for protocol in protocols:
+            for r in read_fold(run_folder(out, fold, protocol)):
+                res[f"{fold}/{protocol}/{r['id']}"] = bool(r["success"])
+    return res
+
+
+def _rate(wins: int, n: int) -> dict[str, Any]:
+    from policy.summary import wilson
+
+    return {"successes": wins, "episodes": n, "rate": wins / n if n else None, "ci95": list(wilson(wins, n))}
+
+
+def summarize(out: Path, folds=FOLDS, planned: dict[str, int] | None = None) -> dict[str, Any]:
+    """Per fold and pooled success (95 % Wilson intervals), per protocol and both together."""
+    res = outcomes(out, folds, tuple(planned) if planned else PROTOCOLS)
+    table: dict[str, Any] = {"per_fold": {}, "pooled": {}}
+    for fold in folds:
+        table["per_fold"][fold] = {}
+        for protocol in (*PROTOCOLS, "both"):
+            sel = [v for k, v in res.items() if k.startswith(f"{fold}/") and (protocol == "both" or f"/{protocol}/" in k)]
+            table["per_fold"][fold][protocol] = _rate(sum(sel), len(sel))
+    for protocol in (*PROTOCOLS, "both"):
+        sel = [v for k, v in res.items() if protocol == "both" or f"/{protocol}/" in k]
+        table["pooled"][protocol] = _rate(sum(sel), len(sel))
+    if planned:
+        table["planned_episodes"] = planned
+        table["complete"] = all(table["per_fold"][f][p]["episodes"] >= planned_n(planned, p, f, out)
+                                for f in folds for p in planned)
+    return table
+
+
+def planned_n(planned: dict[str, int], protocol: str, fold: str, out: Path) -> int:
+    """Episodes a fold's run of ``protocol`` should hold: per task for tasks, so read off its config."""
+    if protocol != "tasks":
+        return planned[protocol]
+    cfg = run_folder(out, fold, protocol) / "config.json"
+    tasks = json.loads(cfg.read_text()).get("tasks") if cfg.is_file() else None
+    from sim.tasks import TASKS
+
+    return planned[protocol] * len(tasks or TASKS)
+
+
+def markdown(s: dict[str, Any]) -> str:
+    pct = lambda r: "-" if r["rate"] is None else f"{100 * r['rate']:.1f} % [{100 * r['ci95'][0]:.0f}, {100 * r['ci95'][1]:.0f}] (n={r['episodes']})"  # noqa: E731
+    L = [f"# Validation: {s['segmenter']}, search `{s['search']}`, seed {s['seed']}", "",
+         f"Made by `{s['command']}`. Leave one training scene out: live in the fold's scene, search the other "
+         f"two; phrasings from the train set. Scene D is not used.", ""]
+    if not s.get("complete", True):
+        L += ["**PARTIAL**: not every fold holds its planned episodes yet.", ""]
+    if s.get("smoke"):
+        L += ["**SMOKE RUN**: fewer episodes, tasks or protocols than the protocol's floor "
+              f"({MIN['tasks_per']} rollouts per task and {MIN['neutral']} neutral episodes per fold).", ""]
+    L += ["| fold (live scene; searched) | tasks | neutral | both |", "|---|---|---|---|"]
+    for fold, row in s["per_fold"].items():
+        others = ",".join(f for f in s["folds"] if f != fold)
+        L.append(f"| {fold}; {others} | " + " | ".join(pct(row[p]) for p in (*PROTOCOLS, "both")) + " |")
+    L.append("| **pooled** | " + " | ".join(f"**{pct(s['pooled'][p])}**" for p in (*PROTOCOLS, "both")) + " |")
+    return "\n".join(L) + "\n"
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(prog="python -m policy.validate", description=__doc__.splitlines()[0])
+    ap.add_argument("--segmenter", default="hsv", help="segmenter name or spec (default hsv)")
+    ap.add_argument("--search", default="ours", help="search preset with options, e.g. ours:switch_margin=0 (default ours)")
+    ap.add_argument("--tasks-per", type=int, default=DEFAULTS["tasks_per"],
+                    help=f"tasks protocol: rollouts per task and fold (default and minimum {MIN['tasks_per']})")
+    ap.add_argument("--neutral", type=int, default=DEFAULTS["neutral"],
+                    help=f"neutral protocol: episodes per fold (default and minimum {MIN['neutral']})")
+    ap.add_argument("--folds", default=",".join(FOLDS), help="held-out training scenes, one fold each (default A,B,C)")
+    ap.add_argument("--protocols", default=",".join(PROTOCOLS), help="tasks, neutral or both (default: both)")
+    ap.add_argument("--tasks", help="tasks protocol: a comma-separated subset of tasks (a quick look; default all)")
+    ap.add_argument("--seed", type=int, default=0, help="the development seed (default 0)")
+    ap.add_argument("--max-steps", type=int, default=360)
+    ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
+    ap.add_argument("--data", default="data/calvin_like")
+    ap.add_argument("--out", help="validation folder (default runs/validate/<segmenter>-<search>-seed<seed>)")
+    return ap.parse_args(argv)
+
+
+def default_out(segmenter: str, search: str, seed: int) -> Path:
+    from policy.eval import _slug
+
+    return Path(f"runs/validate/{_slug(segmenter)}-{_slug(search)}-seed{seed}")
+
+
+def check_folds(text: str) -> list[str]:
+    from segmenters.renders import training_scenes
+
+    folds = training_scenes(text)
+    if len(folds) < 2:
+        raise ValueError(f"--folds {text!r}: leave-one-scene-out needs at least two training scenes")
+    return folds
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    from policy.eval import _fail
+
+    try:
+        folds = check_folds(args.folds)
+    except ValueError as e:
+        return _fail(str(e))
+    for name in ("tasks_per", "neutral", "max_steps", "workers"):
+        if getattr(args, name) < 1:
+            return _fail(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
+    out = Path(args.out) if args.out else default_out(args.segmenter, args.search, args.seed)
+    from policy import eval as ev
+
+    protocols = [p.strip() for p in args.protocols.split(",") if p.strip()]
+    bad = [p for p in protocols if p not in PROTOCOLS]
+    if bad or not protocols:
+        return _fail(f"--protocols {args.protocols!r}: choose from {', '.join(PROTOCOLS)}")
+    sizes = {p: {"tasks": args.tasks_per, "neutral": args.neutral}[p] for p in PROTOCOLS if p in protocols}
+    for fold in folds:
+        for protocol in sizes:
+            print(f"fold {fold} ({protocol}): live scene {fold}, searching {','.join(f for f in folds if f != fold)}",
+                  file=sys.stderr)
+            rc = ev.main(eval_args(args.segmenter, args.search, fold, folds, protocol, sizes[protocol], args.seed,
+                                   args.data, args.workers, args.max_steps, out, args.tasks))
+            if rc != 0:
+                return rc
+    write(out, args, folds, sizes, argv)
+    s = json.loads((out / "validation.json").read_text())
+    b = s["pooled"]["both"]
+    print(f"{out}: pooled success {100 * b['rate']:.1f} % (95 % CI {100 * b['ci95'][0]:.1f}-{100 * b['ci95'][1]:.1f}) "
+          f"over {b['episodes']} episodes; {out / 'validation.md'}")
+    return 0
+
+
+def write(out: Path, args, folds, sizes: dict[str, int], argv=None) -> None:
+    import shlex
+
+    from sim.cache import atomic_write_text
+
+    s = summarize(out, folds, sizes)
+    command = "python -m policy.validate " + shlex.join(sys.argv[1:] if argv is None else list(argv))
+    s = {"segmenter": args.segmenter, "search": args.search, "seed": args.seed, "folds": list(folds),
+         "max_steps": args.max_steps, "command": command.strip(), **s,
+         "protocols": list(sizes), "tasks": args.tasks,
+         "smoke": bool(args.tasks) or sizes.get("tasks", 99) < MIN["tasks_per"] or sizes.get("neutral", 999) < MIN["neutral"]
+                  or set(sizes) != set(PROTOCOLS)}
+    atomic_write_text(out / "validation.json", json.dumps(s, indent=1) + "\n")
+    atomic_write_text(out / "validation.md", markdown(s))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
