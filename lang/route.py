@@ -5,8 +5,9 @@ line per instruction: the task name (or ``unknown``), a tab, the confidence (4 d
 gate score, cosine similarity of the base encoder's embedding to the nearest train phrasing;
 below the router's calibrated threshold the answer is ``unknown``). ``--details`` adds the
 K-Means cluster's task and the cosine to its centroid. A blank input line prints
-``unknown<TAB>0.0000`` so that output lines stay aligned with input lines. Progress messages
-go to standard error.
+``unknown<TAB>0.0000`` so that output lines stay aligned with input lines; so does a line that
+is not UTF-8 text, with a message on standard error naming it. Progress messages go to standard
+error.
 
     echo "open the drawer" | python -m lang.route
     python -m lang.route --raw "turn on the green led" "make me a sandwich"
@@ -21,6 +22,26 @@ from lang.build import RouterSettings, get_router
 from lang.encoders import DEFAULT_ENCODER, ENCODERS, EncoderError
 from lang.instructions import TRAIN_PATH, InstructionSetError
 from lang.router import UNKNOWN, Route
+
+
+def read_lines(stream) -> list[str | None]:
+    """Lines of a byte stream as text, without their line ends; a line that is not UTF-8 is None."""
+    out: list[str | None] = []
+    for raw in stream:
+        try:
+            out.append(raw.decode("utf-8").rstrip("\r\n"))
+        except UnicodeDecodeError:
+            out.append(None)
+    return out
+
+
+def _is_text(t: str) -> bool:
+    """False for strings holding lone surrogates (undecodable bytes of an argument, as Python passes them)."""
+    try:
+        t.encode("utf-8")
+    except UnicodeEncodeError:
+        return False
+    return True
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -46,11 +67,16 @@ def main(argv: list[str] | None = None) -> int:
     except (EncoderError, InstructionSetError, ValueError, ImportError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    lines = a.instructions if a.instructions else [line.rstrip("\n") for line in sys.stdin]
-    texts = [t for t in lines if t.strip()]
+    lines = a.instructions if a.instructions else read_lines(sys.stdin.buffer)
+    bad = [i for i, t in enumerate(lines) if t is not None and not _is_text(t)]
+    lines = [None if i in bad else t for i, t in enumerate(lines)]
+    for i in sorted(set(bad) | {i for i, t in enumerate(lines) if t is None}):
+        print(f"error: {'argument' if a.instructions else 'line'} {i + 1} is not UTF-8 text; answered unknown "
+              "(the other lines are routed)", file=sys.stderr)
+    texts = [t for t in lines if t is not None and t.strip()]
     routed = iter(router.route_details(texts) if texts else [])
     for t in lines:
-        r = next(routed) if t.strip() else Route(UNKNOWN, 0.0, UNKNOWN, 0.0)
+        r = next(routed) if t is not None and t.strip() else Route(UNKNOWN, 0.0, UNKNOWN, 0.0)
         extra = f"\t{r.cluster_task}\t{r.cluster_similarity:.4f}" if a.details else ""
         print(f"{r.task}\t{r.confidence:.4f}{extra}")
     sys.stdout.flush()

@@ -86,3 +86,27 @@ def test_report_writes_markdown_json_and_plots(tmp_path):
     assert "Command: `python -m lang.report --variants raw" in md and "| minilm raw |" in md and "0.943" in md
     assert (out / "pca_minilm_raw.png").stat().st_size > 10_000
     build._MEMO.clear()
+
+
+@pytest.mark.slow
+def test_route_cli_answers_every_line_when_one_is_not_utf8(tiny_file, tmp_path):
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "SEARCH_POLICY_CACHE": str(tmp_path / "cache")}
+    stdin = b"pull the drawer open\n\xff\xfe\xc3(bad bytes\nswitch on the green led\n"
+    proc = subprocess.run([sys.executable, "-m", "lang.route", "--raw", "--train", str(tiny_file)], input=stdin,
+                          capture_output=True, cwd=ROOT, env=env, timeout=300)
+    assert proc.returncode == 0, proc.stderr.decode()
+    lines = proc.stdout.decode().splitlines()
+    assert [x.split("\t")[0] for x in lines] == ["open_drawer", "unknown", "turn_on_led"]
+    assert lines[1] == "unknown\t0.0000"
+    err = proc.stderr.decode()
+    assert "error: line 2 is not UTF-8 text; answered unknown" in err and "Traceback" not in err
+
+
+def test_route_cli_arguments_with_undecodable_bytes_are_answered_unknown(tiny_file, tmp_path, capsys):
+    args = ["--raw", "--train", str(tiny_file), "--cache-dir", str(tmp_path / "cache")]
+    build._MEMO.clear()
+    assert route.main([*args, "open the drawer", "bad \udcff bytes"]) == 0
+    out, err = capsys.readouterr()
+    assert [x.split("\t")[0] for x in out.splitlines()] == ["open_drawer", "unknown"]
+    assert "argument 2 is not UTF-8 text" in err
+    build._MEMO.clear()
