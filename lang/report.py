@@ -55,7 +55,7 @@ def evaluate(router, train: dict, test: dict, ood: list[str]) -> tuple[dict, dic
         "train": {"n": len(texts), **clustering_scores(emb, ids, labels),
                   "routing_accuracy": accuracy([r.task for r in train_routes], labels)},
         "test": {"n": len(ttexts), **{k: v for k, v in clustering_scores(temb, tids, tlabels).items()
-                                      if k in ("ari", "nmi")},
+                                      if k in ("silhouette", "ari", "nmi")},
                  "routing_accuracy": accuracy([r.task for r in test_routes], tlabels),
                  "routing_accuracy_no_gate": accuracy([r.cluster_task for r in test_routes], tlabels),
                  "rejected": float(np.mean([r.task == UNKNOWN for r in test_routes])),
@@ -118,17 +118,24 @@ def write_markdown(rows: list[dict], command: str, out: Path, meta: dict) -> Non
          f"torch threads 1. Train {meta['n_train']} phrasings, test {meta['n_test']} (held out: never fitted or tuned "
          f"on), {meta['n_ood']} out-of-domain probes (reporting only), {meta['n_tasks']} tasks, K-Means "
          f"k = {meta['n_tasks']}.", "",
-         "Silhouette / ARI / NMI: K-Means on the train embeddings against the task labels (silhouette Euclidean, "
-         "scikit-learn's default). Routing accuracy: an `unknown` counts as wrong; 'no gate' ignores the unknown "
-         "gate. OOD rejected: share of the probe sentences answered `unknown`.", "",
-         "| encoder | silhouette | ARI | NMI | train routing acc | test routing acc | test acc, no gate | "
-         "test rejected | OOD rejected |", "|---|---|---|---|---|---|---|---|---|"]
+         "Silhouette / ARI / NMI, train: K-Means on the train embeddings against the task labels (silhouette "
+         "Euclidean, scikit-learn's default). The fine-tuned encoder was trained on exactly these phrasings, so its "
+         "train figures measure fit, not generalisation. Test: the held-out test phrasings, each assigned to its "
+         "nearest K-Means centroid (fitted on train), against their task labels. Routing accuracy: an `unknown` counts "
+         "as wrong; 'no gate' ignores the unknown gate. OOD rejected: share of the probe sentences answered "
+         "`unknown`.", "",
+         "| encoder | train silhouette | train ARI | train NMI | test silhouette | test ARI | test NMI | "
+         "train routing acc | test routing acc | test acc, no gate | test rejected | OOD rejected |",
+         "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
+        t = r["test"]
         L.append(f"| {r['name']} | {_f(r['train']['silhouette'])} | {_f(r['train']['ari'])} | {_f(r['train']['nmi'])} | "
-                 f"{_f(r['train']['routing_accuracy'])} | {_f(r['test']['routing_accuracy'])} | "
-                 f"{_f(r['test']['routing_accuracy_no_gate'])} | {_f(r['test']['rejected'])} | "
+                 f"{_f(t.get('silhouette'))} | {_f(t.get('ari'))} | {_f(t.get('nmi'))} | "
+                 f"{_f(r['train']['routing_accuracy'])} | {_f(t['routing_accuracy'])} | "
+                 f"{_f(t['routing_accuracy_no_gate'])} | {_f(t['rejected'])} | "
                  f"{_f(r['ood']['rejected'])} |")
-    L.append(f"| paper (GTE-base, fine-tuned) | {PAPER['silhouette']} | {PAPER['ari']} | {PAPER['nmi']} | | 1.0 | | | |")
+    L.append(f"| paper (GTE-base, fine-tuned; train) | {PAPER['silhouette']} | {PAPER['ari']} | {PAPER['nmi']} "
+             "| | | | | 1.0 | | | |")
     L += ["", "## The unknown gate, and times", "",
           "Gate score: cosine of the base (not fine-tuned) encoder's embedding to the nearest train phrasing. Threshold: "
           "minimises in-domain rejections + out-of-domain acceptances on train-side data only (leave-fold-out train "

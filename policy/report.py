@@ -2,9 +2,11 @@
 
     python -m policy.report runs/eval/hsv-tasks-paper-seed0 runs/eval/oracle-tasks-paper-seed0 --out results/policy
 
-Writes ``<out>/comparison.md`` (success rates with 95 % intervals beside the paper's and CALVIN's
-published figures), ``<out>/summaries/<run>.json`` (each run's summary, copied), and
-``<out>/per_task_<protocol>.png`` (success per task, one bar per run).
+Writes ``<out>/comparison.md`` (success rates with 95 % intervals, with the live scene and the
+seed of each run; the paper's and CALVIN's published figures under a heading of their own, since
+they are not comparable), ``<out>/summaries/<run>.json`` (each run's summary, copied), and
+``<out>/per_task_<protocol>.png`` (success per task, one bar per run). A run is a policy.eval run
+folder or a summary JSON file copied from one (``results/policy/summaries/<run>.json``).
 """
 
 from __future__ import annotations
@@ -44,12 +46,18 @@ def insert(path: Path, text: str, begin: str = BEGIN, end: str = END, title: str
     atomic_write_text(path, new)
 
 
+def summary_path(run: Path) -> Path:
+    """A run folder's summary.json, or the summary JSON file given itself."""
+    run = Path(run)
+    return run if run.suffix == ".json" else run / "summary.json"
+
+
 def load(run: Path) -> dict:
-    path = Path(run) / "summary.json"
+    path = summary_path(run)
     if not path.is_file():
         raise FileNotFoundError(f"{run} has no summary.json (has the run finished? rerun policy.eval to write it)")
     s = json.loads(path.read_text())
-    s["_run"] = Path(run).name
+    s["_run"] = Path(run).stem if Path(run).suffix == ".json" else Path(run).name
     return s
 
 
@@ -57,27 +65,50 @@ def _pct(x: float) -> str:
     return f"{100 * x:.1f}"
 
 
+def _seed(s: dict) -> str:
+    return f"{s['seed']} (development)" if s.get("seed") == 0 else str(s.get("seed", "-"))
+
+
+NOT_COMPARABLE = ("These are other systems' figures on CALVIN itself. They are **not comparable** with ours: CALVIN "
+                  "is another simulator (its own scenes, renderer and robot model), its demonstrations are "
+                  "teleoperated play, not scripted experts, and its ABC split holds about 17.9 k annotated windows, "
+                  "about 40 times our 421. They are printed for orientation only.")
+
+
+def published(protocols) -> list[str]:
+    """The paper's and CALVIN's published figures, under their own heading."""
+    lines = ["", "### Published CALVIN figures (not comparable)", "", NOT_COMPARABLE, ""]
+    shown = [p for p in ("tasks", "neutral") if p in protocols]
+    if shown:
+        lines += ["| protocol | the paper (CALVIN ABC->D) |", "|---|---|"]
+        lines += [f"| {p} | {_pct(PAPER[p])} % |" for p in shown]
+    if "chains" in protocols:
+        lines += ["", "| method (CALVIN ABC->D, published) | 1 | 2 | 3 | 4 | 5 | avg len |", "|---|---|---|---|---|---|---|"]
+        for name, (rates, avg) in BASELINES.items():
+            lines.append(f"| {name} | " + " | ".join(_pct(r) for r in rates) + f" | {avg:.2f} |")
+    return lines
+
+
 def table(summaries: list[dict]) -> str:
-    lines = ["| protocol | segmenter | search | episodes | success % (95 % CI) | paper on CALVIN | "
-             "avg len (chains) | steps/s per worker | command |", "|---|---|---|---|---|---|---|---|---|"]
-    for s in sorted(summaries, key=lambda s: (s["protocol"], s["segmenter"])):
+    lines = ["| protocol | scene | seed | segmenter | search | episodes | success % (95 % CI) | avg len (chains) | "
+             "steps/s per worker | command |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for s in sorted(summaries, key=lambda s: (s["protocol"], s.get("scene", "D"), -s.get("seed", 0), s["segmenter"])):
         lo, hi = s["success_ci95"]
-        paper = _pct(PAPER[s["protocol"]]) if s["protocol"] in PAPER else "-"
         avg = f"{s['avg_len']:.2f}" if "avg_len" in s else "-"
         sps = f"{s['steps_per_second']:.0f}" if s.get("steps_per_second") else "-"
         eps = str(s["episodes"]) if s.get("complete", True) else f"{s['episodes']} of {s['planned_episodes']} (partial)"
-        lines.append(f"| {s['protocol']} | {s.get('segmenter_label', s['segmenter'])} | {s['search']} | {eps} | "
-                     f"{_pct(s['success_rate'])} ({_pct(lo)}-{_pct(hi)}) | {paper} | {avg} | {sps} | "
+        lines.append(f"| {s['protocol']} | {s.get('scene', 'D')} | {_seed(s)} | {s.get('segmenter_label', s['segmenter'])} "
+                     f"| {s['search']} | {eps} | {_pct(s['success_rate'])} ({_pct(lo)}-{_pct(hi)}) | {avg} | {sps} | "
                      f"`{s.get('command', '')}` |")
     chains = [s for s in summaries if "rates" in s]
     if chains:
         lines += ["", "Long-horizon chains (share of chains with at least k tasks done in a row):", "",
-                  "| method | 1 | 2 | 3 | 4 | 5 | avg len |", "|---|---|---|---|---|---|---|"]
+                  "| run | 1 | 2 | 3 | 4 | 5 | avg len |", "|---|---|---|---|---|---|---|"]
         for s in chains:
-            lines.append(f"| ours, {s.get('segmenter_label', s['segmenter'])} ({s['episodes']} chains) | "
+            lines.append(f"| {s.get('segmenter_label', s['segmenter'])}, search {s['search']}, scene {s.get('scene', 'D')}, "
+                         f"seed {_seed(s)} ({s['episodes']} chains) | "
                          + " | ".join(_pct(r) for r in s["rates"]) + f" | {s['avg_len']:.2f} |")
-        for name, (rates, avg) in BASELINES.items():
-            lines.append(f"| {name} (CALVIN ABC->D, published) | " + " | ".join(_pct(r) for r in rates) + f" | {avg:.2f} |")
+    lines += published({s["protocol"] for s in summaries})
     return "\n".join(lines) + "\n"
 
 
@@ -100,13 +131,12 @@ def chart(summaries: list[dict], protocol: str, path: Path) -> None:
     x = np.arange(len(tasks))
     for k, s in enumerate(runs):
         ax.bar(x + k * width - 0.4 + width / 2, [100 * s["per_task"].get(t, np.nan) for t in tasks], width,
-               label=f"{s.get('segmenter_label', s['segmenter'])}, search {s['search']}: {_pct(s['success_rate'])} %")
-    if protocol in PAPER:
-        ax.axhline(100 * PAPER[protocol], color="k", ls="--", lw=0.8, label=f"paper (CALVIN): {_pct(PAPER[protocol])} %")
+               label=f"{s.get('segmenter_label', s['segmenter'])}, search {s['search']}, scene {s.get('scene', 'D')}, "
+                     f"seed {s.get('seed', '-')}: {_pct(s['success_rate'])} %")
     ax.set_xticks(x, tasks, rotation=70, ha="right", fontsize=7)
     ax.set_ylabel("success %")
     ax.set_ylim(0, 100)
-    ax.set_title(f"{protocol} protocol in scene D (zero-shot), per task")
+    ax.set_title(f"{protocol} protocol, per task")
     ax.legend(fontsize=8)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -116,7 +146,7 @@ def chart(summaries: list[dict], protocol: str, path: Path) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m policy.report", description=__doc__.splitlines()[0])
-    ap.add_argument("runs", nargs="+", help="run folders of python -m policy.eval")
+    ap.add_argument("runs", nargs="+", help="run folders of python -m policy.eval, or their summary JSON files")
     ap.add_argument("--out", default="results/policy", help="output folder (default results/policy)")
     ap.add_argument("--readme", help="also put the table into this markdown file, between the lines "
                     f"{BEGIN!r} and {END!r} (added at the end when missing)")
@@ -129,13 +159,17 @@ def main(argv=None) -> int:
     out = Path(args.out)
     (out / "summaries").mkdir(parents=True, exist_ok=True)
     for r, s in zip(args.runs, summaries):
-        shutil.copyfile(Path(r) / "summary.json", out / "summaries" / f"{s['_run']}.json")
-        if (Path(r) / "summary.md").is_file():
-            shutil.copyfile(Path(r) / "summary.md", out / "summaries" / f"{s['_run']}.md")
+        src, dst = summary_path(Path(r)), out / "summaries" / f"{s['_run']}.json"
+        if not (dst.exists() and os.path.samefile(src, dst)):
+            shutil.copyfile(src, dst)
+        md = src.with_suffix(".md") if src.name != "summary.json" else src.parent / "summary.md"
+        if md.is_file() and not ((out / "summaries" / f"{s['_run']}.md").exists()
+                                 and os.path.samefile(md, out / "summaries" / f"{s['_run']}.md")):
+            shutil.copyfile(md, out / "summaries" / f"{s['_run']}.md")
     from sim.cache import atomic_write_text
 
     cmd = "python -m policy.report " + " ".join(argv if argv is not None else sys.argv[1:])
-    atomic_write_text(out / "comparison.md", f"# Search policy in scene D\n\nCommand: `{cmd}`\n\n" + table(summaries))
+    atomic_write_text(out / "comparison.md", f"# Search policy runs\n\nCommand: `{cmd}`\n\n" + table(summaries))
     for protocol in sorted({s["protocol"] for s in summaries}):
         chart(summaries, protocol, out / f"per_task_{protocol}.png")
     if args.readme:

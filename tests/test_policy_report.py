@@ -12,7 +12,8 @@ def _run(tmp_path, name, protocol, rate, **extra):
     d.mkdir()
     s = {"segmenter": "hsv", "segmenter_label": "hsv", "protocol": protocol, "search": "paper", "episodes": 10,
          "success_rate": rate, "success_ci95": [rate - 0.1, rate + 0.1], "per_task": {"open_drawer": rate},
-         "steps_per_second": 30.0, "command": f"python -m policy.eval --protocol {protocol}", **extra}
+         "steps_per_second": 30.0, "command": f"python -m policy.eval --protocol {protocol}", "seed": 0, "scene": "D",
+         **extra}
     (d / "summary.json").write_text(json.dumps(s))
     return d
 
@@ -26,13 +27,21 @@ def test_report_writes_table_charts_and_readme_block(tmp_path):
     assert report.main([str(a), str(b), "--out", str(tmp_path / "out"), "--readme", str(readme)]) == 0
     text = readme.read_text()
     assert "old table" not in text and text.startswith("# Results\n\nintro") and text.rstrip().endswith("after")
-    assert "| tasks | hsv | paper | 10 | 50.0 (40.0-60.0) | 61.4 |" in text
-    assert "10 of 1000 (partial)" in text and "| HULC (CALVIN ABC->D, published) |" in text
+    assert "| tasks | D | 0 (development) | hsv | paper | 10 | 50.0 (40.0-60.0) | - |" in text
+    assert "10 of 1000 (partial)" in text
+    # published CALVIN figures stand apart, under a heading that says they are not comparable
+    head, published = text.split("### Published CALVIN figures (not comparable)")
+    assert "61.4" not in head and "HULC" not in head and "above" not in text
+    assert "| tasks | 61.4 % |" in published and "| HULC |" in published and "not comparable" in published
     assert (tmp_path / "out" / "per_task_tasks.png").stat().st_size > 0
     assert (tmp_path / "out" / "summaries" / "a.json").is_file()
     # a second report replaces the block again, once
     assert report.main([str(a), "--out", str(tmp_path / "out"), "--readme", str(readme)]) == 0
     assert readme.read_text().count(report.BEGIN) == 1 and "partial" not in readme.read_text()
+    # a copied summary file serves as a run: the report can be remade from results/policy/summaries
+    copied = tmp_path / "out" / "summaries" / "a.json"
+    assert report.main([str(copied), "--out", str(tmp_path / "out")]) == 0
+    assert "| tasks | D | 0 (development) |" in (tmp_path / "out" / "comparison.md").read_text()
 
 
 def test_a_run_without_summary_is_a_clear_error(tmp_path, capsys):
