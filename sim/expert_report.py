@@ -4,7 +4,8 @@ For every scene and task it runs focus recordings (as sim.collect does, without 
 each task has been attempted at least --attempts times, then replays every successful window's
 recorded actions (relative and absolute) from its first frame and asks the oracle again. Results
 stream to a JSONL file (resumable: a rerun skips finished recordings) and end in a Markdown report
-with a figure; with --dataset it also reports that data set's size and generation time.
+with a figure and a JSON file of the same numbers (``<out>.json``); with --dataset it also reports
+that data set's size and generation time.
 """
 
 from __future__ import annotations
@@ -167,6 +168,28 @@ def figure(s: dict, path: Path) -> None:
 NOTES = "<!-- notes below this line are kept when sim.expert_report rewrites the file -->"
 
 
+def as_json(s: dict, command: str, dataset: Path | None, seconds: float, timed: Path | None = None) -> dict:
+    """Everything the report prints, as plain JSON: per task and scene the successes, attempts and
+    failure reasons, window lengths, replay counts, dead ends, the data set and the timed build."""
+    cells = {}
+    for (task, scene), (ok, n) in sorted(s["attempts"].items()):
+        cells.setdefault(task, {})[scene] = {"successes": ok, "attempts": n,
+                                             "reasons": dict(s["reasons"].get((task, scene), {}))}
+    lengths = {}
+    for (task, scene), ls in sorted(s["lengths"].items()):
+        lengths.setdefault(task, {})[scene] = {"n": len(ls), "median": float(np.median(ls)), "max": int(max(ls))}
+    out = {"command": command, "scenes": list(s["scenes"]), "goal_success": GOAL_SUCCESS, "goal_replay": GOAL_REPLAY,
+           "cells": cells, "window_lengths": lengths,
+           "replay": {t: {"relative": v[0], "absolute": v[1], "windows": v[2]} for t, v in sorted(s["replay"].items())},
+           "dead_ends": [{"task": t, "scene": sc, "recordings": n} for (t, sc), n in sorted(s["dead_ends"].items())],
+           "recording_seconds": seconds}
+    if dataset is not None and (dataset / "summary.json").is_file():
+        out["dataset"] = json.loads((dataset / "summary.json").read_text())
+    if timed is not None:
+        out["timed_build"] = json.loads(Path(timed).read_text())
+    return out
+
+
 def main(argv=None) -> int:
     from sim.scene_spec import load_scene
 
@@ -246,6 +269,9 @@ def main(argv=None) -> int:
                   Path(args.timed) if args.timed else None)
     if out.is_file() and NOTES in out.read_text():  # hand-written notes below the marker are kept
         text = text.rstrip() + "\n\n" + NOTES + out.read_text().split(NOTES, 1)[1]
+    payload = as_json(s, command.strip(), Path(args.dataset) if args.dataset else None, total_seconds,
+                      Path(args.timed) if args.timed else None)
+    atomic_write_text(out.with_suffix(".json"), json.dumps(payload, indent=1) + "\n")
     atomic_write_text(out, text)
     print(f"wrote {out} ({len(rows)} recordings; {time.perf_counter() - t0:.0f} s this run)")
     return 0

@@ -55,6 +55,11 @@ def test_main_reports_finished_rows_without_rerunning_and_keeps_notes(tmp_path):
     assert text.rstrip().endswith("my note") and text.count(er.NOTES) == 1
     assert "Every task meets the goal in every scene." in text and "**19.2 minutes** with 2 workers" in text
     assert (tmp_path / "experts_replay.png").is_file()
+    js = json.loads((tmp_path / "experts.json").read_text())  # the same numbers, as JSON
+    assert js["cells"][TASKS[0]]["A"] == {"successes": 1, "attempts": 1, "reasons": {}}
+    assert js["replay"][TASKS[0]] == {"relative": 1, "absolute": 1, "windows": 1}
+    assert js["timed_build"]["seconds"] == 1152.0 and js["command"].startswith("python -m sim.expert_report")
+    assert js["window_lengths"][TASKS[0]]["A"] == {"n": 1, "median": 40.0, "max": 40}
 
 
 def test_bad_input_is_named_before_any_work(tmp_path, capsys):
