@@ -61,17 +61,14 @@ def _init(index_folder: str, spec: str, search: str, max_steps: int, profile: bo
     import torch
 
     torch.set_num_threads(1)
-    from policy.config import parse_search
-    from policy.index import MaskIndex
-    from policy.search_policy import SearchPolicy
+    from policy.factory import make_env, make_policy
     from segmenters.registry import from_spec
     from sim import oracle
-    from sim.env import CalvinLikeEnv
 
     segmenter = from_spec(spec)
-    env = CalvinLikeEnv(scene, action_mode="mixed", segmentation="seg" in segmenter.requirements.inputs)
-    policy = SearchPolicy(MaskIndex(index_folder), segmenter, parse_search(search), live_scene=scene,
-                          search_scenes=search_scenes)
+    env = make_env(scene, segmenter)
+    policy = make_policy("search", index=index_folder, segmenter=segmenter, search=search, scene=scene,
+                         search_scenes=search_scenes)
     timers = Timers()
     if profile:
         timers.wrap(env.world, "step", "physics")

@@ -128,7 +128,6 @@ def main(argv: list[str] | None = None) -> int:
     from policy.config import PRESETS, SearchConfig
     from policy.eval import ensure_data
     from policy.index import build_index
-    from policy.search_policy import SearchPolicy
 
     pinned = pin_one_core()
     ensure_data(Path(a.data), workers=min(2, os.cpu_count() or 1))
@@ -156,7 +155,9 @@ def main(argv: list[str] | None = None) -> int:
         q["s"] = unpack(q["sb"][None], SHAPES[0])[0]
         q["g"] = unpack(q["gb"][None], SHAPES[1])[0]
 
-    policies = {name: SearchPolicy(index, None, cfg) for name, cfg in settings.items()}
+    from policy.factory import make_policy
+
+    policies = {name: make_policy("search", index=index, segmenter=None, search=cfg) for name, cfg in settings.items()}
     by_task: dict[str, list[int]] = {}
     for qi, q in enumerate(queries):
         by_task.setdefault(q["task"], []).append(qi)

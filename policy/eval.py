@@ -35,8 +35,6 @@ STALE_FILE = "episodes.rerouted.jsonl"  # rows set aside because the router now 
 SUMMARY_EVERY = 20  # episodes between partial summaries
 
 _worker: dict[str, Any] = {}
-# config.json keys added since runs were first written, with the behaviour of those runs
-CONFIG_DEFAULTS = {"scene": "D", "search_scenes": None, "search_live_scene": False, "instructions": "test"}
 
 
 # ----------------------------------------------------------------------------------------- workers
@@ -47,18 +45,14 @@ def _init_worker(index_folder: str, spec: str, search: str, max_steps: int, vide
     import torch
 
     torch.set_num_threads(1)
-    from policy.config import parse_search
-    from policy.index import MaskIndex
-    from policy.search_policy import SearchPolicy
+    from policy.factory import make_env, make_policy
     from segmenters.registry import from_spec
-    from sim.env import CalvinLikeEnv
 
     segmenter = from_spec(spec)
-    needs_seg = "seg" in segmenter.requirements.inputs
     _worker.update(
-        env=CalvinLikeEnv(scene, action_mode="mixed", segmentation=needs_seg),
-        policy=SearchPolicy(MaskIndex(index_folder), segmenter, parse_search(search), live_scene=scene,
-                            search_scenes=search_scenes, search_live=search_live),
+        env=make_env(scene, segmenter),
+        policy=make_policy("search", index=index_folder, segmenter=segmenter, search=search, scene=scene,
+                           search_scenes=search_scenes, search_live=search_live),
         max_steps=max_steps, video_dir=video_dir, videos=videos, trace_dir=trace_dir)
 
 
@@ -195,9 +189,8 @@ def ensure_data(data: Path, workers: int) -> None:
         return
     what = "finishing the interrupted data set" if status is False else "no data set there: building the default one"
     print(f"{data}: {what} first (python -m sim.collect --out {data}); it resumes if interrupted.", file=sys.stderr)
-    rc = collect.main(["--out", str(data), "--workers", str(workers)])
-    if rc != 0:
-        raise SystemExit(rc)
+    collect.build(data, collect.default_settings(), workers=workers,
+                  command=f"python -m sim.collect --out {data} --workers {workers}")
 
 
 def main(argv=None) -> int:
@@ -257,19 +250,22 @@ def main(argv=None) -> int:
                      f"(or pass --build-data to build the default preset there); the default data set is {DEFAULT_DATA}")
     n = args.episodes or DEFAULT_EPISODES[args.protocol]
     out = Path(args.out or default_out(args.segmenter, args.protocol, args.search, args.seed, scene, search_scenes))
-    config = {"segmenter": args.segmenter, "segmenter_identity": segmenter.identity(), "protocol": args.protocol,
-              "episodes_arg": n, "tasks": list(tasks) if tasks else None, "max_steps": args.max_steps,
-              "search": args.search, "search_config": search.as_dict(), "seed": args.seed, "routing": args.routing,
-              "data": str(Path(args.data).resolve()), "scene": scene, "search_scenes": search_scenes,
-              "search_live_scene": args.search_live_scene, "instructions": args.instructions}
+    from policy.run_config import RunConfig
+
+    run_config = RunConfig(segmenter=args.segmenter, segmenter_identity=segmenter.identity(), protocol=args.protocol,
+                           episodes_arg=n, tasks=tasks or None, max_steps=args.max_steps, search=args.search,
+                           search_config=search.as_dict(), seed=args.seed, routing=args.routing,
+                           data=str(Path(args.data).resolve()), scene=scene,
+                           search_scenes=tuple(search_scenes) if search_scenes else None,
+                           search_live_scene=args.search_live_scene, instructions=args.instructions)
+    config = run_config.as_json()
     cfg_path = out / "config.json"
     if cfg_path.is_file():
-        old = {**CONFIG_DEFAULTS, **json.loads(cfg_path.read_text())}  # keys added since: their old behaviour
-        if isinstance(old.get("search_config"), dict):  # options added since: their defaults are the old behaviour
-            from policy.config import SearchConfig
-
-            old["search_config"] = {**SearchConfig().as_dict(), **old["search_config"]}
-        diff = sorted(k for k in set(old) | set(config) if old.get(k) != json.loads(json.dumps(config)).get(k))
+        try:
+            old = RunConfig.from_json(json.loads(cfg_path.read_text()))
+        except ValueError as e:
+            return _fail(f"{cfg_path}: {e}; give another --out")
+        diff = old.differences(run_config)
         if diff:
             return _fail(f"{out} holds a run with other settings ({', '.join(diff)} differ); "
                          "give another --out or the same settings to resume it")
@@ -288,7 +284,7 @@ def main(argv=None) -> int:
     from policy.search_policy import searched_scenes
     from sim.cache import atomic_write_text
 
-    index = build_index(data, args.segmenter, workers=args.workers)
+    index = build_index(data, args.segmenter, workers=args.workers, executor=args.executor, address=args.address)
     try:
         searched = searched_scenes(index, scene, search_scenes, search_live=args.search_live_scene)
         eps = episodes(args.protocol, n, args.seed, data, _instructions(args.instructions), tasks, scene)

@@ -200,8 +200,10 @@ def write_index(folder: Path, windows: list[IndexedWindow], arrays: dict[str, np
 
 
 def build_index(data_root: str | os.PathLike, segmenter_spec: str, *, workers: int = 1, cache: Path | None = None,
-                quiet: bool = False) -> "MaskIndex":
-    """Load the index of ``data_root``'s training split for ``segmenter_spec``, building it if needed."""
+                quiet: bool = False, executor: str = "local", address: str | None = None) -> "MaskIndex":
+    """Load the index of ``data_root``'s training split for ``segmenter_spec``, building it if needed.
+    Chunks are built by ``sim.executor`` (local processes, or Ray: then the data set and the cache
+    must be on a file system every node sees)."""
     from segmenters.registry import from_spec
     from sim.cache import cache_dir
     from sim.dataset import CalvinSplit
@@ -234,15 +236,10 @@ def build_index(data_root: str | os.PathLike, segmenter_spec: str, *, workers: i
 
     bar = tqdm(total=len(windows), initial=len(windows) - sum(len(j[3]) for j in jobs), unit="window",
                desc=f"mask index ({segmenter.label()})", disable=quiet)
-    if workers <= 1 or len(jobs) <= 1:
-        for job in jobs:
-            bar.update(_build_chunk(job))
-    else:
-        import multiprocessing as mp
+    from sim.executor import parallel_map
 
-        with mp.get_context("spawn").Pool(min(workers, len(jobs))) as pool:
-            for n in pool.imap_unordered(_build_chunk, jobs):
-                bar.update(n)
+    for n in parallel_map(_build_chunk, jobs, workers=workers, executor=executor, address=address):
+        bar.update(n)
     bar.close()
     meta = {"version": FORMAT_VERSION, "key": key, "data": str(Path(data_root).resolve()), "segmenter": ident,
             "spec": segmenter_spec, "windows": len(windows), "scenes": scenes}

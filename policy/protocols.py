@@ -132,6 +132,7 @@ class Rollout:
     completed: int = 0
     steps: list[int] = field(default_factory=list)
     failure: str | None = None
+    failure_kind: str | None = None  # a policy.base.FailureKind value
     seconds: float = 0.0
     searches: int = 0
     switches: int = 0
@@ -148,7 +149,10 @@ class Rollout:
 
 
 def run_episode(env, policy, ep: Episode, routes: dict[str, str], max_steps: int, recorder=None) -> Rollout:
-    """Roll one episode out: reset, then per subtask route, search and act until done or out of steps."""
+    """Roll one episode out: reset, then per subtask route, and let the policy (a policy.base.Policy)
+    act until the task is done, the policy gives up or the steps run out."""
+    from policy.base import FailureKind as K
+
     t0 = time.perf_counter()
     out = Rollout(ep.id, list(ep.tasks), list(ep.instructions), [routes[i] for i in ep.instructions])
     obs, info = env.reset(seed=ep.seed, options={**ep.reset, "task": ep.tasks[0]})
@@ -161,7 +165,9 @@ def run_episode(env, policy, ep: Episode, routes: dict[str, str], max_steps: int
         routed = routes[instruction]
         if routed == "unknown":
             out.failure = f"instruction {instruction!r} not understood (routed to unknown)"
+            out.failure_kind = K.ROUTING.value
             break
+        kind = (lambda k: K.ROUTING.value if routed != task else k.value)  # a misrouted subtask fails by routing
         policy.reset(routed, obs, instruction)
         done = False
         for step in range(max_steps):
@@ -170,11 +176,13 @@ def run_episode(env, policy, ep: Episode, routes: dict[str, str], max_steps: int
                 obs, reward, terminated, _, info = env.step({"mode": mode, "action": action})
             except ValueError as e:  # an action the robot refuses (e.g. outside the workspace)
                 out.failure = f"subtask {j + 1} ({task}): invalid action at step {step + 1}: {e}"
+                out.failure_kind = kind(K.INVALID_ACTION)
                 break
             if recorder is not None:
                 recorder(obs)
             if info.get("failure"):
                 out.failure = f"subtask {j + 1} ({task}): {info['failure']} at step {step + 1}"
+                out.failure_kind = kind(K.PHYSICS)
                 break
             if reward > 0:
                 done = True
@@ -183,16 +191,18 @@ def run_episode(env, policy, ep: Episode, routes: dict[str, str], max_steps: int
             if getattr(policy, "gave_up", None):
                 wrong = f" (routed to {routed})" if routed != task else ""
                 out.failure = f"subtask {j + 1} ({task}){wrong}: {policy.gave_up} at step {step + 1}"
+                out.failure_kind = kind(K.GAVE_UP)
                 break
-        s = policy.stats()
-        out.searches += s["searches"]
-        out.switches += s["switches"]
-        out.relative_steps += s["relative_steps"]
+        s = policy.stats()  # a policy counts what it has: a learned one does not search
+        out.searches += s.get("searches", 0)
+        out.switches += s.get("switches", 0)
+        out.relative_steps += s.get("relative_steps", 0)
         traces.append(policy.trace)
         if not done:
             if out.failure is None:
                 wrong = f" (routed to {routed})" if routed != task else ""
                 out.failure = f"subtask {j + 1} ({task}){wrong}: not done in {max_steps} steps"
+                out.failure_kind = kind(K.TIMEOUT)
             out.steps.append(max_steps if out.failure.endswith("steps") else len(policy.trace))
             break
         out.completed += 1

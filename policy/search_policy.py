@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from policy.base import Policy
 from policy.config import SearchConfig
 from policy.index import MaskIndex
 from policy.similarity import pack, popcount, similarity
@@ -87,7 +88,7 @@ def searched_scenes(index: MaskIndex, live_scene: str, search_scenes=None, *, se
     return tuple(sorted(chosen))
 
 
-class SearchPolicy:
+class SearchPolicy(Policy):
     def __init__(self, index: MaskIndex, segmenter, config: SearchConfig | None = None, *,
                  live_scene: str = "D", block_rule: str | None = None, search_scenes=None,
                  search_live: bool = False) -> None:

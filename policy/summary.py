@@ -38,16 +38,13 @@ def summarize(rows: Iterable[dict[str, Any]], meta: dict[str, Any]) -> dict[str,
     episode_seconds = sum(r["seconds"] for r in rows)
     routed_ok = sum(t == g for r in rows for t, g in zip(r["tasks"], r["routed"]))
     routed_n = sum(len(r["routed"]) for r in rows)
+    from policy.base import FailureKind
+
     failures: dict[str, int] = defaultdict(int)
     for r in rows:
-        if r["failure"]:
-            j = r["completed"]  # the subtask that failed
-            misrouted = j < len(r["routed"]) and r["routed"][j] != r["tasks"][j]
-            f = r["failure"]
-            kind = ("routing" if misrouted or "not understood" in f
-                    else "physics" if "physics" in f else "gave up (stuck)" if "stuck" in f
-                    else "invalid action" if "invalid action" in f else "timeout")
-            failures[kind] += 1
+        kind = FailureKind.of_row(r)
+        if kind is not None:
+            failures[kind.value] += 1
     out = {
         **meta,
         "episodes": n,

@@ -328,23 +328,43 @@ def _write_summary(out: Path, summary: dict, workers: int, command: str) -> None
                                         "bytes": size, "seconds": old["seconds"] + summary["seconds"]}, indent=1) + "\n")
 
 
-def main(argv=None) -> int:
+def build(out: str | os.PathLike, settings: Settings, *, workers: int = 1, embed: bool = True, executor: str = "local",
+          address: str | None = None, command: str | None = None) -> dict:
+    """Generate (or resume) the data set ``settings`` describe at ``out`` and write its summary.json;
+    ``settings.instructions`` is the path of the train instruction set. What ``python -m sim.collect``
+    runs; ``policy.eval`` calls it to build the default data set. A ValueError names bad input."""
     import hashlib
 
-    args, settings = parse_args(argv)
     # extra tasks after the focus task are drawn from every task, so they need every task's phrasings
     instructions = load_instructions(Path(settings.instructions), TASKS if settings.extra_tasks else settings.tasks)
     digest = hashlib.sha1(json.dumps(instructions, sort_keys=True).encode()).hexdigest()[:12]
     settings = Settings(**{**asdict(settings), "instructions": digest})
-    out = Path(args.out)
+    out = Path(out)
+    summary = collect(out, settings, workers, instructions, embed=embed, executor=executor, address=address)
+    _write_summary(out, summary, workers, command or f"python -m sim.collect --out {out} --workers {workers}")
+    return summary
+
+
+def default_settings(preset: str = "default") -> Settings:
+    """The settings of a preset with the default train instruction set (lang/data/train.json)."""
+    if preset not in PRESETS:
+        raise ValueError(f"unknown preset {preset!r}; choose one of: {', '.join(PRESETS)}")
+    path = default_instructions_path()
+    if path is None:
+        raise ValueError("no instruction set found (lang/data/train.json); run python -m sim.collect --instructions PATH")
+    return Settings(seed=0, instructions=str(path), **PRESETS[preset])
+
+
+def main(argv=None) -> int:
+    args, settings = parse_args(argv)
+    command = "python -m sim.collect " + " ".join(argv if argv is not None else sys.argv[1:])
     try:
-        summary = collect(out, settings, args.workers, instructions, embed=not args.no_embed,
-                          executor=args.executor, address=args.address)
+        summary = build(args.out, settings, workers=args.workers, embed=not args.no_embed, executor=args.executor,
+                        address=args.address, command=command)
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    _write_summary(out, summary, args.workers, "python -m sim.collect " + " ".join(argv if argv is not None else sys.argv[1:]))
-    print(f"{out}: {summary['new_recordings']} new recordings of {summary['recordings']} "
+    print(f"{args.out}: {summary['new_recordings']} new recordings of {summary['recordings']} "
           f"({summary['new_frames']} frames, {summary['new_windows']} windows) in {summary['seconds']:.0f} s")
     return 0
 

@@ -220,9 +220,9 @@ def test_missing_or_unfinished_data_sets_are_built_first(tmp_path, monkeypatch, 
     from sim import collect
 
     calls = []
-    monkeypatch.setattr(collect, "main", lambda argv: calls.append(argv) or 0)
-    ev.ensure_data(tmp_path / "none", 2)
-    assert calls == [["--out", str(tmp_path / "none"), "--workers", "2"]]
+    monkeypatch.setattr(collect, "build", lambda out, settings, **kw: calls.append((str(out), settings, kw["workers"])))
+    ev.ensure_data(tmp_path / "none", 2)  # the builder is called as a function, with the default preset
+    assert calls == [(str(tmp_path / "none"), collect.default_settings(), 2)]
     root, _ = tiny
     ev.ensure_data(root, 1)
     assert len(calls) == 1 and collect.is_complete(root)  # complete: nothing to build
@@ -233,7 +233,7 @@ def test_missing_or_unfinished_data_sets_are_built_first(tmp_path, monkeypatch, 
     (cut / "validation" / "manifest.json").write_text(json.dumps(man))
     assert collect.is_complete(cut) is False
     ev.ensure_data(cut, 1)
-    assert calls[-1][:2] == ["--out", str(cut)]
+    assert calls[-1][0] == str(cut)
 
 
 def test_failures_of_misrouted_subtasks_count_as_routing():
@@ -338,17 +338,22 @@ def test_searching_the_live_scene_is_refused_unless_asked_for(two_scenes, two_ca
 def test_a_data_path_that_does_not_exist_is_an_error_not_a_build(tmp_path, capsys, monkeypatch):
     from sim import collect
 
-    monkeypatch.setattr(collect, "main", lambda argv: pytest.fail(f"a build was started: {argv}"))
+    monkeypatch.setattr(collect, "build", lambda out, *a, **kw: pytest.fail(f"a build was started: {out}"))
     typo = tmp_path / "data" / "calvin_lik"
     assert ev.main(["--data", str(typo)]) == 2
     err = capsys.readouterr().err
     assert f"--data {typo}: no data set there" in err and f"python -m sim.collect --out {typo}" in err
     assert "--build-data" in err and not typo.exists()
     calls = []
-    monkeypatch.setattr(collect, "main", lambda argv: calls.append(argv) or 1)
-    with pytest.raises(SystemExit):  # asked for: the default preset is built there
+
+    def build(out, settings, **kw):
+        calls.append((str(out), kw["workers"]))
+        raise KeyboardInterrupt  # stop the run here: the build was asked for, which is the point
+
+    monkeypatch.setattr(collect, "build", build)
+    with pytest.raises(KeyboardInterrupt):  # asked for: the default preset is built there
         ev.main(["--data", str(typo), "--build-data", "--workers", "1"])
-    assert calls == [["--out", str(typo), "--workers", "1"]]
+    assert calls == [(str(typo), 1)]
 
 
 @pytest.mark.slow

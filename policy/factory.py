@@ -1,0 +1,45 @@
+"""Build the environment and the policy of a run: one factory that eval and the benchmarks share.
+
+    env = make_env("D", segmenter)
+    policy = make_policy("search", index=index_folder, segmenter=segmenter, search="ours", scene="D")
+
+``make_policy`` returns a ``policy.base.Policy``; the protocols drive it without knowing which
+kind it is. ``POLICIES`` lists the kinds.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+POLICIES = ("search",)
+
+
+def check_policy(kind: str) -> str:
+    if kind not in POLICIES:
+        raise ValueError(f"unknown policy {kind!r}; choose one of: {', '.join(POLICIES)}")
+    return kind
+
+
+def make_env(scene: str = "D", segmenter=None, *, segmentation: bool | None = None):
+    """The look-alike environment in ``scene`` with mixed (absolute or relative) actions; ground-truth
+    segmentation rendered only when the segmenter needs it (the privileged oracle)."""
+    from sim.env import CalvinLikeEnv
+
+    if segmentation is None:
+        segmentation = segmenter is not None and "seg" in segmenter.requirements.inputs
+    return CalvinLikeEnv(scene, action_mode="mixed", segmentation=segmentation)
+
+
+def make_policy(kind: str = "search", *, index: str | Path | Any, segmenter, search: Any = "paper", scene: str = "D",
+                search_scenes=None, search_live: bool = False):
+    """A policy of ``kind`` for live scene ``scene``. ``index``: a mask-index folder or a MaskIndex;
+    ``search``: a preset spec (``ours:alpha=0.8``) or a SearchConfig; ``segmenter``: a Segmenter."""
+    check_policy(kind)
+    from policy.config import SearchConfig, parse_search
+    from policy.index import MaskIndex
+    from policy.search_policy import SearchPolicy
+
+    ix = index if isinstance(index, MaskIndex) else MaskIndex(index)
+    cfg = search if isinstance(search, SearchConfig) else parse_search(search)
+    return SearchPolicy(ix, segmenter, cfg, live_scene=scene, search_scenes=search_scenes, search_live=search_live)
