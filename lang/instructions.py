@@ -21,6 +21,8 @@ TRAIN_PATH = DATA_DIR / "train.json"
 TEST_PATH = DATA_DIR / "test.json"
 OOD_PATH = DATA_DIR / "ood.json"  # out-of-domain probes: reporting only
 OOD_TRAIN_PATH = DATA_DIR / "ood_train.json"  # out-of-domain sentences that calibrate the gate
+OOD_HELDOUT_PATH = DATA_DIR / "ood_heldout.json"  # out-of-domain sentences for the gate's held-out rates
+TEST_INDEPENDENT_PATH = DATA_DIR / "test_independent.json"  # a second test set, written apart from train
 
 MIN_TRAIN_PER_TASK = 10
 MIN_TEST_PER_TASK = 3
@@ -111,13 +113,24 @@ def load_test(path: str | Path = TEST_PATH) -> InstructionSet:
 
 
 def load_ood(path: str | Path = OOD_PATH) -> list[str]:
-    """Out-of-domain sentences (``ood.json`` probes or ``ood_train.json``): a JSON list of
-    non-empty strings."""
+    """Out-of-domain sentences (``ood.json`` probes, ``ood_train.json``, ``ood_heldout.json``): a
+    JSON list of non-empty strings, or of ``{"text": ..., "kind": ...}`` objects."""
+    return load_ood_kinds(path)[0]
+
+
+def load_ood_kinds(path: str | Path = OOD_PATH) -> tuple[list[str], list[str]]:
+    """(sentences, kinds) of an out-of-domain file; plain strings have the kind ``"unlabelled"``."""
     path = Path(path)
     data = _read_json(path, "out-of-domain file")
-    if not isinstance(data, list) or not data or not all(isinstance(s, str) and s.strip() for s in data):
-        raise InstructionSetError(f"{path}: expected a non-empty JSON list of non-empty strings")
-    return list(data)
+    ok = isinstance(data, list) and data and all(
+        (isinstance(s, str) and s.strip()) or (isinstance(s, dict) and isinstance(s.get("text"), str) and s["text"].strip()
+                                               and isinstance(s.get("kind", ""), str)) for s in data)
+    if not ok:
+        raise InstructionSetError(f"{path}: expected a non-empty JSON list of non-empty strings "
+                                  "or of {\"text\": ..., \"kind\": ...} objects")
+    texts = [s if isinstance(s, str) else s["text"] for s in data]
+    kinds = ["unlabelled" if isinstance(s, str) else s.get("kind") or "unlabelled" for s in data]
+    return texts, kinds
 
 
 def check_disjoint(train: Mapping[str, list[str]], test: Mapping[str, list[str]]) -> None:

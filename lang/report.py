@@ -23,11 +23,70 @@ import numpy as np
 
 from lang.build import RouterSettings, get_router
 from lang.encoders import DEFAULT_ENCODER
-from lang.instructions import OOD_PATH, OOD_TRAIN_PATH, TEST_PATH, TRAIN_PATH, check_disjoint, flatten, load_instructions, load_ood, normalize
+from lang.instructions import (OOD_HELDOUT_PATH, OOD_PATH, OOD_TRAIN_PATH, TEST_INDEPENDENT_PATH, TEST_PATH, TRAIN_PATH,
+                               check_disjoint, flatten, load_instructions, load_ood, load_ood_kinds, normalize)
 from lang.metrics import accuracy, clustering_scores
 from lang.router import UNKNOWN, nearest_centroid
 
 PAPER = {"silhouette": 0.943, "ari": 1.0, "nmi": 1.0}
+
+
+def wilson(k: int, n: int) -> list[float]:
+    from statistics import NormalDist
+
+    if n == 0:
+        return [0.0, 1.0]
+    z = NormalDist().inv_cdf(0.975)
+    p = k / n
+    d = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / d
+    h = z * ((p * (1 - p) / n + z * z / (4 * n * n)) ** 0.5) / d
+    return [max(0.0, c - h), min(1.0, c + h)]
+
+
+def held_out_set(router, sets: dict[str, dict]) -> dict:
+    """Routing of a held-out test set: accuracy with its 95 % interval, rotations and lifts (the
+    directions and locations users name), rejections, misrouted phrasings and confusion pairs."""
+    from collections import Counter
+
+    out = {}
+    for name, data in sets.items():
+        texts, labels = flatten(data)
+        routes = router.route_batch(texts)
+        ok = [r[0] == y for r, y in zip(routes, labels)]
+        group = lambda prefix: [o for o, y in zip(ok, labels) if y.startswith(prefix)]  # noqa: E731
+        rot, lift = group("rotate_"), group("lift_")
+        pairs = Counter((y, r[0]) for r, y in zip(routes, labels) if r[0] != y)
+        out[name] = {"n": len(texts), "correct": sum(ok), "accuracy": sum(ok) / len(ok), "ci95": wilson(sum(ok), len(ok)),
+                     "rotations": [sum(rot), len(rot)], "lifts": [sum(lift), len(lift)],
+                     "rejected": sum(r[0] == UNKNOWN for r in routes),
+                     "errors": [{"instruction": x, "task": y, "routed": r[0], "confidence": round(float(r[1]), 4)}
+                                for x, y, r in zip(texts, labels, routes) if r[0] != y],
+                     "confusions": [{"task": t, "routed": g, "n": n} for (t, g), n in pairs.most_common()]}
+    return out
+
+
+def gate_rates(router, in_domain: list[str], ood: list[str], kinds: list[str]) -> dict:
+    """The gate on held-out sentences: in-domain rejected (false rejects) and out-of-domain accepted
+    (false accepts), overall and per kind, with 95 % intervals."""
+    from collections import defaultdict
+
+    in_routes = router.route_batch(in_domain)
+    ood_routes = router.route_batch(ood)
+    fr = sum(r[0] == UNKNOWN for r in in_routes)
+    acc = [r[0] != UNKNOWN for r in ood_routes]
+    per: dict[str, list[int]] = defaultdict(lambda: [0, 0])
+    for a, k in zip(acc, kinds):
+        per[k][0] += int(a)
+        per[k][1] += 1
+    return {"threshold": router.threshold,
+            "false_reject": {"n": len(in_domain), "rejected": fr, "rate": fr / len(in_domain), "ci95": wilson(fr, len(in_domain))},
+            "false_accept": {"n": len(ood), "accepted": sum(acc), "rate": sum(acc) / len(ood), "ci95": wilson(sum(acc), len(ood)),
+                             "per_kind": {k: {"accepted": v[0], "n": v[1]} for k, v in sorted(per.items())},
+                             "accepted": [{"instruction": x, "kind": k, "routed": r[0], "confidence": round(float(r[1]), 4)}
+                                          for x, k, r in zip(ood, kinds, ood_routes) if r[0] != UNKNOWN]},
+            "in_domain_conf_min": float(min(r[1] for r in in_routes)),
+            "ood_conf_max": float(max(r[1] for r in ood_routes))}
 
 
 def evaluate(router, train: dict, test: dict, ood: list[str]) -> tuple[dict, dict]:
@@ -136,6 +195,46 @@ def write_markdown(rows: list[dict], command: str, out: Path, meta: dict) -> Non
                  f"{_f(r['ood']['rejected'])} |")
     L.append(f"| paper (GTE-base, fine-tuned; train) | {PAPER['silhouette']} | {PAPER['ari']} | {PAPER['nmi']} "
              "| | | | | 1.0 | | | |")
+    L += ["", "## Both test sets", "",
+          f"test.json ({meta['n_test']} phrasings, written with the train set, disjoint from it) and "
+          f"test_independent.json ({meta.get('n_test_independent', 0)} phrasings, written by someone who saw only the "
+          "task list and task descriptions, never train.json). Accuracy with 95 % Wilson intervals; an `unknown` "
+          "counts as wrong; rotations and lifts: routed to the right direction / location.", "",
+          "| encoder | test set | n | accuracy | rotations | lifts | rejected |", "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        for name, t in r.get("test_sets", {}).items():
+            lo, hi = t["ci95"]
+            L.append(f"| {r['name']} | {name} | {t['n']} | {100 * t['accuracy']:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}] | "
+                     f"{t['rotations'][0]} / {t['rotations'][1]} | {t['lifts'][0]} / {t['lifts'][1]} | {t['rejected']} |")
+    for r in rows:
+        for name, t in r.get("test_sets", {}).items():
+            if t["confusions"]:
+                L += ["", f"Confusion pairs, {r['name']}, {name} (true task -> routed, count): "
+                      + "; ".join(f"{c['task']} -> {c['routed']} x{c['n']}" for c in t["confusions"][:15])
+                      + (f"; ... {len(t['confusions']) - 15} more pairs in clustering.json" if len(t["confusions"]) > 15 else "")]
+    L += ["", "## The gate on held-out sentences", "",
+          f"False rejects: in-domain held-out phrasings (both test sets) answered `unknown`. False accepts: held-out "
+          f"out-of-domain sentences (the ood.json probes and ood_heldout.json, {meta.get('n_ood_heldout', 0)} written apart "
+          f"from the {meta.get('n_ood_train', 0)} calibration sentences of ood_train.json) not answered `unknown`. "
+          "95 % Wilson intervals.", "",
+          "| encoder | threshold | false rejects | false accepts | in-domain conf min | OOD conf max | "
+          "false accepts per kind |", "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        g = r.get("gate")
+        if not g:
+            continue
+        fr, fa = g["false_reject"], g["false_accept"]
+        kinds = ", ".join(f"{k} {v['accepted']}/{v['n']}" for k, v in fa["per_kind"].items())
+        L.append(f"| {r['name']} | {g['threshold']:.4f} | {fr['rejected']} / {fr['n']} ({100 * fr['rate']:.1f} % "
+                 f"[{100 * fr['ci95'][0]:.1f}, {100 * fr['ci95'][1]:.1f}]) | {fa['accepted']} / {fa['n']} "
+                 f"({100 * fa['rate']:.1f} % [{100 * fa['ci95'][0]:.1f}, {100 * fa['ci95'][1]:.1f}]) | "
+                 f"{g['in_domain_conf_min']:.3f} | {g['ood_conf_max']:.3f} | {kinds} |")
+    for r in rows:
+        g = r.get("gate")
+        if g and g["false_accept"]["accepted"]:
+            L += ["", f"Accepted out-of-domain sentences, {r['name']}: " + "; ".join(
+                f"\"{e['instruction']}\" ({e['kind']}) -> {e['routed']} ({e['confidence']:.3f})"
+                for e in g["false_accept"]["accepted"][:12])]
     L += ["", "## The unknown gate, and times", "",
           "Gate score: cosine of the base (not fine-tuned) encoder's embedding to the nearest train phrasing. Threshold: "
           "minimises in-domain rejections + out-of-domain acceptances on train-side data only (leave-fold-out train "
@@ -184,6 +283,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--test", default=str(TEST_PATH))
     p.add_argument("--ood", default=str(OOD_PATH), help="out-of-domain probes (reporting only)")
     p.add_argument("--ood-train", default=str(OOD_TRAIN_PATH), help="out-of-domain sentences that calibrate the gate")
+    p.add_argument("--test-independent", default=str(TEST_INDEPENDENT_PATH),
+                   help="a second held-out test set, written apart from train (reporting only)")
+    p.add_argument("--ood-heldout", default=str(OOD_HELDOUT_PATH),
+                   help="held-out out-of-domain sentences for the gate's false-accept rate (reporting only)")
     p.add_argument("--out", default="results")
     p.add_argument("--cache-dir", default=None)
     p.add_argument("--rebuild", action="store_true", help="refit routers even if cached (times then are this run's)")
@@ -197,10 +300,16 @@ def main(argv: list[str] | None = None) -> int:
     train = load_instructions(a.train, min_per_task=2)
     test = load_instructions(a.test, min_per_task=1, tasks=list(train))
     check_disjoint(train, test)
+    test2 = {t: v for t, v in load_instructions(a.test_independent, min_per_task=1).items() if t in train}
+    check_disjoint(train, test2)
     ood = load_ood(a.ood)
-    overlap = {normalize(x) for x in ood} & {normalize(x) for x in load_ood(a.ood_train)}
+    held_ood, held_kinds = load_ood_kinds(a.ood_heldout)
+    cal = {normalize(x) for x in load_ood(a.ood_train)}
+    overlap = ({normalize(x) for x in ood} | {normalize(x) for x in held_ood}) & cal
     if overlap:
-        p.error(f"the OOD probes and the gate's OOD train sentences overlap: {sorted(overlap)[:5]}")
+        p.error(f"the held-out OOD sentences and the gate's OOD train sentences overlap: {sorted(overlap)[:5]}")
+    gate_ood, gate_kinds = [*ood, *held_ood], [*(["probe (ood.json)"] * len(ood)), *held_kinds]
+    in_domain = [*flatten(test)[0], *flatten(test2)[0]]
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     rows = []
@@ -209,6 +318,8 @@ def main(argv: list[str] | None = None) -> int:
             router = get_router(enc, v == "finetuned", instructions=train, ood_train=a.ood_train,
                                 settings=RouterSettings(seed=a.seed), cache_dir=a.cache_dir, rebuild=a.rebuild)
             row, emb = evaluate(router, train, test, ood)
+            row["test_sets"] = held_out_set(router, {"test.json": test, "test_independent.json": test2})
+            row["gate"] = gate_rates(router, in_domain, gate_ood, gate_kinds)
             short = Path(enc).name if enc != DEFAULT_ENCODER else enc
             row["name"] = f"{short} {'fine-tuned' if v == 'finetuned' else 'raw'}"
             row["plot"] = f"pca_{short}_{v}.png"
@@ -218,7 +329,9 @@ def main(argv: list[str] | None = None) -> int:
                   f"{row['train']['silhouette']:.3f} test acc {row['test']['routing_accuracy']:.3f} "
                   f"OOD rejected {row['ood']['rejected']:.2f}", file=sys.stderr)
     meta = {"machine": platform.platform(), "n_train": sum(map(len, train.values())),
-            "n_test": sum(map(len, test.values())), "n_ood": len(ood), "n_tasks": len(train)}
+            "n_test": sum(map(len, test.values())), "n_ood": len(ood), "n_tasks": len(train),
+            "n_test_independent": sum(map(len, test2.values())), "n_ood_heldout": len(held_ood),
+            "n_ood_train": len(cal)}
     (out / "clustering.json").write_text(json.dumps({"command": command, **meta, "paper": PAPER, "rows": rows},
                                                     indent=2) + "\n")
     write_markdown(rows, command, out, meta)

@@ -74,16 +74,33 @@ def test_report_writes_markdown_json_and_plots(tmp_path):
                                 "lift_red_block_table": ["lift up the red cube"]}))
     ood = tmp_path / "ood.json"
     ood.write_text(json.dumps(["make me a sandwich", "tell me a joke"]))
+    test2 = tmp_path / "test_independent.json"
+    test2.write_text(json.dumps({"open_drawer": ["could you open the drawer"], "turn_on_led": ["light up the led"],
+                                 "lift_red_block_table": ["raise the red cube"]}))
+    held = tmp_path / "ood_heldout.json"
+    held.write_text(json.dumps([{"text": "defrost the freezer in the garage", "kind": "household"},
+                                {"text": "which planet has the most moons", "kind": "question"}]))
     out = tmp_path / "out"
     assert report.main(["--variants", "raw", "--train", str(train), "--test", str(test), "--ood", str(ood),
+                        "--test-independent", str(test2), "--ood-heldout", str(held),
                         "--out", str(out), "--cache-dir", str(tmp_path / "cache")]) == 0
     data = json.loads((out / "clustering.json").read_text())
     (row,) = data["rows"]
     assert row["name"] == "minilm raw" and row["train"]["n"] == 12 and row["test"]["n"] == 3
     assert row["train"]["ari"] == 1.0 and row["test"]["routing_accuracy"] == 1.0 and row["ood"]["rejected"] == 1.0
     assert 0 < row["train"]["silhouette"] <= 1
+    sets = row["test_sets"]
+    assert set(sets) == {"test.json", "test_independent.json"} and sets["test_independent.json"]["n"] == 3
+    assert sets["test.json"]["accuracy"] == 1.0 and sets["test.json"]["lifts"] == [1, 1]
+    lo, hi = sets["test.json"]["ci95"]
+    assert 0.4 < lo < 1.0 and hi == 1.0
+    gate = row["gate"]
+    assert gate["false_reject"]["n"] == 6 and gate["false_accept"]["n"] == 4  # both test sets; probes + held-out
+    assert set(gate["false_accept"]["per_kind"]) == {"household", "question", "probe (ood.json)"}
     md = (out / "clustering.md").read_text()
     assert "Command: `python -m lang.report --variants raw" in md and "| minilm raw |" in md and "0.943" in md
+    assert "## Both test sets" in md and "| minilm raw | test_independent.json | 3 |" in md
+    assert "## The gate on held-out sentences" in md
     assert (out / "pca_minilm_raw.png").stat().st_size > 10_000
     build._MEMO.clear()
 

@@ -120,3 +120,28 @@ def test_flatten_and_fingerprint():
     assert flatten(data) == (["x", "y", "z"], ["a", "a", "b"])
     assert fingerprint(data) == fingerprint({"a": ["x", "y"], "b": ["z"]})
     assert fingerprint(data) != fingerprint({"a": ["x", "y"], "b": ["w"]})
+
+
+def test_the_independent_test_set_and_the_ood_sets_are_disjoint_from_each_other_and_from_train():
+    from collections import Counter
+
+    from lang.instructions import (OOD_HELDOUT_PATH, OOD_PATH, OOD_TRAIN_PATH, TEST_INDEPENDENT_PATH,
+                                   load_ood_kinds)
+
+    train, test = load_train(), load_test()
+    indep = load_instructions(TEST_INDEPENDENT_PATH, min_per_task=3, tasks=TASKS)
+    check_disjoint(train, indep)
+    check_disjoint(test, indep)
+    cal, cal_kinds = load_ood_kinds(OOD_TRAIN_PATH)
+    held, held_kinds = load_ood_kinds(OOD_HELDOUT_PATH)
+    probes = load_ood(OOD_PATH)
+    assert len(cal) >= 200 and len(held) >= 200  # the gate's calibration, and its held-out false-accept rate
+    assert len({k for k in cal_kinds}) >= 5 and min(Counter(held_kinds).values()) >= 20  # several kinds each
+    norm = lambda xs: {normalize(x) for x in xs}  # noqa: E731
+    sets = {"calibration": norm(cal), "held-out": norm(held), "probes": norm(probes),
+            "in-domain": norm(p for d in (train, test, indep) for ps in d.values() for p in ps)}
+    assert len(sets["calibration"]) == len(cal) and len(sets["held-out"]) == len(held)
+    names = list(sets)
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            assert not sets[a] & sets[b], (a, b, sorted(sets[a] & sets[b])[:3])

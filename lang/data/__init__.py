@@ -6,9 +6,16 @@
   whitespace normalisation. Held out: used for reporting only, never to fit or tune anything.
 - ``ood.json``: ``[sentence, ...]``, out-of-domain probes ("make me a sandwich"); used only to
   report how many unrelated instructions the router rejects.
-- ``ood_train.json``: ``[sentence, ...]``, other unrelated sentences (some close to the desk's
-  words: "turn on the television", "stack the plates in the cupboard"); train-side data that
-  calibrates the unknown-instruction gate. Disjoint from ``ood.json``.
+- ``ood_train.json``: ``[{"text": sentence, "kind": kind}, ...]``, 273 other unrelated sentences
+  of several kinds (household tasks, questions, chit-chat, near misses such as "open the window",
+  gibberish, objects not on the desk; the first 40, kind "mixed", are the original set); train-side
+  data that calibrates the unknown-instruction gate. Disjoint from ``ood.json`` and ``ood_heldout.json``.
+- ``test_independent.json``: a second test set, ``{task: [phrasing, ...]}``, 185 phrasings written
+  by someone who saw only the task list and the task descriptions, never ``train.json`` (exact
+  duplicates of train or test phrasings were then dropped). Reporting only.
+- ``ood_heldout.json``: ``[{"text", "kind"}, ...]``, 201 unrelated sentences written apart from
+  the calibration set, for the gate's false-accept rate on sentences it was not calibrated on.
+  Reporting only.
 
 Task names are the 34 of ``sim/tasks.py`` (kept in sync by a test, not by an import).
 """
