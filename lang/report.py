@@ -52,12 +52,15 @@ def held_out_set(router, sets: dict[str, dict]) -> dict:
     out = {}
     for name, data in sets.items():
         texts, labels = flatten(data)
-        routes = router.route_batch(texts)
+        details = router.route_details(texts)
+        routes = [(d.task, d.confidence) for d in details]
         ok = [r[0] == y for r, y in zip(routes, labels)]
+        no_gate = sum(d.cluster_task == y for d, y in zip(details, labels))
         group = lambda prefix: [o for o, y in zip(ok, labels) if y.startswith(prefix)]  # noqa: E731
         rot, lift = group("rotate_"), group("lift_")
         pairs = Counter((y, r[0]) for r, y in zip(routes, labels) if r[0] != y)
         out[name] = {"n": len(texts), "correct": sum(ok), "accuracy": sum(ok) / len(ok), "ci95": wilson(sum(ok), len(ok)),
+                     "accuracy_no_gate": no_gate / len(ok), "ci95_no_gate": wilson(no_gate, len(ok)),
                      "rotations": [sum(rot), len(rot)], "lifts": [sum(lift), len(lift)],
                      "rejected": sum(r[0] == UNKNOWN for r in routes),
                      "errors": [{"instruction": x, "task": y, "routed": r[0], "confidence": round(float(r[1]), 4)}
@@ -83,8 +86,8 @@ def gate_rates(router, in_domain: list[str], ood: list[str], kinds: list[str]) -
             "false_reject": {"n": len(in_domain), "rejected": fr, "rate": fr / len(in_domain), "ci95": wilson(fr, len(in_domain))},
             "false_accept": {"n": len(ood), "accepted": sum(acc), "rate": sum(acc) / len(ood), "ci95": wilson(sum(acc), len(ood)),
                              "per_kind": {k: {"accepted": v[0], "n": v[1]} for k, v in sorted(per.items())},
-                             "accepted": [{"instruction": x, "kind": k, "routed": r[0], "confidence": round(float(r[1]), 4)}
-                                          for x, k, r in zip(ood, kinds, ood_routes) if r[0] != UNKNOWN]},
+                             "sentences": [{"instruction": x, "kind": k, "routed": r[0], "confidence": round(float(r[1]), 4)}
+                                           for x, k, r in zip(ood, kinds, ood_routes) if r[0] != UNKNOWN]},
             "in_domain_conf_min": float(min(r[1] for r in in_routes)),
             "ood_conf_max": float(max(r[1] for r in ood_routes))}
 
@@ -200,11 +203,14 @@ def write_markdown(rows: list[dict], command: str, out: Path, meta: dict) -> Non
           f"test_independent.json ({meta.get('n_test_independent', 0)} phrasings, written by someone who saw only the "
           "task list and task descriptions, never train.json). Accuracy with 95 % Wilson intervals; an `unknown` "
           "counts as wrong; rotations and lifts: routed to the right direction / location.", "",
-          "| encoder | test set | n | accuracy | rotations | lifts | rejected |", "|---|---|---|---|---|---|---|"]
+          "| encoder | test set | n | accuracy | accuracy, no gate | rotations | lifts | rejected |",
+          "|---|---|---|---|---|---|---|---|"]
     for r in rows:
         for name, t in r.get("test_sets", {}).items():
             lo, hi = t["ci95"]
+            glo, ghi = t["ci95_no_gate"]
             L.append(f"| {r['name']} | {name} | {t['n']} | {100 * t['accuracy']:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}] | "
+                     f"{100 * t['accuracy_no_gate']:.1f} % [{100 * glo:.1f}, {100 * ghi:.1f}] | "
                      f"{t['rotations'][0]} / {t['rotations'][1]} | {t['lifts'][0]} / {t['lifts'][1]} | {t['rejected']} |")
     for r in rows:
         for name, t in r.get("test_sets", {}).items():
@@ -215,7 +221,7 @@ def write_markdown(rows: list[dict], command: str, out: Path, meta: dict) -> Non
     L += ["", "## The gate on held-out sentences", "",
           f"False rejects: in-domain held-out phrasings (both test sets) answered `unknown`. False accepts: held-out "
           f"out-of-domain sentences (the ood.json probes and ood_heldout.json, {meta.get('n_ood_heldout', 0)} written apart "
-          f"from the {meta.get('n_ood_train', 0)} calibration sentences of ood_train.json) not answered `unknown`. "
+          f"from the {meta.get('n_ood_train', 0)} calibration sentences) not answered `unknown`. "
           "95 % Wilson intervals.", "",
           "| encoder | threshold | false rejects | false accepts | in-domain conf min | OOD conf max | "
           "false accepts per kind |", "|---|---|---|---|---|---|---|"]
@@ -234,7 +240,9 @@ def write_markdown(rows: list[dict], command: str, out: Path, meta: dict) -> Non
         if g and g["false_accept"]["accepted"]:
             L += ["", f"Accepted out-of-domain sentences, {r['name']}: " + "; ".join(
                 f"\"{e['instruction']}\" ({e['kind']}) -> {e['routed']} ({e['confidence']:.3f})"
-                for e in g["false_accept"]["accepted"][:12])]
+                for e in g["false_accept"]["sentences"][:12])
+                + (f"; ... {len(g['false_accept']['sentences']) - 12} more in clustering.json"
+                   if len(g["false_accept"]["sentences"]) > 12 else "")]
     L += ["", "## The unknown gate, and times", "",
           "Gate score: cosine of the base (not fine-tuned) encoder's embedding to the nearest train phrasing. Threshold: "
           "minimises in-domain rejections + out-of-domain acceptances on train-side data only (leave-fold-out train "
@@ -282,7 +290,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--train", default=str(TRAIN_PATH))
     p.add_argument("--test", default=str(TEST_PATH))
     p.add_argument("--ood", default=str(OOD_PATH), help="out-of-domain probes (reporting only)")
-    p.add_argument("--ood-train", default=str(OOD_TRAIN_PATH), help="out-of-domain sentences that calibrate the gate")
+    p.add_argument("--ood-train", default=str(OOD_TRAIN_PATH),
+                   help="out-of-domain sentences that calibrate the gate: a file, or several joined by commas")
     p.add_argument("--test-independent", default=str(TEST_INDEPENDENT_PATH),
                    help="a second held-out test set, written apart from train (reporting only)")
     p.add_argument("--ood-heldout", default=str(OOD_HELDOUT_PATH),
@@ -304,7 +313,8 @@ def main(argv: list[str] | None = None) -> int:
     check_disjoint(train, test2)
     ood = load_ood(a.ood)
     held_ood, held_kinds = load_ood_kinds(a.ood_heldout)
-    cal = {normalize(x) for x in load_ood(a.ood_train)}
+    ood_train = [x for path in a.ood_train.split(",") if path.strip() for x in load_ood(path.strip())]
+    cal = {normalize(x) for x in ood_train}
     overlap = ({normalize(x) for x in ood} | {normalize(x) for x in held_ood}) & cal
     if overlap:
         p.error(f"the held-out OOD sentences and the gate's OOD train sentences overlap: {sorted(overlap)[:5]}")
@@ -315,7 +325,7 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     for enc in a.encoder or [DEFAULT_ENCODER]:
         for v in variants:
-            router = get_router(enc, v == "finetuned", instructions=train, ood_train=a.ood_train,
+            router = get_router(enc, v == "finetuned", instructions=train, ood_train=ood_train,
                                 settings=RouterSettings(seed=a.seed), cache_dir=a.cache_dir, rebuild=a.rebuild)
             row, emb = evaluate(router, train, test, ood)
             row["test_sets"] = held_out_set(router, {"test.json": test, "test_independent.json": test2})

@@ -14,8 +14,9 @@ on a tie); then the base with every chosen value (the validated preset) runs too
 compared with the base. Reference presets (``--references``, default paper and full) run beside
 them for orientation. Scene D is never run.
 
-The report (``--out``, default results/validation.md) with its JSON and a chart is rewritten
-after every finished setting, so a long sweep can be read as it goes.
+The report (``--out``, default results/validation.md; its section between the
+``policy.sweep`` markers, so other sections of the file stay) with its JSON and a chart is
+rewritten after every finished setting, so a long sweep can be read as it goes.
 """
 
 from __future__ import annotations
@@ -43,6 +44,7 @@ GRID: dict[str, tuple] = {
     "block_match": ("colour",),
 }
 REFERENCES = ("paper", "full")
+BEGIN, END = "<!-- policy.sweep: begin -->", "<!-- policy.sweep: end -->"
 
 
 def _fmt(v) -> str:
@@ -150,7 +152,10 @@ def report(results: list[dict], base_spec: str, chosen: dict, validated: dict | 
     atomic_write_text(json_path, json.dumps(payload, indent=1, default=_fmt) + "\n")
     chart = md_path.with_suffix(".png")
     _chart(rows, chart)
-    atomic_write_text(md_path, markdown(payload, json_path, chart))
+    from policy.report import insert
+
+    insert(md_path, markdown(payload, json_path, chart), BEGIN, END,
+           title="# Validation: choices made on A, B, C alone (leave one scene out)")
 
 
 def _pct(r) -> str:
@@ -159,7 +164,7 @@ def _pct(r) -> str:
 
 def markdown(p: dict, json_path: Path, chart: Path) -> str:
     base = next(r for r in p["settings"] if r["kind"] == "base")
-    L = ["# Validation: the search preset's choices re-made on A-C (leave one scene out)", "",
+    L = ["## The search preset's fields, one at a time", "",
          f"Made by `{p['command']}` (raw numbers: [{json_path.name}]({json_path.name})). Each setting runs the "
          "validation protocol (`policy.validate`): three folds, each live in one of A, B, C and searching the other "
          "two; per fold the tasks protocol (3 rollouts per task, from that scene's demonstrations, 102) and the "
@@ -267,7 +272,8 @@ def main(argv=None) -> int:
         return _fail(str(e))
     sets = settings(args.base, fields, refs)
     runs, md = Path(args.runs), Path(args.out)
-    command = "python -m policy.sweep " + shlex.join(sys.argv[1:] if argv is None else list(argv))
+    given = [a for a in (sys.argv[1:] if argv is None else list(argv)) if a != "--report-only"]
+    command = "python -m policy.sweep " + shlex.join(given)  # what makes the runs; --report-only only redraws
     from policy import validate
 
     def run(spec: str) -> int:

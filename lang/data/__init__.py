@@ -6,15 +6,20 @@
   whitespace normalisation. Held out: used for reporting only, never to fit or tune anything.
 - ``ood.json``: ``[sentence, ...]``, out-of-domain probes ("make me a sandwich"); used only to
   report how many unrelated instructions the router rejects.
-- ``ood_train.json``: ``[{"text": sentence, "kind": kind}, ...]``, 273 other unrelated sentences
-  of several kinds (household tasks, questions, chit-chat, near misses such as "open the window",
-  gibberish, objects not on the desk; the first 40, kind "mixed", are the original set); train-side
-  data that calibrates the unknown-instruction gate. Disjoint from ``ood.json`` and ``ood_heldout.json``.
+- ``ood_train.json``: ``[sentence, ...]``, 40 other unrelated sentences (some close to the
+  desk's words: "turn on the television", "stack the plates in the cupboard"); train-side data
+  that calibrates the unknown-instruction gate. Disjoint from ``ood.json``.
+- ``ood_train_more.json``: ``[{"text": sentence, "kind": kind}, ...]``, 233 more, of six kinds
+  (household tasks, questions, chit-chat, near misses such as "open the window", gibberish,
+  objects not on the desk), written apart from the train set, for calibrating a better gate.
+  Not used by today's gate: calibrated on them too, the nearest-phrasing gate's threshold rises
+  from 0.598 to 0.783 and it rejects about one held-out in-domain phrasing in five (measured
+  with ``python -m lang.report --ood-train`` pointing at both; see lang/README.md).
 - ``test_independent.json``: a second test set, ``{task: [phrasing, ...]}``, 185 phrasings written
   by someone who saw only the task list and the task descriptions, never ``train.json`` (exact
   duplicates of train or test phrasings were then dropped). Reporting only.
-- ``ood_heldout.json``: ``[{"text", "kind"}, ...]``, 201 unrelated sentences written apart from
-  the calibration set, for the gate's false-accept rate on sentences it was not calibrated on.
+- ``ood_heldout.json``: ``[{"text", "kind"}, ...]``, 201 unrelated sentences of the same six kinds,
+  written apart from the calibration sentences, for the gate's false-accept rate on sentences it was not calibrated on.
   Reporting only.
 
 Task names are the 34 of ``sim/tasks.py`` (kept in sync by a test, not by an import).
