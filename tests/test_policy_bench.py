@@ -9,7 +9,7 @@ import pytest
 
 @pytest.mark.slow
 def test_search_and_rollout_benchmarks_write_their_sections(tiny, tmp_path, monkeypatch):
-    from policy import bench_rollout, bench_search
+    from policy.tools import bench_rollout, bench_search
 
     root, _ = tiny
     monkeypatch.setenv("SEARCH_POLICY_CACHE", str(tmp_path / "cache"))
@@ -37,7 +37,7 @@ def test_search_and_rollout_benchmarks_write_their_sections(tiny, tmp_path, monk
 
 
 def test_benchmarks_reject_bad_arguments(capsys):
-    from policy import bench_rollout, bench_search
+    from policy.tools import bench_rollout, bench_search
 
     with pytest.raises(SystemExit):
         bench_search.main(["--scales", "0"])

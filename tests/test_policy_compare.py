@@ -1,4 +1,4 @@
-"""policy.compare: the shared subset of runs of different sizes, the agreement checks, the report."""
+"""policy.tools.compare: the shared subset of runs of different sizes, the agreement checks, the report."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from policy.compare import compare, main, parse_subset, subset_ids, summarize_subset
+from policy.tools.compare import compare, main, parse_subset, subset_ids, summarize_subset
 
 
 def _run(folder, segmenter, protocol, n, rows, tasks=None, seed=0):
@@ -76,7 +76,7 @@ def test_main_writes_table_chart_and_readme_block(tmp_path):
     text = out.read_text()
     assert "| hsv | 75.0 % [" in text and "| oracle | 100.0 % [" in text and "2.00 [2.00, 2.00]" in text
     assert out.with_suffix(".png").stat().st_size > 1000 and json.loads(out.with_suffix(".json").read_text())
-    assert "<!-- policy.compare: begin -->" in readme.read_text() and "side by side on the shared subset](res/segmenters.png)" in readme.read_text()
+    assert "<!-- policy.tools.compare: begin -->" in readme.read_text() and "side by side on the shared subset](res/segmenters.png)" in readme.read_text()
     assert main([str(runs[0]), "--subset", "tasks=x"]) == 2
 
 

@@ -388,7 +388,7 @@ def test_validation_protocol_leaves_one_training_scene_out(two_scenes, two_cache
 
 @pytest.mark.slow
 def test_sweep_runs_each_value_pairs_it_with_the_base_and_chooses(two_scenes, two_cache, tmp_path, monkeypatch):
-    from policy import sweep
+    from policy.tools import sweep
 
     monkeypatch.setenv("SEARCH_POLICY_CACHE", str(two_cache))
     monkeypatch.setitem(sweep.GRID, "give_up", (0,))
@@ -418,7 +418,7 @@ def test_sweep_runs_each_value_pairs_it_with_the_base_and_chooses(two_scenes, tw
 
 
 def test_sweep_specs_and_mcnemar():
-    from policy import sweep
+    from policy.tools import sweep
 
     assert sweep.spec_of("ours", {"alpha": 0.8}) == "ours:alpha=0.8"
     assert sweep.spec_of("ours:alpha=0.8", {"alpha": 0.99, "lost_search": False}) == "ours:alpha=0.99,lost_search=false"

@@ -1,10 +1,10 @@
-"""policy.report: the comparison table, the README block between markers, charts, bad input."""
+"""policy.tools.report: the comparison table, the README block between markers, charts, bad input."""
 
 from __future__ import annotations
 
 import json
 
-from policy import report
+from policy.tools import report
 
 
 def _run(tmp_path, name, protocol, rate, **extra):

@@ -63,7 +63,7 @@ def _blobs(rng, n, h, w):
 
 
 def test_the_word_range_cut_and_the_full_width_search_find_the_naive_best_match(rng):
-    from policy.bench_search import CandidateSet, search_once, similarity_full_width
+    from policy.tools.bench_search import CandidateSet, search_once, similarity_full_width
 
     for _ in range(20):
         st, gr = _blobs(rng, 60, 200, 200), _blobs(rng, 60, 84, 84)

@@ -1,4 +1,4 @@
-"""python -m policy.bench_search: how long one search takes, naive and packed, paper subset and all frames.
+"""python -m policy.tools.bench_search: how long one search takes, naive and packed, paper subset and all frames.
 
 One search scores one live frame (both views) against every candidate frame of the routed task
 and takes the best. The candidates are what ``SearchPolicy`` searches under a preset:
@@ -34,7 +34,7 @@ import numpy as np
 from policy.similarity import similarity, similarity_naive
 from sim.cameras import GRIPPER, STATIC
 
-BEGIN, END = "<!-- policy.bench_search: begin -->", "<!-- policy.bench_search: end -->"
+BEGIN, END = "<!-- policy.tools.bench_search: begin -->", "<!-- policy.tools.bench_search: end -->"
 IMPLS = ("naive", "packed-full", "packed")
 SHAPES = ((STATIC.height, STATIC.width), (GRIPPER.height, GRIPPER.width))  # (H, W) of the masks
 TITLE = "# Performance\n\nSpeed figures, each section written by the command it names.\n"
@@ -104,7 +104,7 @@ def search_once(impl: str, cands: CandidateSet, q: dict, alpha: float, masks=Non
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m policy.bench_search", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m policy.tools.bench_search", description=__doc__.split("\n\n")[0])
     ap.add_argument("--segmenter", default="hsv", help="whose mask index to search (default hsv)")
     ap.add_argument("--data", default="data/calvin_like")
     ap.add_argument("--queries", type=int, default=300, help="queries per setting for the packed implementations")
@@ -123,7 +123,7 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--scales must be integers >= 1, got {a.scales!r}")
     if a.queries < 1 or a.naive_queries < 1:
         ap.error(f"--queries and --naive-queries must be >= 1, got {a.queries}, {a.naive_queries}")
-    command = " ".join(["python -m policy.bench_search", *(shlex.quote(x) for x in (argv if argv is not None else sys.argv[1:]))])
+    command = " ".join(["python -m policy.tools.bench_search", *(shlex.quote(x) for x in (argv if argv is not None else sys.argv[1:]))])
 
     from policy.config import PRESETS, SearchConfig
     from policy.eval import ensure_data
@@ -212,7 +212,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def write_results(payload: dict, json_path: Path, md_path: Path, render, begin: str, end: str) -> None:
     """A benchmark's JSON file, and its section (``render(payload, json_path)``) of ``md_path``."""
-    from policy.report import insert
+    from policy.tools.report import insert
     from sim.cache import atomic_write_text
 
     json_path.parent.mkdir(parents=True, exist_ok=True)

@@ -1,6 +1,6 @@
-"""python -m policy.compare: segmenters side by side on one shared, seeded subset of every protocol.
+"""python -m policy.tools.compare: segmenters side by side on one shared, seeded subset of every protocol.
 
-    python -m policy.compare runs/eval/hsv-tasks-ours-seed0 runs/eval/fastsam-tasks-ours-seed0 ... \\
+    python -m policy.tools.compare runs/eval/hsv-tasks-ours-seed0 runs/eval/fastsam-tasks-ours-seed0 ... \\
         --subset tasks=3,neutral=100,chains=50 --out results/policy/segmenters.md --readme results/README.md
 
 Runs of one protocol with the same seed hold the same episodes in the same places, whatever their
@@ -37,7 +37,7 @@ PROTOCOLS = ("tasks", "neutral", "chains")
 DEFAULT_SUBSET = {"tasks": 3, "neutral": 100, "chains": 50}
 MUST_AGREE = ("seed", "search", "max_steps", "routing", "data")
 SEGMENTER_ORDER = ("hsv", "fastsam", "grounded", "oracle")
-BEGIN, END = "<!-- policy.compare: begin -->", "<!-- policy.compare: end -->"
+BEGIN, END = "<!-- policy.tools.compare: begin -->", "<!-- policy.tools.compare: end -->"
 
 
 def parse_subset(text: str) -> dict[str, int]:
@@ -251,12 +251,12 @@ def chart(summaries: list[dict], subset: dict[str, int], path: Path) -> None:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m policy.compare", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m policy.tools.compare", description=__doc__.split("\n\n")[0])
     ap.add_argument("runs", nargs="+", help="policy.eval run folders (any protocols, any sizes); LABEL=FOLDER names a row")
     ap.add_argument("--subset", default=",".join(f"{k}={v}" for k, v in DEFAULT_SUBSET.items()),
                     help="the shared subset per protocol (default: %(default)s)")
     ap.add_argument("--out", default="results/policy/segmenters.md", help="Markdown table (default: %(default)s)")
-    ap.add_argument("--readme", help="also put the table between the policy.compare markers of this file")
+    ap.add_argument("--readme", help="also put the table between the policy.tools.compare markers of this file")
     args = ap.parse_args(argv)
     try:
         subset = parse_subset(args.subset)
@@ -264,10 +264,10 @@ def main(argv=None) -> int:
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    from policy.report import insert
+    from policy.tools.report import insert
     from sim.cache import atomic_write_text
 
-    cmd = "python -m policy.compare " + shlex.join(argv if argv is not None else sys.argv[1:])
+    cmd = "python -m policy.tools.compare " + shlex.join(argv if argv is not None else sys.argv[1:])
     out = Path(args.out)
     png = out.with_suffix(".png")
     text = (f"Made by `{cmd}`. Each segmenter on the same episodes: the first {subset.get('tasks', '-')} rollouts "

@@ -1,4 +1,4 @@
-"""python -m policy.bench_rollout: control steps per second of the whole loop, per segmenter, and where the time goes.
+"""python -m policy.tools.bench_rollout: control steps per second of the whole loop, per segmenter, and where the time goes.
 
 One control step here is everything a policy.eval step does: the policy segments both live
 views, scores them (tracking, and a search when it fires), picks an action; the simulator steps
@@ -27,7 +27,7 @@ import time
 from collections import defaultdict
 from pathlib import Path
 
-BEGIN, END = "<!-- policy.bench_rollout: begin -->", "<!-- policy.bench_rollout: end -->"
+BEGIN, END = "<!-- policy.tools.bench_rollout: begin -->", "<!-- policy.tools.bench_rollout: end -->"
 GOAL_STEPS_PER_S = 40.0
 PARTS = ("physics", "render_static", "render_gripper", "task_check", "segmentation", "search", "other")
 
@@ -125,7 +125,7 @@ def measure(index_folder: str, spec: str, search: str, jobs: list, max_steps: in
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m policy.bench_rollout", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m policy.tools.bench_rollout", description=__doc__.split("\n\n")[0])
     ap.add_argument("--segmenters", default="hsv,oracle", help="comma-separated segmenter specs")
     ap.add_argument("--episodes", type=int, default=34, help="tasks-protocol episodes (one per task by default)")
     ap.add_argument("--max-steps", type=int, default=120)
@@ -155,7 +155,7 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, FileNotFoundError) as e:
         ap.error(str(e))
     search_scenes = sorted({x.strip() for x in a.search_scenes.split(",") if x.strip()}) if a.search_scenes else None
-    command = " ".join(["python -m policy.bench_rollout", *(shlex.quote(x) for x in (argv if argv is not None else sys.argv[1:]))])
+    command = " ".join(["python -m policy.tools.bench_rollout", *(shlex.quote(x) for x in (argv if argv is not None else sys.argv[1:]))])
     from policy.eval import _test_instructions, ensure_data
     from policy.index import build_index
     from policy.protocols import episodes, live_windows
@@ -187,7 +187,7 @@ def main(argv: list[str] | None = None) -> int:
                                search_scenes))
     payload = {"command": command, "machine": f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}",
                "load_at_start": load0, "search": a.search, "scene": scene, "max_steps": a.max_steps, "results": results}
-    from policy.bench_search import write_results
+    from policy.tools.bench_search import write_results
 
     write_results(payload, Path(a.json), Path(a.md), markdown, BEGIN, END)
     return 0

@@ -1,6 +1,6 @@
-"""python -m policy.report: compare evaluation runs (summary.json files) in one table and charts.
+"""python -m policy.tools.report: compare evaluation runs (summary.json files) in one table and charts.
 
-    python -m policy.report runs/eval/hsv-tasks-paper-seed0 runs/eval/oracle-tasks-paper-seed0 --out results/policy
+    python -m policy.tools.report runs/eval/hsv-tasks-paper-seed0 runs/eval/oracle-tasks-paper-seed0 --out results/policy
 
 Writes ``<out>/comparison.md`` (success rates with 95 % intervals, with the live scene and the
 seed of each run; the paper's and CALVIN's published figures under a heading of their own, since
@@ -27,7 +27,7 @@ BASELINES = {  # rates of 1..5 tasks in a row, average length
 }
 
 
-BEGIN, END = "<!-- policy.report: begin -->", "<!-- policy.report: end -->"
+BEGIN, END = "<!-- policy.tools.report: begin -->", "<!-- policy.tools.report: end -->"
 
 
 def insert(path: Path, text: str, begin: str = BEGIN, end: str = END, title: str = "") -> None:
@@ -145,7 +145,7 @@ def chart(summaries: list[dict], protocol: str, path: Path) -> None:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m policy.report", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m policy.tools.report", description=__doc__.splitlines()[0])
     ap.add_argument("runs", nargs="+", help="run folders of python -m policy.eval, or their summary JSON files")
     ap.add_argument("--out", default="results/policy", help="output folder (default results/policy)")
     ap.add_argument("--readme", help="also put the table into this markdown file, between the lines "
@@ -168,7 +168,7 @@ def main(argv=None) -> int:
             shutil.copyfile(md, out / "summaries" / f"{s['_run']}.md")
     from sim.cache import atomic_write_text
 
-    cmd = "python -m policy.report " + " ".join(argv if argv is not None else sys.argv[1:])
+    cmd = "python -m policy.tools.report " + " ".join(argv if argv is not None else sys.argv[1:])
     atomic_write_text(out / "comparison.md", f"# Search policy runs\n\nCommand: `{cmd}`\n\n" + table(summaries))
     for protocol in sorted({s["protocol"] for s in summaries}):
         chart(summaries, protocol, out / f"per_task_{protocol}.png")

@@ -1,8 +1,8 @@
-"""python -m policy.sweep: re-make the search preset's choices on the validation protocol (A-C only).
+"""python -m policy.tools.sweep: re-make the search preset's choices on the validation protocol (A-C only).
 
-    python -m policy.sweep --segmenter hsv                 # every field of `ours`, one at a time
-    python -m policy.sweep --fields switch_margin,give_up  # a few fields
-    python -m policy.sweep --report-only                   # the report of what has run so far
+    python -m policy.tools.sweep --segmenter hsv                 # every field of `ours`, one at a time
+    python -m policy.tools.sweep --fields switch_margin,give_up  # a few fields
+    python -m policy.tools.sweep --report-only                   # the report of what has run so far
 
 Each setting is the base preset (``--base``, default ``ours``) with one field changed
 (``ours:switch_margin=0``); each runs the validation protocol (``policy.validate``: leave one of
@@ -15,7 +15,7 @@ compared with the base. Reference presets (``--references``, default paper and f
 them for orientation. Scene D is never run.
 
 The report (``--out``, default results/validation.md; its section between the
-``policy.sweep`` markers, so other sections of the file stay) with its JSON and a chart is
+``policy.tools.sweep`` markers, so other sections of the file stay) with its JSON and a chart is
 rewritten after every finished setting, so a long sweep can be read as it goes.
 """
 
@@ -44,7 +44,7 @@ GRID: dict[str, tuple] = {
     "block_match": ("colour",),
 }
 REFERENCES = ("paper", "full")
-BEGIN, END = "<!-- policy.sweep: begin -->", "<!-- policy.sweep: end -->"
+BEGIN, END = "<!-- policy.tools.sweep: begin -->", "<!-- policy.tools.sweep: end -->"
 
 
 def _fmt(v) -> str:
@@ -152,7 +152,7 @@ def report(results: list[dict], base_spec: str, chosen: dict, validated: dict | 
     atomic_write_text(json_path, json.dumps(payload, indent=1, default=_fmt) + "\n")
     chart = md_path.with_suffix(".png")
     _chart(rows, chart)
-    from policy.report import insert
+    from policy.tools.report import insert
 
     insert(md_path, markdown(payload, json_path, chart), BEGIN, END,
            title="# Validation: choices made on A, B, C alone (leave one scene out)")
@@ -234,7 +234,7 @@ def _chart(rows: list[dict], path: Path) -> None:
 
 
 def parse_args(argv=None) -> argparse.Namespace:
-    ap = argparse.ArgumentParser(prog="python -m policy.sweep", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m policy.tools.sweep", description=__doc__.splitlines()[0])
     ap.add_argument("--segmenter", default="hsv")
     ap.add_argument("--base", default="ours", help="the preset whose fields are swept (default ours)")
     ap.add_argument("--fields", help=f"comma-separated fields (default all: {', '.join(GRID)})")
@@ -273,7 +273,7 @@ def main(argv=None) -> int:
     sets = settings(args.base, fields, refs)
     runs, md = Path(args.runs), Path(args.out)
     given = [a for a in (sys.argv[1:] if argv is None else list(argv)) if a != "--report-only"]
-    command = "python -m policy.sweep " + shlex.join(given)  # what makes the runs; --report-only only redraws
+    command = "python -m policy.tools.sweep " + shlex.join(given)  # what makes the runs; --report-only only redraws
     from policy import validate
 
     def run(spec: str) -> int:
