@@ -5,8 +5,12 @@
     mask = seg.segment(obs["rgb_static"], "static", Query.for_task("open_drawer", "pull the handle"))
 
 Backends by name (``list_segmenters()``): ``hsv`` (the paper's colour ranges and positional
-filters) and ``oracle`` (ground truth, privileged). Library modules never import the simulator;
-``segmenters.renders`` (data making), ``segmenters.bench`` and ``segmenters.hsv_fit`` do, lazily.
+filters), ``fastsam`` (ultralytics' FastSAM with sim-trained weights and a language prompt
+scorer), ``grounded`` (GLIP-style phrase grounding: phrase -> boxes -> mask) and ``oracle``
+(ground truth, privileged). Modules that make data, train weights or benchmark
+(``segmenters.renders``, ``bench``, ``hsv_fit``, ``fastsam_train``, ``grounded_train``,
+``grounded_boxmask``, ``grounded_unseen``) import the simulator, lazily; the backends' own
+modules do not import it, except ``fastsam_scorer.save``, which still writes through ``sim.cache``
 See segmenters/README.md.
 """
 

@@ -269,21 +269,6 @@ def plan_stack(world, rng) -> list[Waypoint] | None:
     return None
 
 
-def plan_put_down(world, rng) -> list[Waypoint] | None:
-    """Set a held block down on a free spot of the table (not a task: play between tasks)."""
-    state = world.snapshot()
-    color = held_block(state)
-    if color is None:
-        return None
-    (x0, x1), (y0, y1) = world.scene.table_box
-    yaw = float(world.robot_obs()[5])
-    for _ in range(30):
-        target = np.array([rng.uniform(x0, x1), rng.uniform(y0, y1), TABLE_TOP_Z + world.scene.block_extent(color)[2] / 2])
-        if hand_clear(world, target[0], target[1], target[2], yaw, ignore=(color,), block_margin=0.03):
-            return _release(world, rng, color, target, yaw)
-    return None
-
-
 def plan_unstack(world, rng) -> list[Waypoint] | None:
     state = world.snapshot()
     if held_block(state) is not None:

@@ -103,3 +103,15 @@ def test_the_factory_builds_what_eval_and_the_benchmarks_run(tiny, tmp_path):
         env.close()
     with pytest.raises(ValueError, match="unknown policy 'lcbc'; choose one of: search"):
         make_policy("lcbc", index=ix.folder, segmenter=seg)
+
+
+def test_every_console_script_names_a_main_function():
+    import importlib
+    import tomllib
+    from pathlib import Path
+
+    scripts = tomllib.loads((Path(__file__).resolve().parents[1] / "pyproject.toml").read_text())["project"]["scripts"]
+    assert {"policy-eval", "policy-validate", "sim-collect", "lang-route"} <= set(scripts)
+    for name, target in scripts.items():
+        module, _, func = target.partition(":")
+        assert callable(getattr(importlib.import_module(module), func)), name
