@@ -10,7 +10,7 @@ scorer), ``grounded`` (GLIP-style phrase grounding: phrase -> boxes -> mask) and
 (ground truth, privileged). Modules that make data, train weights or benchmark
 (``segmenters.renders``, ``bench``, ``hsv_fit``, ``fastsam_train``, ``grounded_train``,
 ``grounded_boxmask``, ``grounded_unseen``) import the simulator, lazily; the backends' own
-modules do not import it, except ``fastsam_scorer.save``, which still writes through ``sim.cache``
+modules do not import it, except ``fastsam_scorer.save``, which still writes through ``sim.cache``.
 See segmenters/README.md.
 """
 
