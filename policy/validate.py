@@ -144,7 +144,7 @@ def default_out(segmenter: str, search: str, seed: int) -> Path:
 
 
 def check_folds(text: str) -> list[str]:
-    from segmenters.renders import training_scenes
+    from sim.scene_spec import training_scenes
 
     folds = training_scenes(text)
     if len(folds) < 2:

@@ -8,7 +8,7 @@ Backends by name (``list_segmenters()``): ``hsv`` (the paper's colour ranges and
 filters), ``fastsam`` (ultralytics' FastSAM with sim-trained weights and a language prompt
 scorer), ``grounded`` (GLIP-style phrase grounding: phrase -> boxes -> mask) and ``oracle``
 (ground truth, privileged). Modules that make data, train weights or benchmark
-(``segmenters.renders``, ``bench``, ``hsv_fit``, ``fastsam_train``, ``grounded_train``,
+(``segmenters.tools.renders``, ``bench``, ``hsv_fit``, ``fastsam_train``, ``grounded_train``,
 ``grounded_boxmask``, ``grounded_unseen``) import the simulator, lazily; the backends' own
 modules do not import it, except ``fastsam_scorer.save``, which still writes through ``sim.cache``.
 See segmenters/README.md.

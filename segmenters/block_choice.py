@@ -17,7 +17,7 @@ both views. Rules (``RULES``):
   ``TABLE_ROWS``). Each falls back to ``gripper_then_static``.
 
 ``HELD_POINT`` and ``TABLE_ROWS`` were measured on renders of scenes A-C (see
-segmenters/README.md); the benchmark (``python -m segmenters.bench``) measures how often each
+segmenters/README.md); the benchmark (``python -m segmenters.tools.bench``) measures how often each
 rule picks the block the task is really about.
 """
 

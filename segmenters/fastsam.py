@@ -15,7 +15,7 @@ query object's mask with a language prompt:
 - ``segment_prompt(image, view, box=..., point=...)``: FastSAM's box and point prompts, for users.
 
 Weights: ``weights=sim`` is the shipped ``segmenters/weights/fastsam_sim.pt``, a nano YOLO-seg
-trained on renders of scenes A, B, C by ``python -m segmenters.fastsam_train`` (see
+trained on renders of scenes A, B, C by ``python -m segmenters.tools.fastsam_train`` (see
 ``segmenters/weights/fastsam_sim.md``); any path to a real FastSAM-s.pt / FastSAM-x.pt or to a
 checkpoint of ours loads the same way. Offline: ultralytics is imported lazily with
 YOLO_OFFLINE=1, a writable config folder under the project cache, a local font, and no AMP check.
@@ -39,7 +39,7 @@ WEIGHTS_DIR = Path(__file__).with_name("weights")
 SHIPPED = "sim"  # the name of the shipped weights
 DEFAULT_WEIGHTS = WEIGHTS_DIR / "fastsam_sim.pt"
 EXPECTED = ("a FastSAM / YOLO-seg checkpoint (.pt) that ultralytics' FastSAM loads: FastSAM-s.pt, FastSAM-x.pt, "
-            "or one written by python -m segmenters.fastsam_train")
+            "or one written by python -m segmenters.tools.fastsam_train")
 CLIP_HELP = ("text prompts through ultralytics need OpenAI's CLIP: install the clip package "
              "(pip install git+https://github.com/ultralytics/CLIP.git) and pass clip=/path/to/ViT-B-32.pt")
 _CACHE_SIZE = 32
@@ -156,7 +156,7 @@ class FastSAMSegmenter(Segmenter):
                "(default weights: a nano YOLO-seg trained on A-C renders)")
     options = (
         Option("weights", str, SHIPPED, "'sim' (the shipped segmenters/weights/fastsam_sim.pt) or a path to a FastSAM "
-                                        "checkpoint (FastSAM-s.pt, FastSAM-x.pt, or one from segmenters.fastsam_train)"),
+                                        "checkpoint (FastSAM-s.pt, FastSAM-x.pt, or one from segmenters.tools.fastsam_train)"),
         Option("scorer", str, "auto", "prompt scorer JSON; 'auto': <weights stem>.scorer.json beside the weights if "
                                       "there, else the shipped one"),
         Option("prompt", str, "object", "text to prompt with: the query object's phrase ('the red block') or the "

@@ -166,7 +166,7 @@ class PromptScorer:
     @staticmethod
     def load(path: str | Path) -> "PromptScorer":
         path = Path(path)
-        expected = "a prompt-scorer JSON written by python -m segmenters.fastsam_train"
+        expected = "a prompt-scorer JSON written by python -m segmenters.tools.fastsam_train"
         if not path.is_file():
             raise ValueError(f"fastsam prompt scorer {str(path)!r} does not exist; expected {expected}")
         text = path.read_bytes()

@@ -1,7 +1,7 @@
 """``grounded``: phrase grounding (GLIP / Grounding DINO style): a phrase -> boxes -> the best box -> a mask.
 
 A grounding backend takes the image and a text prompt and returns boxes scored for the phrase;
-the best box becomes a mask by one of the box-to-mask ways of ``segmenters.grounded_boxmask``
+the best box becomes a mask by one of the box-to-mask ways of ``segmenters.box_mask``
 (GrabCut in the box, colour clustering in the box, FastSAM's box prompt, or the filled box).
 No box above the thresholds (the object is not in view, or the phrase does not ground) gives an
 all-False mask.
@@ -14,7 +14,7 @@ Backends (the ``backend`` option):
   HF_HUB_OFFLINE=1. Post-processing is the processor's
   ``post_process_grounded_object_detection`` with ``box_threshold`` / ``text_threshold``.
 - ``sim`` (the default): the GLIP-style grounded model of ``segmenters.grounded_sim``, trained
-  on renders of scenes A-C by ``python -m segmenters.grounded_train``: the phrase, embedded by
+  on renders of scenes A-C by ``python -m segmenters.tools.grounded_train``: the phrase, embedded by
   lang's sentence encoder, is aligned with the region features of a small net; blobs of aligned
   regions are the boxes. Weights ship as ``segmenters/weights/grounded_sim.pt`` (``weights=PATH``
   for another). Its box-to-mask way ``heat`` keeps the aligned pixels in the box.
@@ -36,13 +36,13 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from segmenters.base import VIEWS, Option, Query, Requirements, Segmenter, check_image
-from segmenters.grounded_boxmask import BOX_MASKS, BoxToMask
+from segmenters.box_mask import BOX_MASKS, BoxToMask
 from segmenters.grounded_sim import UNSEEN
 
 DEFAULT_BACKEND = "sim"
 DEFAULT_BOX_MASK = "auto"
-GDINO_BOX_MASK = "grabcut"  # measured on ground-truth boxes with python -m segmenters.grounded_boxmask
-# per view, by the A-C columns of python -m segmenters.bench (results/segmentation.md): heat 0.908 / 0.826,
+GDINO_BOX_MASK = "grabcut"  # measured on ground-truth boxes with python -m segmenters.tools.grounded_boxmask
+# per view, by the A-C columns of python -m segmenters.tools.bench (results/segmentation.md): heat 0.908 / 0.826,
 # grabcut 0.869 / 0.882 (static / gripper IoU); scene D was not looked at for the choice
 SIM_BOX_MASK = {"static": "heat", "gripper": "grabcut"}
 GDINO_BOX_THRESHOLD = 0.35
@@ -184,7 +184,7 @@ class GroundedSegmenter(Segmenter):
                                                 "or 'gdino' (transformers Grounding DINO from the model folder)",
                choices=tuple(_BACKENDS)),
         Option("weights", str, "sim", "backend sim: 'sim' (the shipped segmenters/weights/grounded_sim.pt) or a "
-                                      "checkpoint path written by python -m segmenters.grounded_train"),
+                                      "checkpoint path written by python -m segmenters.tools.grounded_train"),
         Option("model", str, "", "backend gdino: path to a local Grounding DINO checkpoint folder (save_pretrained "
                                  "of model and processor); required there"),
         Option("prompt", str, "object", "text to ground: the query object's phrase ('the red block.'), the "

@@ -20,7 +20,7 @@ in the encoder's space, which is exact because the logit is linear in the phrase
 (``unseen="raw"`` projects its own embedding). The ``PROBE_PHRASES`` below are kept out of
 training to measure this.
 
-Training (``python -m segmenters.grounded_train``) uses renders of scenes A, B, C only. The
+Training (``python -m segmenters.tools.grounded_train``) uses renders of scenes A, B, C only. The
 checkpoint (``segmenters/weights/grounded_sim.pt``, torch) holds the weights, the net's shape, the
 calibrated thresholds, the encoder's identity and the embeddings of the training and probe phrases
 (so the canonical prompts need no encoder at run time; any other phrase loads it lazily).
@@ -50,7 +50,7 @@ IN_CHANNELS = 6  # RGB, x, y, view flag
 # grounded [prompt=probe] against grounded [prompt=probe, unseen=raw]); the learned 384 -> 32 projection,
 # trained on five colour words, does not carry a new colour word ("the crimson cube") to its colour.
 UNSEEN = ("nearest", "raw")
-EXPECTED = "a grounded checkpoint (.pt) written by python -m segmenters.grounded_train"
+EXPECTED = "a grounded checkpoint (.pt) written by python -m segmenters.tools.grounded_train"
 
 # Phrasings used in training, per object (the first is the canonical prompt).
 TRAIN_PHRASES: dict[str, tuple[str, ...]] = {
@@ -240,7 +240,7 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
         raise ValueError(f"grounded: {str(p)!r} is not a grounded checkpoint; expected {EXPECTED}")
     if ckpt.get("format") != FORMAT:
         raise ValueError(f"grounded: {str(p)!r} has format {ckpt.get('format')!r}, this code reads {FORMAT}; "
-                         f"retrain it with python -m segmenters.grounded_train")
+                         f"retrain it with python -m segmenters.tools.grounded_train")
     return ckpt
 
 

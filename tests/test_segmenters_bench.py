@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from segmenters import bench
+from segmenters.tools import bench
 from segmenters.metrics import dice, iou, score_masks
 
 
@@ -39,7 +39,7 @@ def test_bench_writes_rows_and_later_runs_add_rows(tmp_path):
     args = ["--scenes", "A,D", "--n", "3", "--first-steps", "1", "--out", str(out)]
     assert bench.main(["--segmenters", "hsv", *args]) == 0
     text = out.read_text()
-    assert "python -m segmenters.bench --segmenters hsv --scenes A,D" in text
+    assert "python -m segmenters.tools.bench --segmenters hsv --scenes A,D" in text
     assert "| hsv |" in text and "oracle" not in text.split("## Per object")[0]
     assert (tmp_path / "segmentation" / "examples_hsv.png").stat().st_size > 1000
     # a later segmenter adds its rows by running the same command; the hsv rows stay
@@ -60,7 +60,7 @@ def test_bench_rejects_unknown_segmenters(capsys):
 
 
 def test_render_cache_round_trip(tmp_path, monkeypatch):
-    from segmenters.renders import load_renders
+    from segmenters.tools.renders import load_renders
 
     monkeypatch.setenv("SEARCH_POLICY_CACHE", str(tmp_path))
     a = load_renders(["B"], 2, seed=5)
@@ -77,7 +77,7 @@ def test_render_cache_round_trip(tmp_path, monkeypatch):
 
 
 def test_demo_states_re_render_the_data_sets_frames_and_bench_on_them(tiny, tmp_path, monkeypatch, capsys):
-    from segmenters.renders import demo_frames, load_demo_states
+    from segmenters.tools.renders import demo_frames, load_demo_states
     from sim.dataset import CalvinSplit
 
     monkeypatch.setenv("SEARCH_POLICY_CACHE", str(tmp_path / "cache"))
@@ -110,8 +110,8 @@ def test_demo_states_re_render_the_data_sets_frames_and_bench_on_them(tiny, tmp_
 
 
 def test_fastsam_training_renders_mix_in_demonstration_frames_from_alternate_windows(tiny, tmp_path, monkeypatch):
-    from segmenters.fastsam_train import parse_args, split_renders
-    from segmenters.renders import demo_frames
+    from segmenters.tools.fastsam_train import parse_args, split_renders
+    from segmenters.tools.renders import demo_frames
 
     monkeypatch.setenv("SEARCH_POLICY_CACHE", str(tmp_path / "cache"))
     data, _ = tiny

@@ -64,7 +64,7 @@ def test_errors_name_the_choices():
 def test_task_aware_finds_the_tasks_block_on_renders(task):
     """On rendered first frames (scene D, held out) the task-aware rule with ground-truth masks
     picks the block the task is about every time (measured: 1.00 on 20 frames per task and scene)."""
-    from segmenters.renders import load_first_steps
+    from segmenters.tools.renders import load_first_steps
 
     frames = load_first_steps(["D"], [task], 4, seed=11)[task]
     oracle = get_segmenter("oracle")

@@ -21,7 +21,7 @@ IOU_FLOOR = {"static": 0.70, "gripper": 0.55}
 @pytest.fixture(scope="module")
 def frames():
     """Ten rendered states of scene A, one per aim (the interface tests' set; cached on disk)."""
-    from segmenters.renders import load_renders
+    from segmenters.tools.renders import load_renders
 
     return load_renders(["A"], 10, seed=7)
 
@@ -29,7 +29,7 @@ def frames():
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory):
     """A training run of seconds: 6 images (one state per scene and view), 1 epoch at 64 px."""
-    from segmenters.fastsam_train import main
+    from segmenters.tools.fastsam_train import main
 
     out = tmp_path_factory.mktemp("fastsam_tiny")
     report = main(["--out", str(out), "--images", "6", "--val-images", "6", "--epochs", "1", "--imgsz", "64",
@@ -83,7 +83,7 @@ def test_offline_setup():
 
 
 def test_training_refuses_the_held_out_scene(tmp_path):
-    from segmenters.fastsam_train import main
+    from segmenters.tools.fastsam_train import main
 
     with pytest.raises(ValueError, match="scene D is held out"):
         main(["--out", str(tmp_path), "--scenes", "A,D", "--images", "2"])
@@ -92,7 +92,7 @@ def test_training_refuses_the_held_out_scene(tmp_path):
 def test_polygon_labels_fill_back_to_the_mask():
     import cv2
 
-    from segmenters.fastsam_train import mask_polygon
+    from segmenters.tools.fastsam_train import mask_polygon
     from segmenters.metrics import iou
 
     mask = np.zeros((40, 50), bool)
@@ -115,7 +115,7 @@ def test_tiny_training_writes_weights_that_load_and_segment(tiny, frames):
         assert (out / name).is_file(), name
     assert report["scenes"] == ["A", "B", "C"] and report["data"]["train"]["images"] == 6
     assert report["yolo"]["epochs_done"] == 1 and "mask_mAP50-95" in report["validation"]
-    assert "python -m segmenters.fastsam_train --out" in (out / "report.md").read_text()
+    assert "python -m segmenters.tools.fastsam_train --out" in (out / "report.md").read_text()
     assert weights.stat().st_size < 10e6
     assert FastSAM(str(weights)).task == "segment"  # ultralytics' own class reads it, as a FastSAM-s.pt
 
@@ -235,7 +235,7 @@ def test_shipped_weights_segment_blocks_in_grasp_close_ups():
 
     from segmenters.metrics import iou
     from segmenters.objects import SIM_PART_IDS
-    from segmenters.renders import object_position, robot_obs_at
+    from segmenters.tools.renders import object_position, robot_obs_at
 
     seg = get_segmenter("fastsam")
     w = DeskWorld("A")

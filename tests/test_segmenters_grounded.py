@@ -11,7 +11,7 @@ import pytest
 
 from segmenters import Query, describe, get_segmenter, list_segmenters
 from segmenters.grounded import folder_digest, prompt_text
-from segmenters.grounded_boxmask import BOX_MASKS, BoxToMask, mask_box
+from segmenters.box_mask import BOX_MASKS, BoxToMask, mask_box
 from segmenters.metrics import iou
 from segmenters.objects import BLOCKS, SIM_PART_IDS
 
@@ -24,7 +24,7 @@ BLOCK_IOU_FLOOR = {"grabcut": 0.90, "cluster": 0.90, "fastsam": 0.75}
 @pytest.fixture(scope="module")
 def frames():
     """Ten rendered states of scene A, one per aim (the interface tests' set; cached on disk)."""
-    from segmenters.renders import load_renders
+    from segmenters.tools.renders import load_renders
 
     return load_renders(["A"], 10, seed=7)
 
@@ -187,7 +187,7 @@ def test_box_to_mask_edge_cases():
 
 
 def test_box_to_mask_cli_measures_on_training_scenes_only(capsys):
-    from segmenters.grounded_boxmask import main, training_scenes
+    from segmenters.tools.grounded_boxmask import main, training_scenes
 
     assert training_scenes("a, B") == ["A", "B"]
     with pytest.raises(ValueError, match="unknown scene 'E' in --scenes: .*; use A, B, C"):

@@ -21,7 +21,7 @@ SHIPPED_IOU_FLOOR = {"static": 0.85, "gripper": 0.70}
 
 @pytest.fixture(scope="module")
 def frames():
-    from segmenters.renders import load_renders
+    from segmenters.tools.renders import load_renders
 
     return load_renders(["A"], 10, seed=7)
 
@@ -166,7 +166,7 @@ def test_shipped_weights_ground_rendered_scenes(frames):
 
 
 def test_training_cli_refuses_scene_d_and_other_settings_then_runs_tiny(tmp_path, monkeypatch):
-    from segmenters import grounded_train
+    from segmenters.tools import grounded_train
 
     with pytest.raises(SystemExit):
         grounded_train.parse_args(["--out", str(tmp_path), "--scenes", "A,D"])
@@ -188,7 +188,7 @@ def test_training_cli_refuses_scene_d_and_other_settings_then_runs_tiny(tmp_path
 
 
 def test_unseen_phrase_ways_weigh_the_anchors_and_the_cli_refuses_d_and_bad_ways(frames, tiny_ckpt, capsys):
-    from segmenters import grounded_unseen as gu
+    from segmenters.tools import grounded_unseen as gu
     from segmenters.grounded_sim import SimGroundingBackend
 
     sims = np.array([[0.9, 0.2, 0.5], [0.1, 0.3, 0.2]])

@@ -23,7 +23,7 @@ BLOCK_FLOOR = 0.99  # every block, either view, either group: measured 1.00
 
 @pytest.fixture(scope="module")
 def frames():
-    from segmenters.renders import load_renders
+    from segmenters.tools.renders import load_renders
 
     return load_renders(["A", "B", "C", "D"], 10, seed=7)
 
@@ -47,7 +47,7 @@ def test_hsv_iou_above_the_measured_floor(frames, group, scenes, view):
     assert _macro(scores) >= FLOORS[(group, view)], (
         f"hsv IoU {_macro(scores):.3f} < floor {FLOORS[(group, view)]} ({group}, {view}); per object: "
         f"{ {o: s.iou for o, s in scores.items()} }. If the simulator's look changed, re-fit: python -m "
-        f"segmenters.hsv_fit --search --write segmenters/hsv_params.json, re-run the benchmark and re-measure "
+        f"segmenters.tools.hsv_fit --search --write segmenters/hsv_params.json, re-run the benchmark and re-measure "
         f"these floors (segmenters/README.md)")
     for block in ("red_block", "blue_block", "pink_block"):
         assert scores[block].iou >= BLOCK_FLOOR and scores[block].false_positive_rate in (0.0, None), block
@@ -89,7 +89,7 @@ def test_a_params_file_is_an_option(tmp_path):
         data["objects"]["red_block"][view] = {"hsv": [[[90, 0, 0], [90, 0, 0]]]}
     path = tmp_path / "p.json"
     path.write_text(json.dumps(data))
-    from segmenters.renders import load_renders
+    from segmenters.tools.renders import load_renders
 
     f = load_renders(["A"], 10, seed=7)
     q = Query("red_block")

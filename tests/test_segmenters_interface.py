@@ -14,7 +14,7 @@ from segmenters.registry import parse_spec
 @pytest.fixture(scope="module")
 def frames():
     """Ten rendered states per scene of A and D, one per aim (cached on disk after the first run)."""
-    from segmenters.renders import load_renders
+    from segmenters.tools.renders import load_renders
 
     return load_renders(["A", "D"], 10, seed=7)
 

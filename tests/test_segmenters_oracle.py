@@ -10,7 +10,7 @@ from segmenters import OBJECTS, Query, get_segmenter
 
 @pytest.fixture(scope="module")
 def frames():
-    from segmenters.renders import load_renders
+    from segmenters.tools.renders import load_renders
 
     return load_renders(["A", "D"], 10, seed=7)
 

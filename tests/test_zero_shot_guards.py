@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from segmenters.renders import training_scenes
+from sim.scene_spec import training_scenes
 from sim.scene_spec import BUILTIN_DIR
 
 
@@ -32,14 +32,14 @@ def test_training_scenes_are_loaded_and_held_out_ones_refused(tmp_path, d_copy):
 
 
 def test_hsv_fit_refuses_scene_d_by_path(d_copy, capsys):
-    from segmenters import hsv_fit
+    from segmenters.tools import hsv_fit
 
     assert hsv_fit.main(["--scenes", str(d_copy)]) == 2
     assert "(scene D, by its name) is held out" in capsys.readouterr().err
 
 
 def test_fastsam_train_refuses_scene_d_by_path(d_copy, tmp_path):
-    from segmenters.fastsam_train import main
+    from segmenters.tools.fastsam_train import main
 
     with pytest.raises(ValueError, match=r"\(scene D, by its name\) is held out"):
         main(["--out", str(tmp_path / "run"), "--scenes", f"A,{d_copy}", "--images", "2"])
@@ -47,7 +47,7 @@ def test_fastsam_train_refuses_scene_d_by_path(d_copy, tmp_path):
 
 
 def test_grounded_train_refuses_scene_d_by_path(d_copy, tmp_path, capsys):
-    from segmenters import grounded_train
+    from segmenters.tools import grounded_train
 
     with pytest.raises(SystemExit):
         grounded_train.parse_args(["--out", str(tmp_path / "run"), "--scenes", str(d_copy)])

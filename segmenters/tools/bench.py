@@ -1,6 +1,6 @@
 """Mask-quality benchmark: every segmenter against ground truth on one fixed, seeded render set.
 
-    python -m segmenters.bench --segmenters hsv,oracle --out results/segmentation.md
+    python -m segmenters.tools.bench --segmenters hsv,oracle --out results/segmentation.md
 
 For each segmenter: IoU and Dice per object, view and scene (scene D, held out from tuning,
 reported apart from A-C), the false-positive rate on frames where the object is absent,
@@ -11,7 +11,7 @@ rebuilt from every JSON there made on the same render set, so a later backend ad
 running the same command with ``--segmenters NAME`` (old rows stay). A figure per
 non-privileged segmenter shows typical failures (image, ground truth, prediction).
 
-Render set: ``--n`` states per scene (see segmenters.renders), seed ``--seed``; first frames
+Render set: ``--n`` states per scene (see segmenters.tools.renders), seed ``--seed``; first frames
 of the block-free tasks: ``--first-steps`` per task and scene. Renders are cached on disk.
 """
 
@@ -299,7 +299,7 @@ def _write_text(path: Path, text: str) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    ap = argparse.ArgumentParser(prog="python -m segmenters.bench", description=__doc__.split("\n")[0],
+    ap = argparse.ArgumentParser(prog="python -m segmenters.tools.bench", description=__doc__.split("\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter,
                                  epilog="segmenters:\n" + "\n".join(describe(n) for n in list_segmenters()))
     ap.add_argument("--segmenters", default="hsv,oracle",
@@ -335,7 +335,7 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    from segmenters.renders import FIRST_STEP_TASKS, load_demo_states, load_first_steps, load_renders, sim_fingerprint
+    from segmenters.tools.renders import FIRST_STEP_TASKS, load_demo_states, load_first_steps, load_renders, sim_fingerprint
 
     t0 = time.time()
     if args.states == "demos":
@@ -358,7 +358,7 @@ def main(argv: list[str] | None = None) -> int:
         render_info.update(states="demos", data=args.data)
     out = Path(args.out)
     data_dir = out.with_suffix("")  # results/segmentation.md -> results/segmentation/
-    command = "python -m segmenters.bench " + shlex.join(argv)
+    command = "python -m segmenters.tools.bench " + shlex.join(argv)
     for seg in segmenters:
         t1 = time.time()
         scores, ms, per_frame = evaluate(seg, renders)

@@ -1,11 +1,11 @@
 """How well the HSV parameters fit renders of the training scenes A, B, C (never D).
 
-    python -m segmenters.hsv_fit                      # per-object IoU of hsv_params.json on A-C
-    python -m segmenters.hsv_fit --stats              # plus what tuning needs: ground-truth HSV
+    python -m segmenters.tools.hsv_fit                      # per-object IoU of hsv_params.json on A-C
+    python -m segmenters.tools.hsv_fit --stats              # plus what tuning needs: ground-truth HSV
                                                       #   percentiles, where objects lie, what the
                                                       #   false-positive pixels really are
-    python -m segmenters.hsv_fit --params my.json --scenes A,B
-    python -m segmenters.hsv_fit --search --write segmenters/hsv_params.json
+    python -m segmenters.tools.hsv_fit --params my.json --scenes A,B
+    python -m segmenters.tools.hsv_fit --search --write segmenters/hsv_params.json
                                                       # re-fit the positional, blob, context and
                                                       #   dilation filters (colour ranges stay)
 
@@ -40,8 +40,8 @@ _PART_NAMES = {v: k for k, v in SIM_PART_IDS.items()}
 
 
 def check_training_scenes(scenes: list[str]) -> list[str]:
-    """``segmenters.renders.training_scenes``: held-out scenes (by the loaded scene's name) are refused."""
-    from segmenters.renders import training_scenes
+    """``segmenters.tools.renders.training_scenes``: held-out scenes (by the loaded scene's name) are refused."""
+    from sim.scene_spec import training_scenes
 
     return training_scenes(scenes)
 
@@ -238,7 +238,7 @@ def format_params(d: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m segmenters.hsv_fit", description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m segmenters.tools.hsv_fit", description=__doc__.split("\n")[0])
     ap.add_argument("--params", default=str(DEFAULT_PARAMS),
                     help="HSV parameter file (default: segmenters/hsv_params.json)")
     ap.add_argument("--scenes", default=",".join(TRAIN_SCENES), help="training scenes, comma-separated (not D)")
@@ -259,7 +259,7 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    from segmenters.renders import load_renders
+    from segmenters.tools.renders import load_renders
 
     renders = load_renders(scenes, args.n, args.seed)
     if args.search:
@@ -268,7 +268,7 @@ def main(argv: list[str] | None = None) -> int:
         params = json.loads(Path(args.params).read_text())
         fitted = search(params, renders, objects)
         fitted.setdefault("provenance", {})["search"] = (
-            f"python -m segmenters.hsv_fit --search on scenes {','.join(scenes)}, {args.n} states each, "
+            f"python -m segmenters.tools.hsv_fit --search on scenes {','.join(scenes)}, {args.n} states each, "
             f"seed {args.seed}")
         HSVParams.from_dict(fitted, "<fitted>")  # validate before writing
         if args.write:

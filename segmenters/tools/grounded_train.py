@@ -1,8 +1,8 @@
 """Train the ``grounded`` segmenter's default backend on renders of scenes A, B, C.
 
-    python -m segmenters.grounded_train --out runs/grounded/sim --states 300 --epochs 24 --hours 0.5 --install
+    python -m segmenters.tools.grounded_train --out runs/grounded/sim --states 300 --epochs 24 --hours 0.5 --install
 
-1. Renders (``segmenters.renders``) of the training scenes, ``--states`` per scene with seed
+1. Renders (``segmenters.tools.renders``) of the training scenes, ``--states`` per scene with seed
    ``--seed``, and a validation set of ``--val-states`` per scene with another seed. Scene D is
    refused: it is the zero-shot test scene.
 2. Every phrase of ``segmenters.grounded_sim`` (training, probe and null phrases) is embedded once
@@ -52,7 +52,7 @@ POS_WEIGHT = 3.0  # BCE weight of positive cells (an object covers 0.1-2 % of an
 
 
 def parse_args(argv=None) -> argparse.Namespace:
-    ap = argparse.ArgumentParser(prog="python -m segmenters.grounded_train", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m segmenters.tools.grounded_train", description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", required=True, help="run folder (resumes if it holds a run of the same settings)")
     ap.add_argument("--scenes", default=",".join(TRAIN_SCENES), help="training scenes (default: %(default)s; D is "
                                                                    "refused)")
@@ -68,7 +68,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--encoder", default="minilm", help="lang encoder of the phrases (default: %(default)s)")
     ap.add_argument("--install", action="store_true", help="copy the result to segmenters/weights/grounded_sim.*")
     args = ap.parse_args(argv)
-    from segmenters.renders import training_scenes
+    from sim.scene_spec import training_scenes
 
     try:
         args.scenes = training_scenes(args.scenes)
@@ -363,12 +363,12 @@ def main(argv=None) -> dict:
         log_file.flush()
 
     from segmenters.grounded_sim import TRAIN_PHRASES, check_objects_covered, normalize_phrase, save_checkpoint
-    from segmenters.renders import RenderSet, load_renders
+    from segmenters.tools.renders import RenderSet, load_renders
 
     check_objects_covered()
     renders = RenderSet.concat([load_renders([s], args.states, args.seed) for s in args.scenes])
     val = RenderSet.concat([load_renders([s], args.val_states, args.seed + VAL_SEED_OFFSET) for s in args.scenes])
-    from segmenters.renders import HELD_OUT_SCENES
+    from sim.scene_spec import HELD_OUT_SCENES
 
     assert not np.isin(np.concatenate([renders.scene, val.scene]), HELD_OUT_SCENES).any()
     table, enc_id = phrase_table(args.encoder)
@@ -376,7 +376,7 @@ def main(argv=None) -> dict:
     canon = np.stack([table[normalize_phrase(TRAIN_PHRASES[o][0])] for o in OBJECTS])
     thresholds, sweep = calibrate(net, val, canon)
     log(f"thresholds {thresholds}")
-    command = "python -m segmenters.grounded_train " + " ".join(shlex.quote(a) for a in (argv or sys.argv[1:]))
+    command = "python -m segmenters.tools.grounded_train " + " ".join(shlex.quote(a) for a in (argv or sys.argv[1:]))
     meta = {"command": command, "settings": settings, "renders": {"train": renders.digest(), "val": val.digest()}}
     weights = out / "grounded.pt"
     save_checkpoint(weights, net, thresholds=thresholds, encoder=enc_id, phrases=table, meta=meta)

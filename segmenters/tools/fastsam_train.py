@@ -1,9 +1,9 @@
 """Train fastsam's weights and its prompt scorer on renders of scenes A, B, C (never D).
 
-    python -m segmenters.fastsam_train --out runs/fastsam/sim --images 600 --epochs 30
-    python -m segmenters.fastsam_train --out /tmp/fastsam_tiny --images 6 --epochs 1 --imgsz 64   # seconds
+    python -m segmenters.tools.fastsam_train --out runs/fastsam/sim --images 600 --epochs 30
+    python -m segmenters.tools.fastsam_train --out /tmp/fastsam_tiny --images 6 --epochs 1 --imgsz 64   # seconds
 
-1. Renders (``segmenters.renders.load_renders``: random resets, the gripper aimed at each object in
+1. Renders (``segmenters.tools.renders.load_renders``: random resets, the gripper aimed at each object in
    turn, both views) of the training scenes, seed ``--seed``, and a validation set of the same
    scenes with another seed. Scene D, the zero-shot split, is refused. With ``--demo-share F`` a
    share F of them are frames of the data set's A-C demonstrations re-rendered with ground truth
@@ -54,9 +54,9 @@ def split_renders(scenes: list[str], images: int, seed: int, demo_share: float =
                   part: int = 0):
     """Renders of ``scenes`` giving at least ``images`` images (two per state: both views): aimed
     states, and with ``demo_share`` > 0 that share of them demonstration frames of the data set
-    ``data`` re-rendered (``segmenters.renders.load_demo_states``; ``part`` 0 / 1: even / odd windows,
+    ``data`` re-rendered (``segmenters.tools.renders.load_demo_states``; ``part`` 0 / 1: even / odd windows,
     so training and validation share no demonstration)."""
-    from segmenters.renders import RenderSet, load_demo_states, load_renders
+    from segmenters.tools.renders import RenderSet, load_demo_states, load_renders
     from tqdm import tqdm
 
     per_scene = max(1, math.ceil(images / (2 * len(scenes))))
@@ -345,7 +345,7 @@ def infer_sizes(args) -> list[int]:
 
 
 def parse_args(argv=None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(prog="python -m segmenters.fastsam_train", description=__doc__.split("\n")[0],
+    p = argparse.ArgumentParser(prog="python -m segmenters.tools.fastsam_train", description=__doc__.split("\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", required=True, type=Path, help="output folder (data, ultralytics run, weights, report)")
     p.add_argument("--images", type=int, default=600, help="training images, both views counted (default 600)")
@@ -381,10 +381,10 @@ def main(argv=None) -> dict:
     args = parse_args(argv)
     from segmenters.fastsam import file_digest, load_fastsam, setup_ultralytics
     from segmenters.fastsam_scorer import calibrate, train_scorer
-    from segmenters.hsv_fit import check_training_scenes
+    from segmenters.tools.hsv_fit import check_training_scenes
 
     scenes = check_training_scenes([s.strip() for s in args.scenes.split(",") if s.strip()])
-    command = "python -m segmenters.fastsam_train " + shlex.join(sys.argv[1:] if argv is None else list(argv))
+    command = "python -m segmenters.tools.fastsam_train " + shlex.join(sys.argv[1:] if argv is None else list(argv))
     setup_ultralytics()
     import torch
 

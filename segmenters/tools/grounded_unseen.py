@@ -10,7 +10,7 @@ unseen phrase (``PROBE_PHRASES``) against the anchors (the trained phrasings and
   segmenter's ``unseen=nearest``);
 - ``softT``: softmax(cosine / T)-weighted mean of all anchors.
 
-``python -m segmenters.grounded_unseen`` scores each way on renders of scenes A-C (never D):
+``python -m segmenters.tools.grounded_unseen`` scores each way on renders of scenes A-C (never D):
 the mask of the best blob of the phrase's map (the ``heat`` way, at the checkpoint's threshold per
 view), IoU with the object's ground truth on frames with at least 10 of its pixels, mean over
 the probe phrases.
@@ -59,7 +59,7 @@ def compare(backend, renders, ways=DEFAULT_WAYS, batch: int = 16) -> dict:
     import torch.nn.functional as F
 
     from segmenters.grounded_sim import PROBE_PHRASES, anchor_phrases, input_tensor, normalize_phrase
-    from segmenters.grounded_train import best_blob_mask
+    from segmenters.tools.grounded_train import best_blob_mask
     from segmenters.metrics import iou
     from segmenters.objects import SIM_PART_IDS
 
@@ -108,7 +108,7 @@ def format_table(result: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m segmenters.grounded_unseen", description=__doc__,
+    ap = argparse.ArgumentParser(prog="python -m segmenters.tools.grounded_unseen", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scenes", default="A,B,C", help="training scenes only (D is refused)")
     ap.add_argument("--n", type=int, default=80, help="states per scene (default: the benchmark's 80)")
@@ -117,7 +117,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--weights", default="sim", help="grounded sim checkpoint ('sim': the shipped one)")
     ap.add_argument("--out", default="", help="write the tables here as Markdown, with the command (and a .json)")
     args = ap.parse_args(argv)
-    from segmenters.grounded_boxmask import training_scenes
+    from segmenters.tools.grounded_boxmask import training_scenes
 
     try:
         scenes = training_scenes(args.scenes)
@@ -134,7 +134,7 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    from segmenters.renders import load_renders
+    from segmenters.tools.renders import load_renders
 
     renders = load_renders(scenes, args.n, seed=args.seed)
     result = compare(backend, renders, ways)
@@ -145,13 +145,13 @@ def main(argv: list[str] | None = None) -> int:
 
         from sim.cache import atomic_write_text
 
-        command = "python -m segmenters.grounded_unseen " + " ".join(sys.argv[1:] if argv is None else argv)
+        command = "python -m segmenters.tools.grounded_unseen " + " ".join(sys.argv[1:] if argv is None else argv)
         out = Path(args.out)
         head = (f"# grounded (backend sim): aligning phrases never trained on\n\nMade by `{command.strip()}`.\n\n"
                 f"Renders: {args.n} states per scene of {', '.join(scenes)} (seed {args.seed}; scene D is not used "
                 f"here). Mask: the best blob of the phrase's map at the checkpoint's threshold per view; IoU on frames "
                 f"with at least 10 pixels of the object, mean over the unseen phrasings (`PROBE_PHRASES`). Ways: see "
-                f"`segmenters/grounded_unseen.py`; `nearest1` is the segmenter's `unseen=nearest`, `raw` its "
+                f"`segmenters/tools/grounded_unseen.py`; `nearest1` is the segmenter's `unseen=nearest`, `raw` its "
                 f"`unseen=raw`.\n\n")
         atomic_write_text(out, head + table + "\n")
         atomic_write_text(out.with_suffix(".json"), json.dumps({"command": command.strip(), "scenes": scenes,

@@ -36,35 +36,6 @@ AIMS: tuple[str, ...] = (*OBJECTS, "neutral")
 ARRAYS = ("rgb_static", "seg_static", "rgb_gripper", "seg_gripper", "robot_obs", "scene_obs")
 FIRST_STEP_TASKS: tuple[str, ...] = ("place_in_slider", "place_in_drawer", "stack_block", "unstack_block",
                                      "push_into_drawer")
-HELD_OUT_SCENES = ("D",)  # the zero-shot test scene: never rendered for tuning, training or choosing
-TRAIN_SCENES = ("A", "B", "C")
-
-
-def training_scenes(scenes: str | Sequence[str]) -> list[str]:
-    """The scenes of a ``--scenes`` list for tuning, training or choosing: each is loaded through sim's
-    scene loader (a name, one in $SIM_SCENE_PATH, or a .json path) and refused when the loaded scene
-    is held out, by its name, so a path to a copy of D.json is refused as well; unknown scenes are
-    named with the valid choices. Bare names are case-insensitive (``a`` is ``A``)."""
-    from sim.scene_spec import list_scenes, load_scene
-
-    items = [x.strip() for x in scenes.split(",")] if isinstance(scenes, str) else [str(x).strip() for x in scenes]
-    items = [x for x in items if x]
-    if not items:
-        raise ValueError(f"no scenes given; use {', '.join(TRAIN_SCENES)}")
-    known = list_scenes()
-    out = []
-    for item in items:
-        name = item.upper() if not item.endswith(".json") and item not in known and item.upper() in known else item
-        try:
-            spec = load_scene(name)
-        except (ValueError, FileNotFoundError) as e:
-            raise ValueError(f"unknown scene {item!r} in --scenes: {e}; use {', '.join(TRAIN_SCENES)}") from e
-        if spec.name in HELD_OUT_SCENES:
-            what = f"scene {spec.name}" if name == spec.name else f"scene {item!r} (scene {spec.name}, by its name)"
-            raise ValueError(f"{what} is held out; use {', '.join(TRAIN_SCENES)}: {spec.name} is the zero-shot test "
-                             "scene, never tuned, trained or chosen on")
-        out.append(name)
-    return out
 
 
 @dataclass
