@@ -1,7 +1,7 @@
 """Load and validate instruction sets: JSON files ``{task: [phrasing, ...]}``.
 
 The format is deliberately plain so that other packages (e.g. the demonstration generator,
-``sim.collect``) can read the same files by path with nothing but ``json``:
+``sim.demos.collect``) can read the same files by path with nothing but ``json``:
 
     {"open_drawer": ["open the drawer", "pull the drawer open", ...], ...}
 

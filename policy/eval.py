@@ -11,7 +11,7 @@ end summary.json and summary.md. A rerun with the same settings continues: finis
 kept, a half-written last line is dropped, nothing is duplicated. Finished episodes whose
 instructions the router now routes otherwise (it was refitted since) are run again; their old
 rows move to episodes.rerouted.jsonl. When the default data set (``data/calvin_like``) does not
-exist, it is built first (``python -m sim.collect``); any other ``--data`` must exist (or pass
+exist, it is built first (``python -m sim.demos.collect``); any other ``--data`` must exist (or pass
 ``--build-data`` to build the default preset there).
 
 The live scene (``--scene``: a name or a .json path, through sim's scene loader) and the searched
@@ -181,16 +181,16 @@ def _fail(msg: str) -> int:
 def ensure_data(data: Path, workers: int) -> None:
     """Build (or finish) the default data set at ``data`` unless a complete one is there: ours with
     every recording its settings call for, or a real CALVIN folder. A killed build is resumed."""
-    from sim import collect
+    from sim.demos import collect
 
     status = collect.is_complete(data)
     calvin = (data / "training" / "lang_annotations" / "auto_lang_ann.npy").is_file()
     if status or (status is None and calvin):
         return
     what = "finishing the interrupted data set" if status is False else "no data set there: building the default one"
-    print(f"{data}: {what} first (python -m sim.collect --out {data}); it resumes if interrupted.", file=sys.stderr)
+    print(f"{data}: {what} first (python -m sim.demos.collect --out {data}); it resumes if interrupted.", file=sys.stderr)
     collect.build(data, collect.default_settings(), workers=workers,
-                  command=f"python -m sim.collect --out {data} --workers {workers}")
+                  command=f"python -m sim.demos.collect --out {data} --workers {workers}")
 
 
 def main(argv=None) -> int:
@@ -246,7 +246,7 @@ def main(argv=None) -> int:
                          "windows is not zero-shot (pass --search-live-scene for an ablation)")
     data = Path(args.data)
     if not _is_default_data(data) and not args.build_data and not (data.is_dir() and any(data.iterdir())):
-        return _fail(f"--data {args.data}: no data set there. Build one with python -m sim.collect --out {args.data} "
+        return _fail(f"--data {args.data}: no data set there. Build one with python -m sim.demos.collect --out {args.data} "
                      f"(or pass --build-data to build the default preset there); the default data set is {DEFAULT_DATA}")
     n = args.episodes or DEFAULT_EPISODES[args.protocol]
     out = Path(args.out or default_out(args.segmenter, args.protocol, args.search, args.seed, scene, search_scenes))

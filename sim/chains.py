@@ -10,7 +10,7 @@ The symbolic world (``ChainState``): LED and lightbulb 0/1, slider "left"/"right
 Which shelf compartment can be reached depends on the sliding door. In our sim the slider joint
 q is 0 for "right" and ``scene.slider_range`` (0.24 to 0.304 in A-D) for "left"
 (``sim.start_states.symbolic_scene_obs``); the door's centre is at ``slider_x + 0.17 - q``
-(``sim.desk``, ``sim.experts._compartment_free``) and the compartments' centres at
+(``sim.desk``, ``sim.demos.experts._compartment_free``) and the compartments' centres at
 ``slider_x - 0.14`` and ``slider_x + 0.17`` (``SceneSpec.slider_compartments``). So with the
 slider "right" the door covers the right compartment and the left one is open; with the slider
 "left" it covers the left one and the right one is open: ``reachable_compartment``. That is

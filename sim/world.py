@@ -99,7 +99,7 @@ class DeskWorld:
         set_state does not make a used world a new one: the client keeps collision and solver bookkeeping
         that no reset call reaches (neither restoreState of a snapshot taken when new nor moving every
         body apart clears it), so the same actions from the same state can give results that differ by
-        ~1e-7 and grow. sim.collect renews a reused world before each recording, so that a recording does
+        ~1e-7 and grow. sim.demos.collect renews a reused world before each recording, so that a recording does
         not depend on what its worker ran before. Anything holding the old ``world.p`` must fetch it again."""
         old = self.p
         self._build_physics()

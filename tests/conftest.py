@@ -22,7 +22,7 @@ def rng():
 
 @pytest.fixture(scope="session")
 def instructions():
-    from sim import collect
+    from sim.demos import collect
 
     return collect.load_instructions(collect.default_instructions_path(), collect.PRESETS["default"]["tasks"])
 
@@ -30,7 +30,7 @@ def instructions():
 @pytest.fixture(scope="session")
 def tiny(tmp_path_factory, instructions):
     """The tiny data-set preset, generated once per test run: scene A for training, D for validation."""
-    from sim import collect
+    from sim.demos import collect
 
     out = tmp_path_factory.mktemp("data") / "tiny"
     settings = collect.Settings(seed=0, instructions="test", **collect.PRESETS["tiny"])

@@ -1,4 +1,4 @@
-"""sim.executor: local processes and Ray give the same results, for policy.eval and sim.collect."""
+"""sim.executor: local processes and Ray give the same results, for policy.eval and sim.demos.collect."""
 
 from __future__ import annotations
 
@@ -90,7 +90,7 @@ def test_eval_on_ray_gives_the_local_per_episode_results(tiny, tmp_path, monkeyp
 
 @pytest.mark.slow
 def test_collect_on_ray_writes_the_same_data_set(tmp_path, instructions, local_ray):
-    from sim import collect
+    from sim.demos import collect
     from sim.dataset import CalvinSplit
 
     settings = collect.Settings(seed=0, instructions="test", **{**collect.PRESETS["tiny"], "tasks": ("turn_on_led",),

@@ -56,7 +56,7 @@ def test_sim_collect_on_ray_from_the_command_line_writes_the_local_data_set(tmp_
     pytest.importorskip("ray")
     from sim.dataset import CalvinSplit
 
-    common = ["-m", "sim.collect", "--preset", "tiny", "--tasks", "turn_on_led", "--no-embed"]
+    common = ["-m", "sim.demos.collect", "--preset", "tiny", "--tasks", "turn_on_led", "--no-embed"]
     _run([*common, "--out", str(tmp_path / "local"), "--workers", "1"], tmp_path / "cache")
     _run([*common, "--out", str(tmp_path / "ray"), "--workers", "2", "--executor", "ray"], tmp_path / "cache")
     for split in ("training", "validation"):

@@ -41,7 +41,7 @@ def test_shipped_train_and_test_are_disjoint_after_normalisation():
 
 
 def test_shipped_files_are_plain_json_readable_without_lang():
-    # sim.collect reads these by path with nothing but json.
+    # sim.demos.collect reads these by path with nothing but json.
     for path in (TRAIN_PATH, TEST_PATH):
         data = json.loads(path.read_text())
         assert all(isinstance(k, str) and all(isinstance(p, str) for p in v) for k, v in data.items())

@@ -167,7 +167,7 @@ def test_policy_replays_a_demonstration_from_its_own_start_state(instructions, t
     from policy.protocols import Episode, run_episode
     from policy.search_policy import SearchPolicy
     from segmenters.registry import from_spec
-    from sim import collect
+    from sim.demos import collect
     from sim.env import CalvinLikeEnv
 
     settings = collect.Settings(train_scenes=("D",), val_scenes=(), per_task=1, val_per_task=0, extra_tasks=0,
@@ -217,7 +217,7 @@ def test_an_instruction_the_router_rejects_fails_the_episode_with_that_reason():
 def test_missing_or_unfinished_data_sets_are_built_first(tmp_path, monkeypatch, tiny):
     import shutil
 
-    from sim import collect
+    from sim.demos import collect
 
     calls = []
     monkeypatch.setattr(collect, "build", lambda out, settings, **kw: calls.append((str(out), settings, kw["workers"])))
@@ -275,7 +275,7 @@ def test_only_reached_subtasks_count_when_checking_routes():
 @pytest.fixture(scope="module")
 def two_scenes(tmp_path_factory, instructions):
     """Training scenes A and B, two tasks, no validation split: a held-out-training-scene fold."""
-    from sim import collect
+    from sim.demos import collect
 
     out = tmp_path_factory.mktemp("two") / "ab"
     settings = collect.Settings(train_scenes=("A", "B"), val_scenes=(), per_task=1, val_per_task=0, extra_tasks=0,
@@ -336,13 +336,13 @@ def test_searching_the_live_scene_is_refused_unless_asked_for(two_scenes, two_ca
 
 
 def test_a_data_path_that_does_not_exist_is_an_error_not_a_build(tmp_path, capsys, monkeypatch):
-    from sim import collect
+    from sim.demos import collect
 
     monkeypatch.setattr(collect, "build", lambda out, *a, **kw: pytest.fail(f"a build was started: {out}"))
     typo = tmp_path / "data" / "calvin_lik"
     assert ev.main(["--data", str(typo)]) == 2
     err = capsys.readouterr().err
-    assert f"--data {typo}: no data set there" in err and f"python -m sim.collect --out {typo}" in err
+    assert f"--data {typo}: no data set there" in err and f"python -m sim.demos.collect --out {typo}" in err
     assert "--build-data" in err and not typo.exists()
     calls = []
 

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from sim import chains as C
-from sim import experts
+from sim.demos import experts
 from sim import state as S
 from sim.scene_spec import load_scene
 from sim.start_states import SYMBOLIC_STATES

@@ -7,9 +7,9 @@ import json
 import numpy as np
 import pytest
 
-from sim import collect
+from sim.demos import collect
 from sim.dataset import CalvinSplit, CorruptFrame, SplitWriter, frame_path, open_dataset
-from sim.play import Frame, Recording, Window
+from sim.demos.play import Frame, Recording, Window
 from sim.tasks import TASKS
 
 
@@ -79,7 +79,7 @@ def test_actions_follow_calvin_definitions(tiny):
 
 
 def test_recorded_windows_replay_as_successes(tiny):
-    from sim.replay import replay_window
+    from sim.demos.replay import replay_window
     from sim.world import DeskWorld
 
     out, _ = tiny

@@ -1,4 +1,4 @@
-"""sim.expert_report: rows resume (a cut line is redone), the summary counts what it should, the
+"""sim.demos.expert_report: rows resume (a cut line is redone), the summary counts what it should, the
 report names the cells below the goal, hand-written notes survive a rewrite, and bad input is named."""
 
 from __future__ import annotations
@@ -7,7 +7,7 @@ import json
 
 import pytest
 
-from sim import expert_report as er
+from sim.demos import expert_report as er
 from sim.tasks import TASKS
 
 
@@ -33,7 +33,7 @@ def test_summary_and_report_count_attempts_dead_ends_and_replays():
     assert s["attempts"][(t0, "A")] == [19, 20] and s["attempts"][(t1, "A")] == [2, 2]
     assert s["dead_ends"][(t1, "A")] == 1  # never attempted: not counted as a failure
     assert s["replay"][t1] == [1, 2, 2]
-    text = er.report(s, "python -m sim.expert_report --scenes A", None, 60.0)
+    text = er.report(s, "python -m sim.demos.expert_report --scenes A", None, 60.0)
     assert f"| {t0} | 19/20 |" in text  # 95 %: at the goal, not flagged
     assert "All attempts: 21/22 (95.5%)." in text
     assert f"{t1} in A x1" in text and "relative: 20/21 (95.2%)" in text
@@ -47,7 +47,7 @@ def test_main_reports_finished_rows_without_rerunning_and_keeps_notes(tmp_path):
     (work / "rows_seed0.jsonl").write_text("".join(json.dumps(_row("A", t, 0)) + "\n" for t in TASKS))
     out.write_text("old report\n\n" + er.NOTES + "\nmy note\n")
     timed = tmp_path / "summary.json"
-    timed.write_text(json.dumps({"seconds": 1152.0, "workers": 2, "command": "python -m sim.collect", "frames": 9}))
+    timed.write_text(json.dumps({"seconds": 1152.0, "workers": 2, "command": "python -m sim.demos.collect", "frames": 9}))
     argv = ["--scenes", "A", "--attempts", "1", "--work", str(work), "--out", str(out), "--timed", str(timed)]
     assert er.main(argv) == 0  # every recording is done: nothing is simulated
     text = out.read_text()
@@ -58,7 +58,7 @@ def test_main_reports_finished_rows_without_rerunning_and_keeps_notes(tmp_path):
     js = json.loads((tmp_path / "experts.json").read_text())  # the same numbers, as JSON
     assert js["cells"][TASKS[0]]["A"] == {"successes": 1, "attempts": 1, "reasons": {}}
     assert js["replay"][TASKS[0]] == {"relative": 1, "absolute": 1, "windows": 1}
-    assert js["timed_build"]["seconds"] == 1152.0 and js["command"].startswith("python -m sim.expert_report")
+    assert js["timed_build"]["seconds"] == 1152.0 and js["command"].startswith("python -m sim.demos.expert_report")
     assert js["window_lengths"][TASKS[0]]["A"] == {"n": 1, "median": 40.0, "max": 40}
 
 

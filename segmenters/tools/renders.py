@@ -10,7 +10,7 @@ data: library code never imports it. Two kinds of state:
   state in ten keeps the robot at the neutral pose. Aims cycle through ``AIMS``.
 - ``first_step_states``: first frames of the tasks that name no block, with the block the task
   is about known, for measuring block-choice rules (segmenters.block_choice).
-- ``demo_states``: frames of a data set's demonstrations (sim.collect), re-rendered from their
+- ``demo_states``: frames of a data set's demonstrations (sim.demos.collect), re-rendered from their
   recorded robot_obs and scene_obs with ground truth: the states a policy meets, including the
   close-ups of grasping and carrying that the aimed states above (10-28 cm) never show.
 
@@ -254,7 +254,7 @@ def demo_frames(data_root: str | Path, scene: str, n: int, seed: int,
                     pool.setdefault((i, split), w.task)
     if not pool:
         raise ValueError(f"{root} holds no annotated windows of scene {scene!r} (make a data set with "
-                         f"python -m sim.collect, or pass another data folder)")
+                         f"python -m sim.demos.collect, or pass another data folder)")
     keys = sorted(pool)
     rng = np.random.default_rng([seed, ord(scene[0]), 17])
     pick = np.sort(rng.choice(len(keys), size=min(n, len(keys)), replace=False))

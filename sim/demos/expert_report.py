@@ -1,6 +1,6 @@
-"""python -m sim.expert_report: how good are the scripted experts, and do their recordings replay?
+"""python -m sim.demos.expert_report: how good are the scripted experts, and do their recordings replay?
 
-For every scene and task it runs focus recordings (as sim.collect does, without images) until
+For every scene and task it runs focus recordings (as sim.demos.collect does, without images) until
 each task has been attempted at least --attempts times, then replays every successful window's
 recorded actions (relative and absolute) from its first frame and asks the oracle again. Results
 stream to a JSONL file (resumable: a rerun skips finished recordings) and end in a Markdown report
@@ -27,8 +27,8 @@ GOAL_REPLAY = 0.99
 
 
 def run_one(scene: str, focus: str, rep: int, seed: int, world=None) -> dict:
-    from sim.play import record_session
-    from sim.replay import replay_recording_window
+    from sim.demos.play import record_session
+    from sim.demos.replay import replay_recording_window
     from sim.world import DeskWorld
 
     world = world or DeskWorld(scene)
@@ -165,7 +165,7 @@ def figure(s: dict, path: Path) -> None:
     plt.close(fig)
 
 
-NOTES = "<!-- notes below this line are kept when sim.expert_report rewrites the file -->"
+NOTES = "<!-- notes below this line are kept when sim.demos.expert_report rewrites the file -->"
 
 
 def as_json(s: dict, command: str, dataset: Path | None, seconds: float, timed: Path | None = None) -> dict:
@@ -193,14 +193,14 @@ def as_json(s: dict, command: str, dataset: Path | None, seconds: float, timed: 
 def main(argv=None) -> int:
     from sim.scene_spec import load_scene
 
-    ap = argparse.ArgumentParser(prog="python -m sim.expert_report", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m sim.demos.expert_report", description=__doc__.splitlines()[0])
     ap.add_argument("--scenes", default="A,B,C,D")
     ap.add_argument("--attempts", type=int, default=20, help="focus recordings per task and scene (default 20)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
     ap.add_argument("--work", default="runs/expert_report", help="folder for the resumable JSONL of results")
     ap.add_argument("--out", default="results/experts.md")
-    ap.add_argument("--dataset", help="a data set made by sim.collect, to report its size and generation time")
+    ap.add_argument("--dataset", help="a data set made by sim.demos.collect, to report its size and generation time")
     ap.add_argument("--timed", help="summary.json of a build of the default preset timed on a quiet machine")
     args = ap.parse_args(argv)
     if args.timed:  # checked before any work, so a typo costs nothing
@@ -208,9 +208,9 @@ def main(argv=None) -> int:
             d = json.loads(Path(args.timed).read_text())
             missing = [k for k in ("seconds", "workers", "command", "frames") if k not in d]
         except (OSError, ValueError) as e:
-            ap.error(f"--timed {args.timed!r}: not a readable summary.json of sim.collect ({e})")
+            ap.error(f"--timed {args.timed!r}: not a readable summary.json of sim.demos.collect ({e})")
         if missing:
-            ap.error(f"--timed {args.timed!r}: a summary.json of sim.collect has {', '.join(missing)}; this one has not")
+            ap.error(f"--timed {args.timed!r}: a summary.json of sim.demos.collect has {', '.join(missing)}; this one has not")
     scenes = [s.strip() for s in args.scenes.split(",") if s.strip()]
     for sc in scenes:
         try:
@@ -262,7 +262,7 @@ def main(argv=None) -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     figure(s, out.with_name("experts_replay.png"))
     total_seconds = sum(r["seconds"] for r in rows)
-    command = "python -m sim.expert_report " + " ".join(argv if argv is not None else sys.argv[1:])
+    command = "python -m sim.demos.expert_report " + " ".join(argv if argv is not None else sys.argv[1:])
     from sim.cache import atomic_write_text
 
     text = report(s, command.strip(), Path(args.dataset) if args.dataset else None, total_seconds,

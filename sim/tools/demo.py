@@ -1,4 +1,4 @@
-"""python -m sim.demo: render both camera views of every scene to PNGs (the sim's quick look).
+"""python -m sim.tools.demo: render both camera views of every scene to PNGs (the sim's quick look).
 
 For each scene it resets to one symbolic start state (the same for every scene), moves the TCP
 above a block so the gripper camera sees it, and writes static_<S>.png, gripper_<S>.png,
@@ -72,7 +72,7 @@ def scenes_figure(views: dict[str, dict[str, np.ndarray]]) -> np.ndarray:
 def main(argv: list[str] | None = None) -> int:
     from sim.scene_spec import list_scenes, load_scene
 
-    ap = argparse.ArgumentParser(prog="python -m sim.demo", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m sim.tools.demo", description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="runs/demo", help="output folder (default: runs/demo)")
     ap.add_argument("--scenes", default="A,B,C,D", help="comma-separated scene names (default: A,B,C,D)")
     ap.add_argument("--seed", type=int, default=0)

@@ -16,7 +16,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sim import experts, oracle
+from sim import oracle
+from sim.demos import experts
 from sim import state as S
 from sim.start_states import random_scene_obs
 from sim.tasks import TASKS

@@ -1,4 +1,4 @@
-"""python -m sim.bench: control steps per second of the simulator, and what each part costs.
+"""python -m sim.tools.bench: control steps per second of the simulator, and what each part costs.
 
 Measures, in scene D with seeded random relative actions: physics alone (one 30 Hz control
 step = IK + 8 physics steps), each camera render alone, physics + both renders (the figure the
@@ -127,7 +127,7 @@ def report(parts: dict[str, float], parallel: dict[int, float], command: str) ->
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m sim.bench", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m sim.tools.bench", description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=300, help="control steps per measurement (default 300)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--processes", type=int, default=2, help="also measure this many processes at once (0: skip)")
@@ -137,7 +137,7 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--steps {args.steps} is too few; use at least 10")
     if args.processes < 0:
         ap.error(f"--processes {args.processes} must be >= 0")
-    command = "python -m sim.bench " + " ".join(argv if argv is not None else sys.argv[1:])
+    command = "python -m sim.tools.bench " + " ".join(argv if argv is not None else sys.argv[1:])
     parts = measure(args.steps, args.seed)
     parallel = {n: parallel_steps_per_s(n, args.steps, args.seed) for n in sorted({1, args.processes}) if args.processes}
     text = report(parts, parallel, command.strip())

@@ -49,7 +49,7 @@ def replay_window(world: DeskWorld, split: CalvinSplit, window, mode: str = "rel
 
 
 def replay_recording_window(world: DeskWorld, recording, window, mode: str = "relative", slack: int = 30):
-    """Replay a window of an in-memory Recording (as sim.play makes them), actions as they would be stored."""
+    """Replay a window of an in-memory Recording (as sim.demos.play makes them), actions as they would be stored."""
     from sim.dataset import frame_arrays
 
     key = ACTION_KEYS.get(mode)

@@ -1,4 +1,4 @@
-"""python -m sim.collect: generate a demonstration data set in CALVIN's layout with scripted experts.
+"""python -m sim.demos.collect: generate a demonstration data set in CALVIN's layout with scripted experts.
 
 Work is split into recordings, one per (split, scene, focus task, repetition), each with its own
 seed, so the data set does not depend on the number of workers. Workers write a recording's
@@ -135,7 +135,7 @@ def run_unit(args) -> dict:
     settings, unit, staging, instructions = args
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     from sim.dataset import frame_arrays, frame_file_bytes, frames_digest, write_frame
-    from sim.play import record_session
+    from sim.demos.play import record_session
     from sim.world import DeskWorld
 
     world = _WORLDS.get(unit.scene)
@@ -167,7 +167,7 @@ def run_unit(args) -> dict:
 # ------------------------------------------------------------------------------ main
 def _commit(writer, result: dict, staging: Path) -> None:
     from sim.dataset import frame_path
-    from sim.play import Recording, Window
+    from sim.demos.play import Recording, Window
 
     from sim.cache import atomic_write_bytes
 
@@ -255,7 +255,7 @@ def _embed(out: Path, writers) -> None:
 def parse_args(argv=None) -> tuple[argparse.Namespace, Settings]:
     from sim.scene_spec import load_scene
 
-    ap = argparse.ArgumentParser(prog="python -m sim.collect", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m sim.demos.collect", description=__doc__.splitlines()[0])
     ap.add_argument("--out", required=True, help="data-set folder (created; a rerun resumes it)")
     ap.add_argument("--preset", default="default", help=f"one of: {', '.join(PRESETS)} (default: default)")
     ap.add_argument("--scenes", help="training scenes, comma-separated (default: the preset's, A,B,C)")
@@ -331,7 +331,7 @@ def _write_summary(out: Path, summary: dict, workers: int, command: str) -> None
 def build(out: str | os.PathLike, settings: Settings, *, workers: int = 1, embed: bool = True, executor: str = "local",
           address: str | None = None, command: str | None = None) -> dict:
     """Generate (or resume) the data set ``settings`` describe at ``out`` and write its summary.json;
-    ``settings.instructions`` is the path of the train instruction set. What ``python -m sim.collect``
+    ``settings.instructions`` is the path of the train instruction set. What ``python -m sim.demos.collect``
     runs; ``policy.eval`` calls it to build the default data set. A ValueError names bad input."""
     import hashlib
 
@@ -341,7 +341,7 @@ def build(out: str | os.PathLike, settings: Settings, *, workers: int = 1, embed
     settings = Settings(**{**asdict(settings), "instructions": digest})
     out = Path(out)
     summary = collect(out, settings, workers, instructions, embed=embed, executor=executor, address=address)
-    _write_summary(out, summary, workers, command or f"python -m sim.collect --out {out} --workers {workers}")
+    _write_summary(out, summary, workers, command or f"python -m sim.demos.collect --out {out} --workers {workers}")
     return summary
 
 
@@ -351,13 +351,13 @@ def default_settings(preset: str = "default") -> Settings:
         raise ValueError(f"unknown preset {preset!r}; choose one of: {', '.join(PRESETS)}")
     path = default_instructions_path()
     if path is None:
-        raise ValueError("no instruction set found (lang/data/train.json); run python -m sim.collect --instructions PATH")
+        raise ValueError("no instruction set found (lang/data/train.json); run python -m sim.demos.collect --instructions PATH")
     return Settings(seed=0, instructions=str(path), **PRESETS[preset])
 
 
 def main(argv=None) -> int:
     args, settings = parse_args(argv)
-    command = "python -m sim.collect " + " ".join(argv if argv is not None else sys.argv[1:])
+    command = "python -m sim.demos.collect " + " ".join(argv if argv is not None else sys.argv[1:])
     try:
         summary = build(args.out, settings, workers=args.workers, embed=not args.no_embed, executor=args.executor,
                         address=args.address, command=command)

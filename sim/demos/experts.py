@@ -5,7 +5,7 @@ list of waypoints, or None when the task cannot be done from this state (e.g. no
 the drawer already open, a grasp the hand cannot fit). ``Executor`` moves the TCP target toward
 each waypoint at the episode's speed with a little noise, so demonstrations vary like play data.
 All plans keep the gripper pointing down and choose yaws whose hand footprint clears the desk
-(``sim.clearance``).
+(``sim.demos.clearance``).
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from typing import Callable
 import numpy as np
 
 from sim import state as S
-from sim.clearance import hand_clear
+from sim.demos.clearance import hand_clear
 from sim.desk import (
     DRAWER_FLOOR_Z,
     DRAWER_HANDLE_Y,
@@ -471,7 +471,7 @@ _REACH = {}
 
 def plan_reachable(world, plan: list[Waypoint]) -> bool:
     """Whether IK reaches every waypoint of ``plan`` (from the robot's current joints)."""
-    from sim.reach import ReachChecker
+    from sim.demos.reach import ReachChecker
 
     checker = _REACH.get(id(world))
     if checker is None:
