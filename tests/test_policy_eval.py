@@ -415,6 +415,16 @@ def test_sweep_runs_each_value_pairs_it_with_the_base_and_chooses(two_scenes, tw
     assert [r["pooled"] for r in again["settings"]] == [r["pooled"] for r in p["settings"]]
     assert (tmp_path / "runs" / "hsv-ours-seed0" / "A-tasks" / ev.RESULT_FILE).read_text() == rows_before
     assert sweep.main(["--fields", "nope", "--report-only"]) == 2
+    # on another machine the run folders are gone: the report's kept outcomes stand, nothing runs again
+    import shutil
+
+    shutil.rmtree(tmp_path / "runs")
+    assert sweep.main(args) == 0
+    assert not (tmp_path / "runs").exists()
+    kept = json.loads(md.with_suffix(".json").read_text())
+    assert [r["pooled"] for r in kept["settings"]] == [r["pooled"] for r in p["settings"]]
+    assert kept["settings"][1]["vs_base"] == p["settings"][1]["vs_base"]
+    assert len(kept["settings"][0]["outcomes"]) == 4
 
 
 def test_sweep_specs_and_mcnemar():

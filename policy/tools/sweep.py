@@ -14,7 +14,9 @@ on a tie); then the base with every chosen value (the validated preset) runs too
 compared with the base. Reference presets (``--references``, default paper and full) run beside
 them for orientation. Scene D is never run.
 
-The report (``--out``, default results/validation.md; its section between the
+Each setting's per-episode outcomes are kept in the report's JSON, so a sweep resumed on another
+machine (its run folders gone) does not run a finished setting again when the protocol and the
+data set (its manifest) are the same. The report (``--out``, default results/validation.md; its section between the
 ``policy.tools.sweep`` markers, so other sections of the file stay) with its JSON and a chart is
 rewritten after every finished setting, so a long sweep can be read as it goes.
 """
@@ -95,17 +97,40 @@ def _status(folder: Path) -> dict[str, Any] | None:
     return json.loads(path.read_text()) if path.is_file() else None
 
 
-def collect_results(runs: Path, sets: list[dict], segmenter: str, seed: int) -> list[dict]:
-    """Each setting with its validation summary (None before it ran) and its episode outcomes."""
+def collect_results(runs: Path, sets: list[dict], segmenter: str, seed: int, kept: dict | None = None) -> list[dict]:
+    """Each setting with its validation summary (None before it ran) and its episode outcomes. A
+    setting whose run folder is gone (another machine) but which the report kept complete (``kept``:
+    spec -> row of an earlier report of the same protocol and data) is taken from the report."""
     from policy.validate import FOLDS, default_out, outcomes
 
     out = []
     for s in sets:
         folder = runs / default_out(segmenter, s["spec"], seed).name
         summary = _status(folder)
+        row = (kept or {}).get(s["spec"])
+        if not (summary and summary.get("complete")) and row and row.get("complete") and row.get("outcomes"):
+            summary = {"complete": True, "smoke": row.get("smoke", False), "folds": list(row["per_fold"]),
+                       "pooled": row["pooled"], "per_fold": {f: {"both": v} for f, v in row["per_fold"].items()}}
+            out.append({**s, "folder": str(folder), "summary": summary, "kept": True,
+                        "outcomes": {k: bool(v) for k, v in row["outcomes"].items()}})
+            continue
         out.append({**s, "folder": str(folder), "summary": summary,
                     "outcomes": outcomes(folder, tuple(summary["folds"]) if summary else FOLDS)})
     return out
+
+
+def kept_rows(json_path: Path, protocol: dict) -> dict[str, dict]:
+    """spec -> row of the report at ``json_path`` when it was made with the same ``protocol``."""
+    if not json_path.is_file():
+        return {}
+    old = json.loads(json_path.read_text())
+    theirs, ours = old.get("protocol") or {}, dict(protocol)
+    if theirs.get("data_identity") is None or ours.get("data_identity") is None:
+        theirs, ours = {k: v for k, v in theirs.items() if k != "data_identity"}, \
+                       {k: v for k, v in ours.items() if k != "data_identity"}
+    if theirs != ours:
+        return {}
+    return {r["spec"]: r for r in old.get("settings", [])}
 
 
 def choose(results: list[dict], base_cfg) -> dict[str, Any]:
@@ -130,7 +155,7 @@ def choose(results: list[dict], base_cfg) -> dict[str, Any]:
 
 
 def report(results: list[dict], base_spec: str, chosen: dict, validated: dict | None, command: str,
-           md_path: Path, json_path: Path) -> None:
+           md_path: Path, json_path: Path, protocol: dict | None = None) -> None:
     from policy.config import parse_search
     from sim.cache import atomic_write_text
 
@@ -141,12 +166,14 @@ def report(results: list[dict], base_spec: str, chosen: dict, validated: dict | 
         s = r["summary"]
         row = {k: r[k] for k in ("name", "spec", "field", "value", "kind", "folder")}
         if s:
+            row["outcomes"] = {k: int(v) for k, v in sorted(r["outcomes"].items())}  # so a later run can pair with it
             row.update(complete=bool(s.get("complete")), smoke=bool(s.get("smoke")), pooled={p: s["pooled"][p] for p in ("tasks", "neutral", "both")},
                        per_fold={f: s["per_fold"][f]["both"] for f in s["per_fold"]})
             if r is not base:
                 row["vs_base"] = mcnemar(base["outcomes"], r["outcomes"])
         rows.append(row)
-    payload = {"command": command, "base": base_spec, "base_config": base_cfg.as_dict(), "chosen": chosen,
+    payload = {"command": command, "protocol": protocol or {}, "base": base_spec, "base_config": base_cfg.as_dict(),
+               "chosen": chosen,
                "validated_spec": validated["spec"] if validated else None, "settings": rows,
                "smoke": any(r.get("smoke") for r in rows)}
     atomic_write_text(json_path, json.dumps(payload, indent=1, default=_fmt) + "\n")
@@ -283,8 +310,16 @@ def main(argv=None) -> int:
                               "--protocols", args.protocols, *(["--tasks", args.tasks] if args.tasks else []),
                               "--out", str(runs / validate.default_out(args.segmenter, spec, args.seed).name)])
 
+    from policy.index import split_identity
+
+    training = Path(args.data) / "training"
+    protocol = {"segmenter": args.segmenter, "tasks_per": args.tasks_per, "neutral": args.neutral, "seed": args.seed,
+                "folds": args.folds, "protocols": args.protocols, "tasks": args.tasks, "max_steps": args.max_steps,
+                "data_identity": split_identity(training) if training.is_dir() else None}
+    kept = kept_rows(md.with_suffix(".json"), protocol)
+
     def write() -> tuple[dict, dict | None]:
-        results = collect_results(runs, sets, args.segmenter, args.seed)
+        results = collect_results(runs, sets, args.segmenter, args.seed, kept)
         chosen = choose(results, base_cfg)
         validated = None
         if chosen and all(v is not None for v in chosen.values()):
@@ -292,18 +327,26 @@ def main(argv=None) -> int:
             if changes:
                 spec = spec_of(args.base, changes)
                 (validated,) = collect_results(runs, [{"name": spec, "spec": spec, "field": None, "value": None,
-                                                       "kind": "validated"}], args.segmenter, args.seed)
-        report(results, args.base, chosen, validated, command, md, md.with_suffix(".json"))
+                                                       "kind": "validated"}], args.segmenter, args.seed, kept)
+        report(results, args.base, chosen, validated, command, md, md.with_suffix(".json"), protocol)
         return chosen, validated
+
+    def done(spec: str) -> bool:  # complete in its run folder, or kept complete by an earlier report
+        (r,) = collect_results(runs, [{"name": spec, "spec": spec, "field": None, "value": None, "kind": "x"}],
+                               args.segmenter, args.seed, kept)
+        return bool(r["summary"] and r["summary"].get("complete") and r.get("kept"))
 
     if not args.report_only:
         for s in sets:
+            if done(s["spec"]):
+                print(f"{s['spec']}: kept complete in {md.with_suffix('.json')}; not run again", file=sys.stderr)
+                continue
             rc = run(s["spec"])
             if rc != 0:
                 return rc
             write()
         _, validated = write()
-        if validated is not None:
+        if validated is not None and not done(validated["spec"]):
             rc = run(validated["spec"])
             if rc != 0:
                 return rc
