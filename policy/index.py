@@ -94,7 +94,7 @@ def moved_block(scene_obs: np.ndarray) -> str:
 
 
 def window_block(task: str, scene_obs: np.ndarray) -> str | None:
-    from segmenters.objects import BLOCK_FREE_TASKS
+    from sim.tasks import BLOCK_FREE_TASKS
     from sim.tasks import task_block
 
     named = task_block(task)
@@ -108,7 +108,7 @@ def window_block(task: str, scene_obs: np.ndarray) -> str | None:
 # ----------------------------------------------------------------------------------------- build
 def _segment_window(split, segmenter, window, seg_world) -> dict[str, np.ndarray | str | None]:
     from segmenters.base import Query
-    from segmenters.objects import BLOCK_FREE_TASKS, primary_object
+    from sim.tasks import BLOCK_FREE_TASKS, primary_object
 
     frames = [split.frame(i, KEYS) for i in range(window.start, window.end + 1)]
     stack = {k: np.stack([f[k] for f in frames]) for k in KEYS}

@@ -172,7 +172,7 @@ class SearchPolicy(Policy):
     def reset(self, task: str, obs: dict[str, np.ndarray], instruction: str = "") -> None:
         from segmenters.base import Query
         from segmenters.block_choice import choose_block
-        from segmenters.objects import BLOCK_FREE_TASKS
+        from sim.tasks import BLOCK_FREE_TASKS
         from sim.tasks import task_block
 
         self.task, self.instruction = task, instruction

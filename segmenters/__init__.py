@@ -7,15 +7,15 @@
 Backends by name (``list_segmenters()``): ``hsv`` (the paper's colour ranges and positional
 filters), ``fastsam`` (ultralytics' FastSAM with sim-trained weights and a language prompt
 scorer), ``grounded`` (GLIP-style phrase grounding: phrase -> boxes -> mask) and ``oracle``
-(ground truth, privileged). Modules that make data, train weights or benchmark
-(``segmenters.tools.renders``, ``bench``, ``hsv_fit``, ``fastsam_train``, ``grounded_train``,
-``grounded_boxmask``, ``grounded_unseen``) import the simulator, lazily; the backends' own
-modules do not import it, except ``fastsam_scorer.save``, which still writes through ``sim.cache``.
+(ground truth, privileged). The library reads the shared vocabulary from ``sim.tasks`` and
+``sim.parts`` (standard library only) and nothing else of sim, except ``fastsam_scorer.save``,
+which still writes through ``sim.cache``. The tools (``segmenters.tools``: renders, bench,
+hsv_fit, the trainers and the grounded probes) may use the simulator.
 See segmenters/README.md.
 """
 
 from segmenters.base import NATIVE_SIZE, VIEWS, Option, Query, Requirements, Segmenter, check_image
-from segmenters.objects import BLOCK_FREE_TASKS, BLOCKS, OBJECTS, TASK_OBJECTS, primary_object, task_objects
+from sim.tasks import BLOCK_FREE_TASKS, BLOCKS, OBJECTS, TASK_OBJECTS, primary_object, task_objects
 from segmenters.registry import describe, from_spec, get_segmenter, list_segmenters, register
 
 __all__ = [

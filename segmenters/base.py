@@ -16,7 +16,7 @@ from typing import Any, ClassVar, Mapping
 
 import numpy as np
 
-from segmenters.objects import check_object, check_task, primary_object
+from sim.tasks import check_object, check_task, primary_object
 
 VIEWS: tuple[str, ...] = ("static", "gripper")
 NATIVE_SIZE: dict[str, tuple[int, int]] = {"static": (200, 200), "gripper": (84, 84)}  # (H, W) of our cameras
@@ -24,7 +24,7 @@ NATIVE_SIZE: dict[str, tuple[int, int]] = {"static": (200, 200), "gripper": (84,
 
 @dataclass(frozen=True)
 class Query:
-    """What to segment: ``object`` (one of segmenters.objects.OBJECTS), the instruction phrase, the task."""
+    """What to segment: ``object`` (one of sim.tasks.OBJECTS), the instruction phrase, the task."""
 
     object: str
     phrase: str = ""

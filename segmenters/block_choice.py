@@ -28,7 +28,7 @@ from typing import Callable, Mapping
 import numpy as np
 
 from segmenters.base import Query, Segmenter
-from segmenters.objects import BLOCK_FREE_TASKS, BLOCKS, check_task
+from sim.tasks import BLOCK_FREE_TASKS, BLOCKS, check_task
 
 # Measured on first frames with a block in the hand (scenes A-C): the held block's centroid in the
 # gripper view is at (0.72 H, 0.50 W), spread 0.01.

@@ -33,7 +33,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from segmenters.base import VIEWS, Option, Query, Requirements, Segmenter, check_image
-from segmenters.objects import OBJECTS
+from sim.tasks import OBJECTS
 
 WEIGHTS_DIR = Path(__file__).with_name("weights")
 SHIPPED = "sim"  # the name of the shipped weights

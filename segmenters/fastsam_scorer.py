@@ -26,7 +26,7 @@ from typing import Sequence
 import numpy as np
 
 from segmenters.base import VIEWS
-from segmenters.objects import OBJECTS
+from sim.tasks import OBJECTS
 
 FORMAT = 1
 NULL = "none"  # the class of masks that are none of the objects (drawer front, slider door, stray blobs)
@@ -279,7 +279,7 @@ def calibrate(scorer: PromptScorer, frames: Sequence[tuple[str, np.ndarray, np.n
     threshold, its frame score, and per object the mean IoU (in view) and the false-positive rate
     (absent) there."""
     from segmenters.metrics import MIN_GT_PIXELS, iou
-    from segmenters.objects import SIM_PART_IDS
+    from sim.parts import PART_IDS as SIM_PART_IDS
 
     rows: dict[str, list] = {}  # view -> (object, best probability, IoU of the best mask, present)
     for view, masks, feats, seg in frames:

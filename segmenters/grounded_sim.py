@@ -37,7 +37,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from segmenters.base import VIEWS
-from segmenters.objects import OBJECTS
+from sim.tasks import OBJECTS
 
 FORMAT = 1
 WEIGHTS_DIR = Path(__file__).with_name("weights")

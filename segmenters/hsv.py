@@ -32,7 +32,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from segmenters.base import VIEWS, Option, Query, Requirements, Segmenter
-from segmenters.objects import BLOCKS, OBJECTS, TASKS
+from sim.tasks import BLOCKS, OBJECTS, TASKS
 
 DEFAULT_PARAMS = Path(__file__).with_name("hsv_params.json")
 _RULE_KEYS = ("hsv", "rows", "cols", "area", "aspect", "elongation", "context", "dilate")

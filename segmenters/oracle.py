@@ -4,7 +4,7 @@ A real robot has no ground-truth part ids, so the oracle is an upper bound for c
 every table labels it "oracle (privileged)". It never imports sim: the caller passes the
 ground-truth part-id image of each frame as ``extras={"seg": ...}`` (the environment's
 ``seg_static`` / ``seg_gripper`` observations), and the part ids are the mirror
-``segmenters.objects.SIM_PART_IDS`` (a test checks it equals ``sim.parts.PART_IDS``).
+``sim.parts.PART_IDS``, the one source of the ids.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from typing import Mapping
 import numpy as np
 
 from segmenters.base import Option, Query, Requirements, Segmenter
-from segmenters.objects import SIM_PART_IDS
+from sim.parts import PART_IDS as SIM_PART_IDS
 
 
 class OracleSegmenter(Segmenter):

@@ -1,7 +1,9 @@
-"""The 34 CALVIN tasks: names, categories and the objects they are about.
+"""The 34 CALVIN tasks: names, categories and the objects they are about. One source of truth.
 
-This module is pure data so that every package (and the instruction-set files) can agree on
-task names without importing PyBullet.
+This module is pure data (standard library only) so that every package, the segmenters'
+library included, and the instruction-set files agree on task names, block colours and the
+objects of interest without importing PyBullet. The part ids of ground-truth segmentation
+are ``sim.parts.PART_IDS``.
 """
 
 from __future__ import annotations
@@ -70,3 +72,67 @@ def check_task(task: str) -> str:
     if task not in TASKS:
         raise ValueError(f"unknown task {task!r}; choose one of: {', '.join(TASKS)}")
     return task
+
+
+# ------------------------------------------------------------------------------ objects of interest
+BLOCKS: tuple[str, ...] = tuple(f"{c}_block" for c in BLOCK_COLORS)
+
+# Everything a segmenter query may ask for: the objects of interest of the 34 tasks (parts of sim.parts).
+OBJECTS: tuple[str, ...] = (*BLOCKS, "drawer_handle", "slider_handle", "button", "switch", "led", "lightbulb")
+
+# Tasks whose instruction names no block: the block is chosen from the first frame
+# (segmenters.block_choice).
+BLOCK_FREE_TASKS: tuple[str, ...] = ("place_in_slider", "place_in_drawer", "push_into_drawer", "stack_block",
+                                     "unstack_block")
+ANY_BLOCK = "block"  # placeholder in TASK_OBJECTS for "one of BLOCKS, chosen at the first frame"
+
+
+def _objects_of(task: str) -> tuple[str, ...]:
+    if task in BLOCK_FREE_TASKS:
+        return (ANY_BLOCK,)
+    color = task_block(task)
+    if color is not None:
+        return (f"{color}_block",)
+    if task.startswith("move_slider"):
+        return ("slider_handle",)
+    if task.endswith("_drawer"):
+        return ("drawer_handle",)
+    # The robot acts on the button and the switch; the LED and the lightbulb only show the result.
+    # The first object is the one to segment; the second is the indicator, as an alternative.
+    if task.endswith("_led"):
+        return ("button", "led")
+    if task.endswith("_lightbulb"):
+        return ("switch", "lightbulb")
+    raise AssertionError(f"no object of interest for task {task!r}")  # unreachable for the 34 tasks
+
+
+# task -> objects of interest, the first being the one the policy segments.
+TASK_OBJECTS: dict[str, tuple[str, ...]] = {t: _objects_of(t) for t in TASKS}
+
+
+def check_object(name: str) -> str:
+    """Return ``name`` if a query may ask for it, else raise a ValueError listing the choices."""
+    if name not in OBJECTS:
+        raise ValueError(f"unknown object {name!r}; choose one of: {', '.join(OBJECTS)}")
+    return name
+
+
+def task_objects(task: str) -> tuple[str, ...]:
+    """Objects of interest of ``task``, primary first; ``("block",)`` for tasks that name no block."""
+    return TASK_OBJECTS[check_task(task)]
+
+
+def primary_object(task: str, block: str | None = None) -> str:
+    """The object to segment for ``task``. Tasks that name no block need ``block`` (e.g. "red_block",
+    chosen with segmenters.block_choice.choose_block); for other tasks ``block`` must be None or agree."""
+    first = task_objects(task)[0]
+    if first == ANY_BLOCK:
+        if block is None:
+            raise ValueError(f"task {task!r} names no block: pass block= (one of: {', '.join(BLOCKS)}), "
+                             f"e.g. from segmenters.block_choice.choose_block")
+        if block not in BLOCKS:
+            raise ValueError(f"unknown block {block!r}; choose one of: {', '.join(BLOCKS)}")
+        return block
+    if block is not None and block != first:
+        raise ValueError(f"task {task!r} is about {first!r}, not {block!r}")
+    return first

@@ -71,7 +71,7 @@ def test_render_cache_round_trip(tmp_path, monkeypatch):
         assert np.array_equal(getattr(a, key), getattr(b, key))
     assert list(a.aim) == ["red_block", "blue_block"] and list(a.scene) == ["B", "B"]
     # the gripper camera sees what it was aimed at
-    from segmenters.objects import SIM_PART_IDS
+    from sim.parts import PART_IDS as SIM_PART_IDS
 
     assert (a.seg_gripper[0] == SIM_PART_IDS["red_block"]).sum() > 20
 

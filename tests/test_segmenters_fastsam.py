@@ -180,7 +180,8 @@ def test_missing_scorer_is_named(tiny):
 def test_shipped_weights_segment_scene_a(frames):
     """The default backend on rendered scene-A states: mean IoU over the objects above the floors."""
     from segmenters.metrics import MIN_GT_PIXELS, iou
-    from segmenters.objects import OBJECTS, SIM_PART_IDS
+    from sim.tasks import OBJECTS
+    from sim.parts import PART_IDS as SIM_PART_IDS
 
     seg = get_segmenter("fastsam")
     assert seg.weights_path == DEFAULT_WEIGHTS and DEFAULT_WEIGHTS.stat().st_size < 10e6
@@ -204,7 +205,7 @@ def test_shipped_weights_give_nothing_for_an_object_out_of_view():
     from tests.sim_helpers import base_scene_obs
 
     from segmenters.metrics import iou
-    from segmenters.objects import SIM_PART_IDS
+    from sim.parts import PART_IDS as SIM_PART_IDS
 
     seg = get_segmenter("fastsam")
     w = DeskWorld("B")
@@ -234,7 +235,7 @@ def test_shipped_weights_segment_blocks_in_grasp_close_ups():
     from sim.world import DeskWorld
 
     from segmenters.metrics import iou
-    from segmenters.objects import SIM_PART_IDS
+    from sim.parts import PART_IDS as SIM_PART_IDS
     from segmenters.tools.renders import object_position, robot_obs_at
 
     seg = get_segmenter("fastsam")
@@ -262,7 +263,7 @@ def test_shipped_weights_segment_blocks_in_grasp_close_ups():
 
 @needs_shipped
 def test_phrase_prompt_maps_instructions_to_objects(frames):
-    from segmenters.objects import OBJECTS
+    from sim.tasks import OBJECTS
 
     seg = get_segmenter("fastsam", prompt="phrase")
     for phrase, obj in (("lift the red block", "red_block"), ("open the drawer", "drawer_handle"),
@@ -277,7 +278,7 @@ def test_phrase_prompt_maps_instructions_to_objects(frames):
 @needs_shipped
 def test_shipped_prompts_find_the_red_block(frames):
     from segmenters.metrics import iou
-    from segmenters.objects import SIM_PART_IDS
+    from sim.parts import PART_IDS as SIM_PART_IDS
 
     seg = get_segmenter("fastsam")
     i = int(np.argmax((frames.seg_static == SIM_PART_IDS["red_block"]).sum(axis=(1, 2))))

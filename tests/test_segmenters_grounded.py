@@ -13,7 +13,8 @@ from segmenters import Query, describe, get_segmenter, list_segmenters
 from segmenters.grounded import folder_digest, prompt_text
 from segmenters.box_mask import BOX_MASKS, BoxToMask, mask_box
 from segmenters.metrics import iou
-from segmenters.objects import BLOCKS, SIM_PART_IDS
+from sim.tasks import BLOCKS
+from sim.parts import PART_IDS as SIM_PART_IDS
 
 # Mean IoU of the mask made from a block's ground-truth box on the `frames` below (scene A, seed 7),
 # measured: grabcut 1.00 / 1.00 (static / gripper), cluster 0.99 / 1.00, fastsam 0.88 / 0.89, box 0.64 / 0.66.

@@ -10,7 +10,8 @@ from segmenters import Query, get_segmenter
 from segmenters.grounded_sim import (DEFAULT_WEIGHTS, PROBE_PHRASES, TRAIN_PHRASES, blobs, build_net,
                                      check_objects_covered, normalize_phrase, probe_phrase, save_checkpoint)
 from segmenters.metrics import iou
-from segmenters.objects import OBJECTS, SIM_PART_IDS
+from sim.tasks import OBJECTS
+from sim.parts import PART_IDS as SIM_PART_IDS
 
 # Mean IoU of the shipped weights on the `frames` below (scene A, seed 7; objects with >= 10 px),
 # measured 0.926 / 0.831 (static / gripper; 84 / 25 scored masks), 5 of 62 absent gripper frames with a

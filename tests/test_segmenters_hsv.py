@@ -10,7 +10,7 @@ import pytest
 from segmenters import OBJECTS, Query, get_segmenter
 from segmenters.hsv import DEFAULT_PARAMS, HSVParams
 from segmenters.metrics import score_masks
-from segmenters.objects import SIM_PART_IDS
+from sim.parts import PART_IDS as SIM_PART_IDS
 
 # Macro mean IoU over objects (frames with the object in view) on this test's renders (10 states
 # per scene, seed 7) with segmenters/hsv_params.json, measured after the switch redesign (knob on a

@@ -32,7 +32,8 @@ import numpy as np
 from segmenters.base import VIEWS, Query, Segmenter
 from segmenters.block_choice import RULES, block_masks, choose_from_masks
 from segmenters.metrics import MIN_GT_PIXELS, score_masks
-from segmenters.objects import OBJECTS, SIM_PART_IDS
+from sim.tasks import OBJECTS
+from sim.parts import PART_IDS as SIM_PART_IDS
 from segmenters.registry import describe, from_spec, list_segmenters
 
 TRAIN_SCENES = ("A", "B", "C")

@@ -41,7 +41,8 @@ from pathlib import Path
 import numpy as np
 
 from segmenters.base import VIEWS
-from segmenters.objects import OBJECTS, SIM_PART_IDS
+from sim.tasks import OBJECTS
+from sim.parts import PART_IDS as SIM_PART_IDS
 
 INSTANCE_PARTS: tuple[str, ...] = (*OBJECTS, "drawer", "slider")  # what "segment everything" should find
 MIN_INSTANCE_PX = 4

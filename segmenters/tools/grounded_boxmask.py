@@ -22,7 +22,8 @@ def compare(renders, ways: Sequence[str] = BOX_MASKS, objects=None, fastsam_weig
     ground-truth pixels), and ms per mask: ``{way: {view: {"iou": {object: mean}, "macro": m, "ms": t,
     "frames": n}}}``."""
     from segmenters.metrics import MIN_GT_PIXELS, iou
-    from segmenters.objects import OBJECTS, SIM_PART_IDS
+    from sim.tasks import OBJECTS
+    from sim.parts import PART_IDS as SIM_PART_IDS
 
     if set(renders.scene) & {"D"}:
         raise ValueError("grounded_boxmask.compare: scene D is held out; measure on A-C renders only")

@@ -37,7 +37,8 @@ from pathlib import Path
 import numpy as np
 
 from segmenters.base import VIEWS
-from segmenters.objects import OBJECTS, SIM_PART_IDS
+from sim.tasks import OBJECTS
+from sim.parts import PART_IDS as SIM_PART_IDS
 
 TRAIN_SCENES = ("A", "B", "C")
 

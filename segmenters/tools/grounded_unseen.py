@@ -61,7 +61,7 @@ def compare(backend, renders, ways=DEFAULT_WAYS, batch: int = 16) -> dict:
     from segmenters.grounded_sim import PROBE_PHRASES, anchor_phrases, input_tensor, normalize_phrase
     from segmenters.tools.grounded_train import best_blob_mask
     from segmenters.metrics import iou
-    from segmenters.objects import SIM_PART_IDS
+    from sim.parts import PART_IDS as SIM_PART_IDS
 
     known = backend.phrases()
     anchors = [p for p in anchor_phrases() if p in known]

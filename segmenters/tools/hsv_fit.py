@@ -33,7 +33,8 @@ import numpy as np
 from segmenters.base import VIEWS, Query
 from segmenters.hsv import DEFAULT_PARAMS, HSVParams, HSVSegmenter, _rule, apply_rule, blob_shapes, in_ranges
 from segmenters.metrics import MIN_GT_PIXELS, score_masks
-from segmenters.objects import OBJECTS, SIM_PART_IDS
+from sim.tasks import OBJECTS
+from sim.parts import PART_IDS as SIM_PART_IDS
 
 TRAIN_SCENES = ("A", "B", "C")
 _PART_NAMES = {v: k for k, v in SIM_PART_IDS.items()}

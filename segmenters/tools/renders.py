@@ -29,7 +29,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
-from segmenters.objects import BLOCK_COLORS, BLOCKS, OBJECTS
+from sim.tasks import BLOCK_COLORS, BLOCKS, OBJECTS
 
 FORMAT = 1
 AIMS: tuple[str, ...] = (*OBJECTS, "neutral")

@@ -1,4 +1,5 @@
-"""The task -> object map and the mirrors of the simulator's task names and part ids."""
+"""The task -> object map (sim.tasks, the one source every package reads), and what importing the
+segmenters' library pulls in."""
 
 from __future__ import annotations
 
@@ -7,16 +8,14 @@ import sys
 
 import pytest
 
-from segmenters import objects as O
+from sim import tasks as O
 
 
-def test_mirrors_equal_the_simulator():
+def test_objects_of_interest_are_parts_of_ground_truth_segmentation():
     from sim.parts import PART_IDS
-    from sim.tasks import TASKS
 
-    assert O.TASKS == TASKS
-    assert O.SIM_PART_IDS == PART_IDS
     assert set(O.OBJECTS) <= set(PART_IDS)
+    assert O.BLOCKS == tuple(f"{c}_block" for c in O.BLOCK_COLORS)
 
 
 def test_every_task_has_objects_and_blocks_match_the_simulator():
@@ -67,9 +66,13 @@ def test_unknown_task_and_object_list_choices():
         O.check_object("handle")
 
 
-def test_library_modules_import_neither_sim_nor_heavy_libraries():
-    code = ("import sys, segmenters, segmenters.base, segmenters.objects, segmenters.registry, segmenters.hsv, "
+def test_library_modules_pull_in_no_simulator_and_no_heavy_library():
+    """The segmenters' library reads the vocabulary (sim.tasks, sim.parts: standard library only)
+    and nothing else of sim: no PyBullet, no world, no renders; nor torch, OpenCV or matplotlib."""
+    code = ("import sys, segmenters, segmenters.base, segmenters.registry, segmenters.hsv, "
             "segmenters.oracle, segmenters.block_choice, segmenters.metrics\n"
-            "bad = [m for m in sys.modules if m.split('.')[0] in ('sim', 'pybullet', 'cv2', 'torch', 'matplotlib')]\n"
+            "allowed = {'sim', 'sim.tasks', 'sim.parts'}\n"
+            "bad = [m for m in sys.modules if (m.split('.')[0] == 'sim' and m not in allowed)\n"
+            "       or m.split('.')[0] in ('pybullet', 'cv2', 'torch', 'matplotlib')]\n"
             "assert not bad, bad\n")
     subprocess.run([sys.executable, "-c", code], check=True)
