@@ -31,14 +31,14 @@ from lang.gate import InDomainGate, calibrate_threshold, fold_ids, leave_fold_ou
 from lang.instructions import OOD_TRAIN_PATH, TRAIN_PATH, fingerprint, flatten, load_instructions, load_ood, validate
 from lang.router import FORMAT_VERSION, InstructionRouter
 
-CACHE_ENV = "SEARCH_POLICY_CACHE"
 _MEMO: dict[str, InstructionRouter] = {}
 
 
 def default_cache_dir() -> Path:
-    """``$SEARCH_POLICY_CACHE`` or ``~/.cache/search-policy``."""
-    env = os.environ.get(CACHE_ENV)
-    return Path(env).expanduser() if env else Path.home() / ".cache" / "search-policy"
+    """The project's cache folder, ``sim.cache.cache_dir()``: ``$SEARCH_POLICY_CACHE`` or ``~/.cache/search-policy``."""
+    from sim.cache import cache_dir
+
+    return cache_dir()
 
 
 @dataclass(frozen=True)

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from policy.similarity import pack, popcount
+from sim.cache import atomic_path, file_digest
 
 FORMAT_VERSION = 1
 CHUNK_WINDOWS = 8
@@ -47,14 +48,6 @@ class IndexedWindow:
     block_size: str | None  # "small" / "middle" / "big" in the window's scene
     row: int
     length: int
-
-
-def file_digest(path: Path) -> str:
-    h = hashlib.sha1()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def split_identity(split_dir: Path) -> dict[str, Any]:
@@ -158,9 +151,8 @@ def _build_chunk(args) -> int:
         world.close()
     arrays = {k: np.concatenate([p[k] for p in parts]) for k in parts[0] if k != "block"}
     arrays["blocks"] = np.array([p["block"] or "" for p in parts])
-    tmp = Path(str(path) + ".tmp.npz")
-    np.savez(tmp, **arrays)
-    os.replace(tmp, path)
+    with atomic_path(Path(path)) as tmp:
+        np.savez(tmp, **arrays)
     return len(windows)
 
 

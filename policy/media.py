@@ -24,9 +24,10 @@ def save_video(path: Path, observations: list[dict], fps: int = 15, every: int =
     frames = [side_by_side(o) for o in observations[::every]] or [np.zeros((8, 8, 3), np.uint8)]
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp.gif")
-    iio.imwrite(tmp, np.stack(frames), duration=1000 * every / (fps * every), loop=0)
-    tmp.replace(path)
+    from sim.cache import atomic_path
+
+    with atomic_path(path) as tmp:
+        iio.imwrite(tmp, np.stack(frames), duration=1000 * every / (fps * every), loop=0)
 
 
 def save_trace_plot(path: Path, traces: list[list[dict]], row: dict) -> None:
@@ -61,7 +62,8 @@ def save_trace_plot(path: Path, traces: list[list[dict]], row: dict) -> None:
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=110)
+    from sim.cache import atomic_path
+
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
-    tmp.replace(path)

@@ -8,8 +8,8 @@ Backends by name (``list_segmenters()``): ``hsv`` (the paper's colour ranges and
 filters), ``fastsam`` (ultralytics' FastSAM with sim-trained weights and a language prompt
 scorer), ``grounded`` (GLIP-style phrase grounding: phrase -> boxes -> mask) and ``oracle``
 (ground truth, privileged). The library reads the shared vocabulary from ``sim.tasks`` and
-``sim.parts`` (standard library only) and nothing else of sim, except ``fastsam_scorer.save``,
-which still writes through ``sim.cache``. The tools (``segmenters.tools``: renders, bench,
+``sim.parts`` and the cache folder, digests and atomic writes from ``sim.cache`` (all three
+standard library only), and nothing else of sim. The tools (``segmenters.tools``: renders, bench,
 hsv_fit, the trainers and the grounded probes) may use the simulator.
 See segmenters/README.md.
 """

@@ -46,11 +46,6 @@ _CACHE_SIZE = 32
 
 
 # ----------------------------------------------------------------------- ultralytics offline
-def project_cache() -> Path:
-    """$SEARCH_POLICY_CACHE, else ~/.cache/search-policy (the same folder as sim.cache, without sim)."""
-    return Path(os.environ.get("SEARCH_POLICY_CACHE") or Path.home() / ".cache" / "search-policy")
-
-
 def setup_ultralytics() -> Path:
     """Make ultralytics safe offline before it is imported; returns its config folder.
 
@@ -58,16 +53,18 @@ def setup_ultralytics() -> Path:
     set one); matplotlib's DejaVuSans.ttf as the Arial.ttf that training's plots look for; no
     logger integrations (ray, tensorboard, ...)."""
     os.environ["YOLO_OFFLINE"] = "1"
-    cfg = Path(os.environ.get("YOLO_CONFIG_DIR") or project_cache() / "ultralytics")
+    from sim.cache import cache_dir
+
+    cfg = Path(os.environ.get("YOLO_CONFIG_DIR") or cache_dir() / "ultralytics")
     os.environ["YOLO_CONFIG_DIR"] = str(cfg)
     font = cfg / "Ultralytics" / "Arial.ttf"
     if not font.exists():
         import matplotlib
 
-        font.parent.mkdir(parents=True, exist_ok=True)
-        tmp = font.with_name(f".Arial.{os.getpid()}.ttf")
-        shutil.copyfile(Path(matplotlib.__file__).parent / "mpl-data" / "fonts" / "ttf" / "DejaVuSans.ttf", tmp)
-        os.replace(tmp, font)
+        from sim.cache import atomic_path
+
+        with atomic_path(font) as tmp:
+            shutil.copyfile(Path(matplotlib.__file__).parent / "mpl-data" / "fonts" / "ttf" / "DejaVuSans.ttf", tmp)
     import ultralytics  # noqa: F401  (reads the environment at import)
     from ultralytics.utils import SETTINGS
 
@@ -79,11 +76,10 @@ def setup_ultralytics() -> Path:
 
 
 def file_digest(path: str | Path) -> str:
-    h = hashlib.sha1()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()[:12]
+    """The short (12 hex) content digest fastsam's identities carry (``sim.cache.file_digest``)."""
+    from sim.cache import file_digest as sha1
+
+    return sha1(path)[:12]
 
 
 def resolve_weights(weights: str) -> Path:

@@ -28,7 +28,6 @@ GrabCut in the gripper view (results/segmentation.md), for gdino GrabCut (on gro
 
 from __future__ import annotations
 
-import hashlib
 import os
 from pathlib import Path
 from typing import Any, Callable, Mapping
@@ -54,16 +53,10 @@ GDINO_EXPECTED = ("a Grounding DINO checkpoint folder (config.json with model_ty
 
 # ------------------------------------------------------------------------------ helpers
 def folder_digest(path: str | Path) -> str:
-    """sha1 (12 hex) of every file under ``path``: relative names, sizes and contents, in sorted order."""
-    root = Path(path)
-    h = hashlib.sha1()
-    for f in sorted(p for p in root.rglob("*") if p.is_file()):
-        rel = f.relative_to(root).as_posix()
-        h.update(f"{rel}\0{f.stat().st_size}\0".encode())
-        with open(f, "rb") as fh:
-            for chunk in iter(lambda: fh.read(1 << 20), b""):
-                h.update(chunk)
-    return h.hexdigest()[:12]
+    """The short (12 hex) digest of a checkpoint folder grounded's identity carries (``sim.cache.folder_digest``)."""
+    from sim.cache import folder_digest as sha1
+
+    return sha1(path)[:12]
 
 
 def prompt_text(phrase: str) -> str:

@@ -207,7 +207,6 @@ def save_checkpoint(path: Path, net, *, thresholds: dict[str, float], encoder: s
                     meta: dict) -> None:
     """Write a checkpoint atomically (weights in float32, phrase embeddings in float16)."""
     import io
-    import os
 
     import torch
 
@@ -217,10 +216,9 @@ def save_checkpoint(path: Path, net, *, thresholds: dict[str, float], encoder: s
                 "thresholds": {v: float(thresholds[v]) for v in VIEWS}, "encoder": encoder,
                 "phrases": {k: torch.from_numpy(np.asarray(e, np.float16)) for k, e in phrases.items()},
                 "meta": meta}, buf)
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_bytes(buf.getvalue())
-    os.replace(tmp, path)
+    from sim.cache import atomic_write_bytes
+
+    atomic_write_bytes(Path(path), buf.getvalue())
 
 
 def load_checkpoint(path: str | Path) -> dict[str, Any]:

@@ -254,10 +254,11 @@ def _chart(rows: list[dict], path: Path) -> None:
     ax.set_xlabel("pooled success on A-C, leave one scene out (%), 95 % CI")
     ax.set_xlim(0, 100)
     fig.tight_layout()
-    tmp = path.with_suffix(".tmp.png")
-    fig.savefig(tmp, dpi=110)
+    from sim.cache import atomic_path
+
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
-    os.replace(tmp, path)
 
 
 def parse_args(argv=None) -> argparse.Namespace:

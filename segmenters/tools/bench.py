@@ -169,10 +169,11 @@ def failure_figure(path: Path, label: str, renders, per_frame: dict, max_example
         ax[2].set_title(f"{label}{iou}", fontsize=7)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=72)
+    from sim.cache import atomic_path
+
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=72)
     plt.close(fig)
-    tmp.replace(path)
     return len(examples)
 
 
@@ -293,9 +294,9 @@ def render_report(results: list[dict], render_info: dict, stale: list[str]) -> s
 
 def _write_text(path: Path, text: str) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
+    from sim.cache import atomic_write_text
+
+    atomic_write_text(path, text)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -204,9 +204,9 @@ def train(args, out: Path, renders, table: dict[str, np.ndarray], log) -> tuple[
         buf = io.BytesIO()
         torch.save({"net": net.state_dict(), "opt": opt.state_dict(), "sched": sched.state_dict(), "epoch": epoch + 1,
                     "history": history}, buf)
-        tmp = state_path.with_name(f".state.{os.getpid()}.tmp")
-        tmp.write_bytes(buf.getvalue())
-        os.replace(tmp, state_path)
+        from sim.cache import atomic_write_bytes
+
+        atomic_write_bytes(state_path, buf.getvalue())
     net.eval()
     return net, {"history": history, "epochs_done": len(history), "train_seconds": spent}
 

@@ -274,9 +274,9 @@ def main(argv: list[str] | None = None) -> int:
         HSVParams.from_dict(fitted, "<fitted>")  # validate before writing
         if args.write:
             out = Path(args.write)
-            tmp = out.with_name(f".{out.name}.tmp")
-            tmp.write_text(format_params(fitted))
-            tmp.replace(out)
+            from sim.cache import atomic_write_text
+
+            atomic_write_text(out, format_params(fitted))
             print(f"wrote {out}")
             seg = HSVSegmenter(params=str(out))
         else:
