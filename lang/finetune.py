@@ -322,8 +322,7 @@ def main(argv: list[str] | None = None) -> int:
         instructions = load_instructions(a.instructions, min_per_task=2)
         info = finetune(instructions, a.out, encoder=a.encoder, config=cfg, progress=True)
     except (ValueError, ImportError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        p.error(str(exc))
     print(json.dumps(info, indent=2))
     return 0
 

@@ -65,8 +65,7 @@ def main(argv: list[str] | None = None) -> int:
         router = get_router(a.encoder, a.finetune, instructions=a.train, settings=RouterSettings(seed=a.seed),
                             cache_dir=a.cache_dir, rebuild=a.rebuild)
     except (EncoderError, InstructionSetError, ValueError, ImportError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        p.error(str(exc))
     lines = a.instructions if a.instructions else read_lines(sys.stdin.buffer)
     bad = [i for i, t in enumerate(lines) if t is not None and not _is_text(t)]
     lines = [None if i in bad else t for i, t in enumerate(lines)]

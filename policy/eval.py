@@ -134,7 +134,7 @@ def append_row(f, row: dict) -> None:
 
 
 # ----------------------------------------------------------------------------------------- main
-def parse_args(argv=None) -> argparse.Namespace:
+def parser() -> argparse.ArgumentParser:
     from policy.protocols import DEFAULT_EPISODES, PROTOCOLS
 
     ap = argparse.ArgumentParser(prog="python -m policy.eval", description=__doc__.splitlines()[0])
@@ -165,17 +165,21 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--routing", default="router", choices=("router", "task"),
                     help="router: instructions go through lang's router (default); task: the true task name "
                     "(as the authors' code)")
-    return ap.parse_args(argv)
+    return ap
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    return parser().parse_args(argv)
+
+
+def _fail(msg: str) -> int:
+    """Bad input: argparse's error (the usage, then the message naming the value and the choices; exit 2)."""
+    parser().error(msg)
 
 
 def _slug(spec: str) -> str:
     """A spec such as ``full:alpha=0.99`` as a folder-name part (``full_alpha-0.99``)."""
     return spec.replace(":", "_").replace(",", "_").replace("=", "-").replace("/", "-")
-
-
-def _fail(msg: str) -> int:
-    print(f"error: {msg}", file=sys.stderr)
-    return 2
 
 
 def ensure_data(data: Path, workers: int) -> None:

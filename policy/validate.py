@@ -118,7 +118,7 @@ def markdown(s: dict[str, Any]) -> str:
     return "\n".join(L) + "\n"
 
 
-def parse_args(argv=None) -> argparse.Namespace:
+def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m policy.validate", description=__doc__.splitlines()[0])
     ap.add_argument("--segmenter", default="hsv", help="segmenter name or spec (default hsv)")
     ap.add_argument("--search", default="ours", help="search preset with options, e.g. ours:switch_margin=0 (default ours)")
@@ -134,7 +134,16 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
     ap.add_argument("--data", default="data/calvin_like")
     ap.add_argument("--out", help="validation folder (default runs/validate/<segmenter>-<search>-seed<seed>)")
-    return ap.parse_args(argv)
+    return ap
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    return parser().parse_args(argv)
+
+
+def _fail(msg: str) -> int:
+    """Bad input: argparse's error (the usage, then the message naming the value and the choices; exit 2)."""
+    parser().error(msg)
 
 
 def default_out(segmenter: str, search: str, seed: int) -> Path:
@@ -154,7 +163,6 @@ def check_folds(text: str) -> list[str]:
 
 def main(argv=None) -> int:
     args = parse_args(argv)
-    from policy.eval import _fail
 
     try:
         folds = check_folds(args.folds)

@@ -12,6 +12,7 @@ from lang.build import RouterSettings, get_router
 from lang.encoders import load_encoder
 from lang.finetune import FinetuneConfig, finetune, main
 from lang.instructions import flatten
+from tests.cli_helpers import exit_code
 
 # Two pairs of tasks that raw MiniLM confuses (same words, different direction or colour).
 TINY = {
@@ -99,5 +100,5 @@ def test_finetuned_router_routes_and_caches_its_encoder(tmp_path):
 
 
 def test_cli_reports_bad_encoder(tmp_path, capsys):
-    assert main(["--out", str(tmp_path / "o"), "--encoder", str(tmp_path / "missing")]) == 2
+    assert exit_code(main, ["--out", str(tmp_path / "o"), "--encoder", str(tmp_path / "missing")]) == 2
     assert "no folder at" in capsys.readouterr().err

@@ -7,6 +7,7 @@ import json
 import pytest
 
 from policy.tools.compare import compare, main, parse_subset, subset_ids, summarize_subset
+from tests.cli_helpers import exit_code
 
 
 def _run(folder, segmenter, protocol, n, rows, tasks=None, seed=0):
@@ -77,7 +78,7 @@ def test_main_writes_table_chart_and_readme_block(tmp_path):
     assert "| hsv | 75.0 % [" in text and "| oracle | 100.0 % [" in text and "2.00 [2.00, 2.00]" in text
     assert out.with_suffix(".png").stat().st_size > 1000 and json.loads(out.with_suffix(".json").read_text())
     assert "<!-- policy.tools.compare: begin -->" in readme.read_text() and "side by side on the shared subset](res/segmenters.png)" in readme.read_text()
-    assert main([str(runs[0]), "--subset", "tasks=x"]) == 2
+    assert exit_code(main, [str(runs[0]), "--subset", "tasks=x"]) == 2
 
 
 def test_label_names_a_row_and_two_runs_under_one_name_are_refused(tmp_path):

@@ -12,6 +12,7 @@ from policy.index import build_index
 from policy.protocols import episodes
 from policy.summary import summarize, wilson
 from sim.dataset import CalvinSplit
+from tests.cli_helpers import exit_code
 
 
 @pytest.fixture(scope="module")
@@ -87,7 +88,7 @@ def test_neutral_and_chain_episodes_follow_the_chains(tiny):
 
 
 def _run(root, out, *extra):
-    return ev.main(["--segmenter", "hsv", "--data", str(root), "--tasks", "open_drawer,turn_on_led", "--episodes", "1",
+    return exit_code(ev.main, ["--segmenter", "hsv", "--data", str(root), "--tasks", "open_drawer,turn_on_led", "--episodes", "1",
                     "--max-steps", "4", "--routing", "task", "--out", str(out), *extra])
 
 
@@ -140,7 +141,7 @@ def test_eval_cli_streams_resumes_and_summarises(tiny, tmp_path, monkeypatch):
     (["--protocol", "chains", "--tasks", "open_drawer"], "--tasks applies"),
 ])
 def test_bad_arguments_are_clear_errors(args, message, capsys, tmp_path):
-    assert ev.main([*args, "--data", str(tmp_path / "none")]) == 2
+    assert exit_code(ev.main, [*args, "--data", str(tmp_path / "none")]) == 2
     assert message in capsys.readouterr().err
     assert not (tmp_path / "none").exists()  # nothing was built for a bad command
 
@@ -322,13 +323,13 @@ def test_searching_the_live_scene_is_refused_unless_asked_for(two_scenes, two_ca
     monkeypatch.setenv("SEARCH_POLICY_CACHE", str(two_cache))
     common = ["--data", str(two_scenes), "--tasks", "open_drawer", "--episodes", "1", "--max-steps", "3",
               "--routing", "task", "--workers", "1"]
-    assert ev.main([*common, "--scene", "A", "--search-scenes", "A,B", "--out", str(tmp_path / "x")]) == 2
+    assert exit_code(ev.main, [*common, "--scene", "A", "--search-scenes", "A,B", "--out", str(tmp_path / "x")]) == 2
     assert "includes the live scene A: searching its windows is not zero-shot" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
-    assert ev.main([*common, "--scene", "A", "--search-scenes", "C", "--out", str(tmp_path / "y")]) == 2
+    assert exit_code(ev.main, [*common, "--scene", "A", "--search-scenes", "C", "--out", str(tmp_path / "y")]) == 2
     err = capsys.readouterr().err
     assert "scene(s) C not in the data set" in err and "its training scenes: A, B" in err
-    assert ev.main([*common, "--scene", "E"]) == 2
+    assert exit_code(ev.main, [*common, "--scene", "E"]) == 2
     assert "unknown scene 'E'; choose one of: A, B, C, D" in capsys.readouterr().err
     out = tmp_path / "ablation"
     assert ev.main([*common, "--scene", "A", "--search-scenes", "A", "--search-live-scene", "--out", str(out)]) == 0
@@ -340,7 +341,7 @@ def test_a_data_path_that_does_not_exist_is_an_error_not_a_build(tmp_path, capsy
 
     monkeypatch.setattr(collect, "build", lambda out, *a, **kw: pytest.fail(f"a build was started: {out}"))
     typo = tmp_path / "data" / "calvin_lik"
-    assert ev.main(["--data", str(typo)]) == 2
+    assert exit_code(ev.main, ["--data", str(typo)]) == 2
     err = capsys.readouterr().err
     assert f"--data {typo}: no data set there" in err and f"python -m sim.demos.collect --out {typo}" in err
     assert "--build-data" in err and not typo.exists()
@@ -382,7 +383,7 @@ def test_validation_protocol_leaves_one_training_scene_out(two_scenes, two_cache
     before = (out / "A-tasks" / ev.RESULT_FILE).read_text()
     assert validate.main(args) == 0 and (out / "A-tasks" / ev.RESULT_FILE).read_text() == before  # resumed: nothing rerun
     capsys.readouterr()
-    assert validate.main([*args[:-2], "--folds", "A,D", "--out", str(tmp_path / "bad")]) == 2
+    assert exit_code(validate.main, [*args[:-2], "--folds", "A,D", "--out", str(tmp_path / "bad")]) == 2
     assert "scene D is held out" in capsys.readouterr().err and not (tmp_path / "bad").exists()
 
 
@@ -414,7 +415,7 @@ def test_sweep_runs_each_value_pairs_it_with_the_base_and_chooses(two_scenes, tw
     again = json.loads(md.with_suffix(".json").read_text())
     assert [r["pooled"] for r in again["settings"]] == [r["pooled"] for r in p["settings"]]
     assert (tmp_path / "runs" / "hsv-ours-seed0" / "A-tasks" / ev.RESULT_FILE).read_text() == rows_before
-    assert sweep.main(["--fields", "nope", "--report-only"]) == 2
+    assert exit_code(sweep.main, ["--fields", "nope", "--report-only"]) == 2
     # on another machine the run folders are gone: the report's kept outcomes stand, nothing runs again
     import shutil
 

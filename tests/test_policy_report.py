@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 from policy.tools import report
+from tests.cli_helpers import exit_code
 
 
 def _run(tmp_path, name, protocol, rate, **extra):
@@ -46,5 +47,5 @@ def test_report_writes_table_charts_and_readme_block(tmp_path):
 
 def test_a_run_without_summary_is_a_clear_error(tmp_path, capsys):
     (tmp_path / "unfinished").mkdir()
-    assert report.main([str(tmp_path / "unfinished"), "--out", str(tmp_path / "o")]) == 2
+    assert exit_code(report.main, [str(tmp_path / "unfinished"), "--out", str(tmp_path / "o")]) == 2
     assert "has no summary.json" in capsys.readouterr().err

@@ -9,6 +9,7 @@ import pytest
 
 from segmenters.tools import bench
 from segmenters.metrics import dice, iou, score_masks
+from tests.cli_helpers import exit_code
 
 
 def test_iou_and_dice():
@@ -55,7 +56,7 @@ def test_bench_writes_rows_and_later_runs_add_rows(tmp_path):
 
 
 def test_bench_rejects_unknown_segmenters(capsys):
-    assert bench.main(["--segmenters", "hsv,fsam", "--out", "/nonexistent/x.md"]) == 2
+    assert exit_code(bench.main, ["--segmenters", "hsv,fsam", "--out", "/nonexistent/x.md"]) == 2
     assert "unknown segmenter 'fsam'; choose one of: fastsam, grounded, hsv, oracle" in capsys.readouterr().err
 
 
@@ -104,8 +105,8 @@ def test_demo_states_re_render_the_data_sets_frames_and_bench_on_them(tiny, tmp_
     assert "drawn from the annotated windows of the demonstrations" in text and "| oracle (privileged) | 1.000 |" in text
     record = json.loads((tmp_path / "demos" / "oracle.json").read_text())
     assert record["render_set"]["states"] == "demos" and "block_choice" not in record  # no first steps by default
-    assert bench.main(["--segmenters", "oracle", "--states", "demos", "--data", str(tmp_path / "none"),
-                       "--out", str(out)]) == 2
+    assert exit_code(bench.main, ["--segmenters", "oracle", "--states", "demos", "--data", str(tmp_path / "none"),
+                                  "--out", str(out)]) == 2
     assert "holds no annotated windows of scene 'A'" in capsys.readouterr().err
 
 

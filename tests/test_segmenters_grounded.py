@@ -15,6 +15,7 @@ from segmenters.box_mask import BOX_MASKS, BoxToMask, mask_box
 from segmenters.metrics import iou
 from sim.tasks import BLOCKS
 from sim.parts import PART_IDS as SIM_PART_IDS
+from tests.cli_helpers import exit_code
 
 # Mean IoU of the mask made from a block's ground-truth box on the `frames` below (scene A, seed 7),
 # measured: grabcut 1.00 / 1.00 (static / gripper), cluster 0.99 / 1.00, fastsam 0.88 / 0.89, box 0.64 / 0.66.
@@ -193,4 +194,4 @@ def test_box_to_mask_cli_measures_on_training_scenes_only(capsys):
     assert training_scenes("a, B") == ["A", "B"]
     with pytest.raises(ValueError, match="unknown scene 'E' in --scenes: .*; use A, B, C"):
         training_scenes("A,E")
-    assert main(["--scenes", "A,D"]) == 2 and "scene D is held out; use A, B, C" in capsys.readouterr().err
+    assert exit_code(main, ["--scenes", "A,D"]) == 2 and "scene D is held out; use A, B, C" in capsys.readouterr().err

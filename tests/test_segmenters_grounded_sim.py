@@ -12,6 +12,7 @@ from segmenters.grounded_sim import (DEFAULT_WEIGHTS, PROBE_PHRASES, TRAIN_PHRAS
 from segmenters.metrics import iou
 from sim.tasks import OBJECTS
 from sim.parts import PART_IDS as SIM_PART_IDS
+from tests.cli_helpers import exit_code
 
 # Mean IoU of the shipped weights on the `frames` below (scene A, seed 7; objects with >= 10 px),
 # measured 0.926 / 0.831 (static / gripper; 84 / 25 scored masks), 5 of 62 absent gripper frames with a
@@ -201,8 +202,8 @@ def test_unseen_phrase_ways_weigh_the_anchors_and_the_cli_refuses_d_and_bad_ways
     for bad in ("closest", "nearest0", "soft0", "soft-1"):
         with pytest.raises(ValueError, match=rf"unknown way '{bad}'; choose raw, nearestK"):
             gu.parse_way(bad)
-    assert gu.main(["--scenes", "A,D"]) == 2 and "scene D is held out" in capsys.readouterr().err
-    assert gu.main(["--ways", "raw,closest"]) == 2 and "unknown way 'closest'" in capsys.readouterr().err
+    assert exit_code(gu.main, ["--scenes", "A,D"]) == 2 and "scene D is held out" in capsys.readouterr().err
+    assert exit_code(gu.main, ["--ways", "raw,closest"]) == 2 and "unknown way 'closest'" in capsys.readouterr().err
     # the tiny checkpoint's table: the nine canonical phrases and one probe ("the crimson cube")
     result = gu.compare(SimGroundingBackend(str(tiny_ckpt)), frames, ("raw", "nearest1"))
     for way in ("raw", "nearest1"):

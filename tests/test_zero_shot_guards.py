@@ -6,6 +6,7 @@ import pytest
 
 from sim.scene_spec import training_scenes
 from sim.scene_spec import BUILTIN_DIR
+from tests.cli_helpers import exit_code
 
 
 @pytest.fixture
@@ -34,7 +35,7 @@ def test_training_scenes_are_loaded_and_held_out_ones_refused(tmp_path, d_copy):
 def test_hsv_fit_refuses_scene_d_by_path(d_copy, capsys):
     from segmenters.tools import hsv_fit
 
-    assert hsv_fit.main(["--scenes", str(d_copy)]) == 2
+    assert exit_code(hsv_fit.main, ["--scenes", str(d_copy)]) == 2
     assert "(scene D, by its name) is held out" in capsys.readouterr().err
 
 

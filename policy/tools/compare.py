@@ -262,8 +262,7 @@ def main(argv=None) -> int:
         subset = parse_subset(args.subset)
         summaries = compare(args.runs, subset)
     except ValueError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        ap.error(str(e))
     from policy.tools.report import insert
     from sim.cache import atomic_write_text
 

@@ -154,8 +154,7 @@ def main(argv=None) -> int:
     try:
         summaries = [load(Path(r)) for r in args.runs]
     except FileNotFoundError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        ap.error(str(e))
     out = Path(args.out)
     (out / "summaries").mkdir(parents=True, exist_ok=True)
     for r, s in zip(args.runs, summaries):

@@ -261,7 +261,7 @@ def _chart(rows: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
-def parse_args(argv=None) -> argparse.Namespace:
+def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m policy.tools.sweep", description=__doc__.splitlines()[0])
     ap.add_argument("--segmenter", default="hsv")
     ap.add_argument("--base", default="ours", help="the preset whose fields are swept (default ours)")
@@ -279,13 +279,21 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--tasks", help="a subset of tasks (a quick look; the report then says SMOKE)")
     ap.add_argument("--out", default="results/validation.md")
     ap.add_argument("--report-only", action="store_true", help="write the report of what has run; run nothing")
-    return ap.parse_args(argv)
+    return ap
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    return parser().parse_args(argv)
+
+
+def _fail(msg: str) -> int:
+    """Bad input: argparse's error (the usage, then the message naming the value and the choices; exit 2)."""
+    parser().error(msg)
 
 
 def main(argv=None) -> int:
     args = parse_args(argv)
     from policy.config import parse_search
-    from policy.eval import _fail
 
     fields = [f.strip() for f in args.fields.split(",") if f.strip()] if args.fields else list(GRID)
     bad = [f for f in fields if f not in GRID]

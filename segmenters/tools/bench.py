@@ -335,8 +335,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.n < 1 or args.first_steps < 0:
             raise ValueError(f"--n must be >= 1 and --first-steps >= 0, got {args.n} and {args.first_steps}")
     except ValueError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        ap.error(str(e))
     from segmenters.tools.renders import FIRST_STEP_TASKS, load_demo_states, load_first_steps, load_renders, sim_fingerprint
 
     t0 = time.time()
@@ -344,8 +343,7 @@ def main(argv: list[str] | None = None) -> int:
         try:
             renders = load_demo_states(args.data, scenes, args.n, args.seed)
         except ValueError as e:
-            print(f"error: {e}", file=sys.stderr)
-            return 2
+            ap.error(str(e))
     else:
         renders = load_renders(scenes, args.n, args.seed)
     first = load_first_steps(scenes, FIRST_STEP_TASKS, args.first_steps, args.seed) if args.first_steps else {}

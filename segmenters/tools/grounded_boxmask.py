@@ -90,8 +90,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         scenes = training_scenes(args.scenes)
     except ValueError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        ap.error(str(e))
     import torch
 
     torch.set_num_threads(1)

@@ -122,8 +122,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         scenes = training_scenes(args.scenes)
     except ValueError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        ap.error(str(e))
     ways = [w.strip() for w in args.ways.split(",") if w.strip()]
     try:
         for w in ways:
@@ -132,8 +131,7 @@ def main(argv: list[str] | None = None) -> int:
 
         backend = SimGroundingBackend(args.weights)
     except ValueError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        ap.error(str(e))
     from segmenters.tools.renders import load_renders
 
     renders = load_renders(scenes, args.n, seed=args.seed)

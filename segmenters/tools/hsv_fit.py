@@ -258,8 +258,7 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f"unknown object(s) {', '.join(bad)}; choose from: {', '.join(OBJECTS)}")
         seg = HSVSegmenter(params=args.params)
     except ValueError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        ap.error(str(e))
     from segmenters.tools.renders import load_renders
 
     renders = load_renders(scenes, args.n, args.seed)

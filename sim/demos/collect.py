@@ -252,9 +252,7 @@ def _embed(out: Path, writers) -> None:
         add_embeddings(w.dir, lambda texts: model.encode(texts, normalize_embeddings=True) if texts else np.zeros((0, 384)))
 
 
-def parse_args(argv=None) -> tuple[argparse.Namespace, Settings]:
-    from sim.scene_spec import load_scene
-
+def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m sim.demos.collect", description=__doc__.splitlines()[0])
     ap.add_argument("--out", required=True, help="data-set folder (created; a rerun resumes it)")
     ap.add_argument("--preset", default="default", help=f"one of: {', '.join(PRESETS)} (default: default)")
@@ -271,6 +269,13 @@ def parse_args(argv=None) -> tuple[argparse.Namespace, Settings]:
     ap.add_argument("--depth", action="store_true", help="also store depth images")
     ap.add_argument("--instructions", help="train instruction set (JSON task -> phrasings; default: lang/data/train.json)")
     ap.add_argument("--no-embed", action="store_true", help="do not compute language/emb")
+    return ap
+
+
+def parse_args(argv=None) -> tuple[argparse.Namespace, Settings]:
+    from sim.scene_spec import load_scene
+
+    ap = parser()
     args = ap.parse_args(argv)
     if args.preset not in PRESETS:
         ap.error(f"unknown preset {args.preset!r}; choose one of: {', '.join(PRESETS)}")
@@ -362,8 +367,7 @@ def main(argv=None) -> int:
         summary = build(args.out, settings, workers=args.workers, embed=not args.no_embed, executor=args.executor,
                         address=args.address, command=command)
     except ValueError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        parser().error(str(e))
     print(f"{args.out}: {summary['new_recordings']} new recordings of {summary['recordings']} "
           f"({summary['new_frames']} frames, {summary['new_windows']} windows) in {summary['seconds']:.0f} s")
     return 0
