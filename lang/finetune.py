@@ -15,7 +15,7 @@ Uses sentence-transformers' ``SentenceTransformerTrainer`` with one of three los
   (target 0), so phrasings of a task collapse together and tasks end up near-orthogonal.
 
 The default settings were picked by cross-validation on the train phrasings only
-(``python -m lang.select``; see results/lang/finetune_selection.md).
+(``python -m lang.tools.select``; see results/lang/finetune_selection.md).
 
 CLI: ``python -m lang.finetune --out DIR [--encoder minilm|PATH] [--epochs 3] [--lr ...]``.
 """
@@ -49,7 +49,7 @@ SCALE_BEFORE = 20.0  # MultipleNegativesRankingLoss's default, which every setti
 class FinetuneConfig:
     """Settings of one fine-tuning run (all of them enter the router's cache key)."""
 
-    # defaults: the best of lang.select's candidates (results/lang/finetune_selection.md)
+    # defaults: the best of lang.tools.select's candidates (results/lang/finetune_selection.md)
     loss: str = "mnrl_distinct"
     epochs: float = 3.0
     lr: float = 5e-4

@@ -1,4 +1,4 @@
-"""``python -m lang.route`` and ``python -m lang.report`` end to end (subprocess / in-process)."""
+"""``python -m lang.route`` and ``python -m lang.tools.report`` end to end (subprocess / in-process)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,8 @@ from pathlib import Path
 import pytest
 
 import lang.build as build
-from lang import report, route
+from lang import route
+from lang.tools import report
 from tests.lang_helpers import TINY
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -98,7 +99,7 @@ def test_report_writes_markdown_json_and_plots(tmp_path):
     assert gate["false_reject"]["n"] == 6 and gate["false_accept"]["n"] == 4  # both test sets; probes + held-out
     assert set(gate["false_accept"]["per_kind"]) == {"household", "question", "probe (ood.json)"}
     md = (out / "clustering.md").read_text()
-    assert "Command: `python -m lang.report --variants raw" in md and "| minilm raw |" in md and "0.943" in md
+    assert "Command: `python -m lang.tools.report --variants raw" in md and "| minilm raw |" in md and "0.943" in md
     assert "## Both test sets" in md and "| minilm raw | test_independent.json | 3 |" in md
     assert "## The gate on held-out sentences" in md
     assert (out / "pca_minilm_raw.png").stat().st_size > 10_000

@@ -1,4 +1,4 @@
-"""Selection and fitting stay on the train side: lang.select, lang.build and the cross-validation
+"""Selection and fitting stay on the train side: lang.tools.select, lang.build and the cross-validation
 never open the held-out test phrasings (lang/data/test.json). Every file open of the process is
 watched through an audit hook while they run."""
 
@@ -49,13 +49,14 @@ def test_the_watch_sees_a_read_of_test_json():
 
 @pytest.mark.slow
 def test_select_build_and_crossval_never_open_test_json(tmp_path, monkeypatch):
-    from lang import build, crossval, select
+    from lang import build, crossval
+    from lang.tools import select
     from lang.finetune import FinetuneConfig
 
     from lang.instructions import TRAIN_PATH
 
     train = json.loads(TRAIN_PATH.read_text())
-    small = {t: train[t] for t in ("open_drawer", "turn_on_led", "lift_red_block_table")}  # lang.select needs >= 10 each
+    small = {t: train[t] for t in ("open_drawer", "turn_on_led", "lift_red_block_table")}  # lang.tools.select needs >= 10 each
     tiny = tmp_path / "small.json"
     tiny.write_text(json.dumps(small))
     quick = FinetuneConfig(loss="batch_all_triplet", lr=1e-3, epochs=1, batch_size=8, seed=0)

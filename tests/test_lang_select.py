@@ -1,11 +1,11 @@
-"""lang.select's rule for the chosen fine-tuning setting, and its reuse of an earlier run's rows."""
+"""lang.tools.select's rule for the chosen fine-tuning setting, and its reuse of an earlier run's rows."""
 
 from __future__ import annotations
 
 import json
 
 from lang.finetune import SCALE_BEFORE, FinetuneConfig
-from lang.select import ACCURACY_SLACK, _label, _reusable, choose
+from lang.tools.select import ACCURACY_SLACK, _label, _reusable, choose
 
 
 def _row(acc, sil, secs=10.0):
@@ -34,6 +34,6 @@ def test_new_fields_stay_out_of_old_configs_and_labels():
     old = FinetuneConfig(loss="mnrl_distinct", lr=2e-4, scale=SCALE_BEFORE)
     assert "scale" not in old.asdict() and "negatives" not in old.asdict()  # cache keys of earlier routers hold
     assert FinetuneConfig(loss="mnrl_distinct", scale=5.0).asdict()["scale"] == 5.0
-    assert FinetuneConfig() == FinetuneConfig(loss="mnrl_distinct", lr=5e-4, scale=5.0)  # lang.select's choice
+    assert FinetuneConfig() == FinetuneConfig(loss="mnrl_distinct", lr=5e-4, scale=5.0)  # lang.tools.select's choice
     assert _label(FinetuneConfig(loss="mnrl_distinct", lr=5e-4, scale=5.0)).endswith("scale 5")
     assert "scale" not in _label(old)

@@ -14,7 +14,7 @@
   objects not on the desk), written apart from the train set, for calibrating a better gate.
   Not used by today's gate: calibrated on them too, the nearest-phrasing gate's threshold rises
   from 0.598 to 0.783 and it rejects about one held-out in-domain phrasing in five (measured
-  with ``python -m lang.report --ood-train`` pointing at both; see lang/README.md).
+  with ``python -m lang.tools.report --ood-train`` pointing at both; see lang/README.md).
 - ``test_independent.json``: a second test set, ``{task: [phrasing, ...]}``, 185 phrasings written
   by someone who saw only the task list and the task descriptions, never ``train.json`` (exact
   duplicates of train or test phrasings were then dropped). Reporting only.

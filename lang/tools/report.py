@@ -1,4 +1,4 @@
-"""The clustering report: ``python -m lang.report [--encoder minilm] [--encoder PATH] ...``.
+"""The clustering report: ``python -m lang.tools.report [--encoder minilm] [--encoder PATH] ...``.
 
 For each encoder, raw and fine-tuned: K-Means (k = number of tasks) on the train embeddings and
 its silhouette / ARI / NMI against the task labels, routing accuracy on train and on the
@@ -283,7 +283,7 @@ def write_markdown(rows: list[dict], command: str, out: Path, meta: dict) -> Non
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m lang.report", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python -m lang.tools.report", description=__doc__.split("\n\n")[0])
     p.add_argument("--encoder", action="append", default=None,
                    help="encoder name or local folder; repeat for several (default: minilm)")
     p.add_argument("--variants", default="raw,finetuned", help="comma list of raw, finetuned (default both)")
@@ -301,7 +301,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rebuild", action="store_true", help="refit routers even if cached (times then are this run's)")
     p.add_argument("--seed", type=int, default=0)
     a = p.parse_args(argv)
-    command = " ".join(["python -m lang.report", *(shlex.quote(x) for x in (argv if argv is not None else sys.argv[1:]))])
+    command = " ".join(["python -m lang.tools.report", *(shlex.quote(x) for x in (argv if argv is not None else sys.argv[1:]))])
     variants = [v.strip() for v in a.variants.split(",") if v.strip()]
     bad = sorted(set(variants) - {"raw", "finetuned"})
     if bad:

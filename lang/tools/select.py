@@ -1,6 +1,6 @@
 """Pick fine-tuning settings by cross-validation on the train phrasings only.
 
-``python -m lang.select [--encoder minilm] [--folds 3] [--out results/lang]`` runs every
+``python -m lang.tools.select [--encoder minilm] [--folds 3] [--out results/lang]`` runs every
 candidate in ``CANDIDATES`` (plus the raw encoder as a baseline) through
 :func:`lang.crossval.cross_validate` and writes ``finetune_selection.md`` / ``.json``: held-out
 routing accuracy, ARI / NMI / silhouette of K-Means on each fold's train part, and fine-tuning
@@ -78,7 +78,7 @@ def _reusable(path: Path, encoder_id: str, train_sha: str, folds: int, seed: int
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m lang.select", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python -m lang.tools.select", description=__doc__.split("\n\n")[0])
     p.add_argument("--encoder", default=DEFAULT_ENCODER, help="'minilm' or a local model folder")
     p.add_argument("--instructions", default=str(TRAIN_PATH))
     p.add_argument("--folds", type=int, default=3)
@@ -90,7 +90,7 @@ def main(argv: list[str] | None = None) -> int:
     a = p.parse_args(argv)
     if a.limit is not None and a.limit < 1:
         p.error(f"--limit must be >= 1, got {a.limit}")
-    command = " ".join(["python -m lang.select", *(shlex.quote(x) for x in (argv if argv is not None else sys.argv[1:]))])
+    command = " ".join(["python -m lang.tools.select", *(shlex.quote(x) for x in (argv if argv is not None else sys.argv[1:]))])
 
     train = load_train(a.instructions)
     ood = load_ood(OOD_TRAIN_PATH)
