@@ -33,7 +33,7 @@ from typing import Any
 
 # field -> values tried beside the base's own; the fields the `ours` preset chose by looking at D first
 GRID: dict[str, tuple] = {
-    "switch_margin": (0.0, 0.1),
+    "switch_margin": (0.0, 0.1, 0.2),  # 0.2 added after 0.1 beat the base (the grid's edge)
     "lost_search": (False,),
     "min_remaining": (0, 16),
     "give_up": (0, 6),
