@@ -10,7 +10,7 @@ are the old behaviour), so older folders still resume.
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, fields
 from typing import Any
 
 
@@ -36,7 +36,6 @@ class RunConfig:
     search_scenes: tuple[str, ...] | None = None
     search_live_scene: bool = False
     instructions: str = "test"
-    extra: dict = field(default_factory=dict, compare=False)  # unknown keys of an old file, kept as read
 
     def __post_init__(self) -> None:
         for name in ("tasks", "search_scenes"):
@@ -46,7 +45,6 @@ class RunConfig:
 
     def as_json(self) -> dict[str, Any]:
         d = asdict(self)
-        d.pop("extra")
         for name in ("tasks", "search_scenes"):
             if d[name] is not None:
                 d[name] = list(d[name])
@@ -56,7 +54,7 @@ class RunConfig:
     def from_json(cls, d: dict[str, Any]) -> "RunConfig":
         from policy.config import SearchConfig
 
-        names = {f.name for f in fields(cls)} - {"extra"}
+        names = {f.name for f in fields(cls)}
         known = {k: v for k, v in d.items() if k in names}
         if isinstance(known.get("search_config"), dict):  # options added since: their defaults are the old behaviour
             known["search_config"] = {**SearchConfig().as_dict(), **known["search_config"]}
@@ -65,7 +63,7 @@ class RunConfig:
         absent = sorted(required - set(known))
         if absent:
             raise ValueError(f"not a policy.eval config (missing {', '.join(absent)})")
-        return cls(**known, extra={k: v for k, v in d.items() if k not in names})
+        return cls(**known)  # keys this version does not know are not settings of the run
 
     def differences(self, other: "RunConfig") -> list[str]:
         """The fields whose values differ (as JSON sees them), sorted; [] for the same run."""
