@@ -65,7 +65,7 @@ def outcomes(out: Path, folds=FOLDS, protocols=PROTOCOLS) -> dict[str, bool]:
 
 
 def _rate(wins: int, n: int) -> dict[str, Any]:
-    from policy.summary import wilson
+    from policy.stats import wilson
 
     return {"successes": wins, "episodes": n, "rate": wins / n if n else None, "ci95": list(wilson(wins, n))}
 

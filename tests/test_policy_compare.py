@@ -96,3 +96,40 @@ def test_label_names_a_row_and_two_runs_under_one_name_are_refused(tmp_path):
     text = md.read_text()
     assert "| fastsam (first weights) | 25.0 % [" in text and "| fastsam | 75.0 % [" in text
     assert f"'fastsam (first weights)={old}'" in text  # the command quotes the label: copy-pasteable
+
+
+def test_paired_tests_on_shared_episodes_with_holm_and_bootstrap(tmp_path):
+    from policy.stats import mcnemar
+    from policy.tools.compare import pairs_table, paired_tests
+
+    tasks = ["open_drawer", "close_drawer"]
+
+    def row(i, ok, c=None):
+        return {**_row(i, ok, c), "tasks": [tasks[i // 20]]}
+
+    # 40 rollouts (20 per task): hsv wins 30, oracle all 40, fastsam equals hsv; ids 0-19 open_drawer
+    hsv = _run(tmp_path / "h", "hsv", "tasks", 20, [row(i, i % 4 != 0) for i in range(40)], tasks)
+    ora = _run(tmp_path / "o", "oracle", "tasks", 20, [row(i, True) for i in range(40)], tasks)
+    fsm = _run(tmp_path / "f", "fastsam", "tasks", 20, [row(i, i % 4 != 0) for i in range(40)], tasks)
+    pairs = {(p["a"], p["b"]): p for p in paired_tests(compare([hsv, ora, fsm], {"tasks": 20}))}
+    assert set(pairs) == {("hsv", "fastsam"), ("hsv", "oracle"), ("fastsam", "oracle")}
+    ho = pairs[("hsv", "oracle")]
+    assert (ho["paired"], ho["only_a"], ho["only_b"]) == (40, 0, 10) and ho["diff"] == pytest.approx(0.25)
+    assert ho["p"] == pytest.approx(mcnemar([True] * 30 + [False] * 10, [True] * 40)["p"]) == pytest.approx(2 * 0.5 ** 10)
+    # Holm over three pairs: the smallest p times 3, the ties with no discordant pair stay at 1
+    assert ho["p_holm"] == pytest.approx(min(1.0, 3 * ho["p"])) and ho["significant"]
+    assert pairs[("hsv", "fastsam")]["p"] == 1.0 and not pairs[("hsv", "fastsam")]["significant"]
+    assert [g["task"] for g in ho["tasks"]] == ["open_drawer", "close_drawer"] and ho["tasks"][0]["n"] == 20
+
+    # chains: oracle completes one more task than hsv on every shared chain
+    ch = [_run(tmp_path / "hc", "hsv", "chains", 30, [row(i % 20, True, 1 + i % 3) for i in range(30)]),
+          _run(tmp_path / "oc", "oracle", "chains", 30, [row(i % 20, True, 2 + i % 3) for i in range(30)])]
+    for r in ch:  # ids must be unique per run: rewrite them 0..29
+        lines = [json.loads(x) for x in (r / "episodes.jsonl").read_text().splitlines()[:-1]]
+        (r / "episodes.jsonl").write_text("".join(json.dumps({**x, "id": k}) + "\n" for k, x in enumerate(lines)))
+    (pc,) = paired_tests(compare(ch, {"chains": 30}))
+    assert pc["avg_len_diff"] == pytest.approx(1.0) and pc["avg_len_ci"] == [pytest.approx(1.0), pytest.approx(1.0)]
+    assert pc["avg_len_significant"] and pc["avg_len_confidence"] == pytest.approx(0.95)
+    text = pairs_table(list(pairs.values()) + [pc])
+    assert "| tasks | hsv vs oracle | 40 | 0 / 10 | +25.0 points |" in text and "| hsv vs oracle | 30 | +1.00 |" in text
+    assert "open_drawer 15/20 of 20" in text

@@ -10,7 +10,8 @@ import pytest
 from policy import eval as ev
 from policy.index import build_index
 from policy.protocols import episodes
-from policy.summary import summarize, wilson
+from policy.stats import wilson
+from policy.summary import summarize
 from sim.dataset import CalvinSplit
 from tests.cli_helpers import exit_code
 

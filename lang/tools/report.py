@@ -32,16 +32,12 @@ PAPER = {"silhouette": 0.943, "ari": 1.0, "nmi": 1.0}
 
 
 def wilson(k: int, n: int) -> list[float]:
-    from statistics import NormalDist
-
+    """95 % Wilson score interval of k successes in n (statsmodels)."""
     if n == 0:
         return [0.0, 1.0]
-    z = NormalDist().inv_cdf(0.975)
-    p = k / n
-    d = 1 + z * z / n
-    c = (p + z * z / (2 * n)) / d
-    h = z * ((p * (1 - p) / n + z * z / (4 * n * n)) ** 0.5) / d
-    return [max(0.0, c - h), min(1.0, c + h)]
+    from statsmodels.stats.proportion import proportion_confint
+
+    return [float(v) for v in proportion_confint(k, n, alpha=0.05, method="wilson")]
 
 
 def held_out_set(router, sets: dict[str, dict]) -> dict:

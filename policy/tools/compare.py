@@ -25,13 +25,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import shlex
 import sys
 from pathlib import Path
 from typing import Any
 
-from policy.summary import wilson
+from policy.stats import mean_ci, wilson
 
 PROTOCOLS = ("tasks", "neutral", "chains")
 DEFAULT_SUBSET = {"tasks": 3, "neutral": 100, "chains": 50}
@@ -108,12 +107,99 @@ def summarize_subset(cfg: dict, rows: list[dict], k: int) -> dict[str, Any]:
     if cfg["protocol"] == "chains":
         lengths = [int(r["completed"]) for r in picked]
         mean = sum(lengths) / n if n else 0.0
-        sd = math.sqrt(sum((x - mean) ** 2 for x in lengths) / (n - 1)) if n > 1 else 0.0
-        half = 1.959964 * sd / math.sqrt(n) if n else 0.0
+        lo, hi = mean_ci(lengths)
         out["avg_len"] = mean
-        out["avg_len_ci95"] = [max(0.0, mean - half), mean + half]
+        out["avg_len_ci95"] = [max(0.0, lo), hi]
         out["rates"] = [sum(x >= j for x in lengths) / n if n else 0.0 for j in range(1, 6)]
+    # per episode id: (success, tasks completed in a row, first task), for the paired tests
+    out["_outcomes"] = {r["id"]: (bool(r["success"]), int(r.get("completed", int(bool(r["success"])))), (r.get("tasks") or [None])[0]) for r in picked}
     return out
+
+
+def paired_tests(summaries: list[dict]) -> list[dict]:
+    """Every pair of runs of a protocol on the episodes both hold: an exact McNemar test of success
+    (p Holm-adjusted over the protocol's pairs) and, for chains, a paired bootstrap interval of the
+    difference in average length (confidence widened by Bonferroni over the pairs). ``b - a``."""
+    from itertools import combinations
+
+    from policy.stats import ALPHA, adjust, mcnemar, paired_bootstrap
+
+    out: list[dict] = []
+    for protocol in PROTOCOLS:
+        group = [s for s in summaries if s["protocol"] == protocol and s["episodes"]]
+        rows = []
+        for a, b in combinations(group, 2):
+            ids = sorted(set(a["_outcomes"]) & set(b["_outcomes"]))
+            if not ids:
+                continue
+            oa, ob = a["_outcomes"], b["_outcomes"]
+            m = mcnemar([oa[i][0] for i in ids], [ob[i][0] for i in ids])
+            row = {"protocol": protocol, "a": a["segmenter"], "b": b["segmenter"], "paired": len(ids),
+                   "only_a": m["only_a"], "only_b": m["only_b"],
+                   "diff": (m["only_b"] - m["only_a"]) / len(ids), "p": m["p"], "tasks": _task_gaps(ids, oa, ob)}
+            rows.append(row)
+        for row, q in zip(rows, adjust([r["p"] for r in rows])):
+            row["p_holm"] = q
+            row["significant"] = q < ALPHA
+        if protocol == "chains" and rows:
+            level = 1 - ALPHA / len(rows)
+            by = {s["segmenter"]: s for s in group}
+            for row in rows:
+                oa, ob = by[row["a"]]["_outcomes"], by[row["b"]]["_outcomes"]
+                ids = sorted(set(oa) & set(ob))
+                bs = paired_bootstrap([ob[i][1] for i in ids], [oa[i][1] for i in ids], confidence=level)
+                row["avg_len_diff"] = bs["diff"]
+                row["avg_len_ci"] = bs["ci95"]
+                row["avg_len_confidence"] = level
+                row["avg_len_significant"] = not bs["ci95"][0] <= 0.0 <= bs["ci95"][1]
+        out += rows
+    return out
+
+
+def _task_gaps(ids: list[int], oa: dict, ob: dict, top: int = 3) -> list[dict]:
+    """The (first) tasks on which two runs' success differs most over the shared episodes."""
+    from sim.tasks import TASKS
+
+    per: dict[str, list[int]] = {}
+    for i in ids:
+        t = per.setdefault(oa[i][2], [0, 0, 0])
+        t[0] += 1
+        t[1] += oa[i][0]
+        t[2] += ob[i][0]
+    gaps = [{"task": t, "n": n, "a": sa, "b": sb} for t, (n, sa, sb) in per.items() if sa != sb and t is not None]
+    order = {t: k for k, t in enumerate(TASKS)}
+    gaps.sort(key=lambda g: (-abs(g["b"] - g["a"]) / g["n"], order.get(g["task"], len(order)), g["task"]))
+    return gaps[:top]
+
+
+def pairs_table(pairs: list[dict]) -> str:
+    """The paired tests as Markdown: success (McNemar) rows, chains' average length rows, and the tasks
+    where each pair differs most."""
+    if not pairs:
+        return ""
+    lines = ["| protocol | a vs b | paired episodes | a only / b only | b - a | p (exact McNemar) | Holm p | significant |",
+             "|---|---|---|---|---|---|---|---|"]
+    for r in pairs:
+        lines.append(f"| {r['protocol']} | {r['a']} vs {r['b']} | {r['paired']} | {r['only_a']} / {r['only_b']} | "
+                     f"{100 * r['diff']:+.1f} points | {r['p']:.2g} | {r['p_holm']:.2g} | "
+                     f"{'**yes**' if r['significant'] else 'no'} |")
+    chains = [r for r in pairs if "avg_len_diff" in r]
+    if chains:
+        level = chains[0]["avg_len_confidence"]
+        lines += ["", f"Chains' average length, b - a, with a paired bootstrap interval (BCa) at {100 * level:.1f} % "
+                      f"(95 % widened by Bonferroni over {len(chains)} pairs):", "",
+                  "| a vs b | paired chains | b - a | interval | significant |", "|---|---|---|---|---|"]
+        for r in chains:
+            lo, hi = r["avg_len_ci"]
+            lines.append(f"| {r['a']} vs {r['b']} | {r['paired']} | {r['avg_len_diff']:+.2f} | [{lo:+.2f}, {hi:+.2f}] | "
+                         f"{'**yes**' if r['avg_len_significant'] else 'no'} |")
+    gaps = [r for r in pairs if r["protocol"] in ("tasks", "neutral") and r["tasks"]]
+    if gaps:
+        lines += ["", "Tasks where two segmenters differ most (successes of a / b over the shared episodes of that task):", ""]
+        for r in gaps:
+            cells = ", ".join(f"{g['task']} {g['a']}/{g['b']} of {g['n']}" for g in r["tasks"])
+            lines.append(f"- {r['protocol']}, {r['a']} vs {r['b']}: {cells}")
+    return "\n".join(lines) + "\n"
 
 
 def split_label(arg: str | Path) -> tuple[str | None, str | Path]:
@@ -274,9 +360,14 @@ def main(argv=None) -> int:
             f"{subset.get('chains', '-')} chains (search `{summaries[0]['search']}`, seed {summaries[0]['seed']}); "
             f"95 % intervals in brackets.\n\n" + table(summaries, subset).rstrip()
             + f"\n\n![the segmenters side by side on the shared subset]({png.name})\n")
+    pairs = paired_tests(summaries)
+    if pairs:
+        text += ("\nPaired tests on the same episodes (b - a; success: exact McNemar test, p adjusted by Holm over "
+                 "the pairs of each protocol):\n\n" + pairs_table(pairs))
     out.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out, "# Segmenters compared on a shared subset (scene D)\n\n" + text)
-    atomic_write_text(out.with_suffix(".json"), json.dumps(summaries, indent=1))
+    kept = [{k: v for k, v in x.items() if k != "_outcomes"} for x in summaries]
+    atomic_write_text(out.with_suffix(".json"), json.dumps({"runs": kept, "pairs": pairs}, indent=1))
     chart(summaries, subset, png)
     if args.readme:
         import os

@@ -80,16 +80,14 @@ def settings(base: str, fields, references) -> list[dict[str, Any]]:
 
 def mcnemar(a: dict[str, bool], b: dict[str, bool]) -> dict[str, Any]:
     """Paired comparison of two settings on the episodes both finished: b's success minus a's, the
-    discordant counts and McNemar's exact two-sided p (a binomial test on the discordant pairs)."""
-    from scipy.stats import binomtest
+    discordant counts and McNemar's exact two-sided p (``policy.stats.mcnemar``)."""
+    from policy.stats import mcnemar as exact_mcnemar
 
+    m = exact_mcnemar(a, b)
     keys = sorted(set(a) & set(b))
-    only_a = sum(a[k] and not b[k] for k in keys)
-    only_b = sum(b[k] and not a[k] for k in keys)
-    n = len(keys)
-    p = binomtest(min(only_a, only_b), only_a + only_b, 0.5).pvalue if only_a + only_b else 1.0
+    n = m["n"]
     return {"paired": n, "diff": (sum(b[k] for k in keys) - sum(a[k] for k in keys)) / n if n else None,
-            "only_base": only_a, "only_this": only_b, "p": float(p)}
+            "only_base": m["only_a"], "only_this": m["only_b"], "p": m["p"]}
 
 
 def _status(folder: Path) -> dict[str, Any] | None:
