@@ -288,13 +288,23 @@ def main(argv=None) -> int:
     from policy.search_policy import searched_scenes
     from sim.cache import atomic_write_text
 
-    index = build_index(data, args.segmenter, workers=args.workers, executor=args.executor, address=args.address)
     try:
-        searched = searched_scenes(index, scene, search_scenes, search_live=args.search_live_scene)
         eps = episodes(args.protocol, n, args.seed, data, _instructions(args.instructions), tasks, scene)
     except ValueError as e:
         return _fail(str(e))
     routes = _routes(eps, args.routing)
+    # the tasks protocol on a few tasks indexes only the windows of the tasks its instructions route to
+    needed = None
+    if args.protocol == "tasks" and tasks:
+        from policy.index import with_block_variants
+
+        needed = with_block_variants(sorted({t for t in routes.values() if t != "unknown"}) or list(tasks))
+    try:
+        index = build_index(data, args.segmenter, tasks=needed, workers=args.workers, executor=args.executor,
+                            address=args.address)
+        searched = searched_scenes(index, scene, search_scenes, search_live=args.search_live_scene)
+    except ValueError as e:
+        return _fail(str(e))
     out.mkdir(parents=True, exist_ok=True)
     if not cfg_path.is_file():
         atomic_write_text(cfg_path, json.dumps(config, indent=1) + "\n")

@@ -191,15 +191,36 @@ def write_index(folder: Path, windows: list[IndexedWindow], arrays: dict[str, np
     os.replace(tmp, folder)
 
 
-def build_index(data_root: str | os.PathLike, segmenter_spec: str, *, workers: int = 1, cache: Path | None = None,
-                quiet: bool = False, executor: str = "local", address: str | None = None) -> "MaskIndex":
+def with_block_variants(tasks) -> list[str]:
+    """``tasks`` plus, for each task that names a block, the same task with every other colour (the
+    policy may match a live block to another colour of the same size in a searched scene)."""
+    from sim.tasks import TASKS, task_block
+
+    out = set(tasks)
+    for t in tasks:
+        named = task_block(t)
+        if named is not None:
+            out.update(t.replace(f"_{named}_", f"_{c}_") for c in BLOCK_COLORS)
+    return [t for t in TASKS if t in out] + sorted(out - set(TASKS))
+
+
+def build_index(data_root: str | os.PathLike, segmenter_spec: str, *, tasks=None, workers: int = 1,
+                cache: Path | None = None, quiet: bool = False, executor: str = "local",
+                address: str | None = None) -> "MaskIndex":
     """Load the index of ``data_root``'s training split for ``segmenter_spec``, building it if needed.
-    Chunks are built by ``sim.executor`` (local processes, or Ray: then the data set and the cache
-    must be on a file system every node sees)."""
+
+    ``tasks``: index only these tasks' windows (a run that evaluates a few tasks waits only for
+    theirs); None: every window. Windows are segmented in chunks of one task each, kept under
+    ``<key>.partial/`` until the full index is assembled, so a killed build resumes and an index of
+    other tasks later reuses what was built. A task subset whose full index exists gets the full one.
+    Rows are ordered by task (sim.tasks order), then by data order. Chunks are built by
+    ``sim.executor`` (local processes, or Ray: then the data set and the cache must be on a file
+    system every node sees)."""
     from segmenters.registry import from_spec
     from sim.cache import cache_dir
     from sim.dataset import CalvinSplit
     from sim.scene_spec import load_scene
+    from sim.tasks import TASKS
 
     split_dir = Path(data_root) / "training"
     split = CalvinSplit(split_dir)
@@ -207,36 +228,54 @@ def build_index(data_root: str | os.PathLike, segmenter_spec: str, *, workers: i
     ident = segmenter_identity(segmenter)
     key = index_key(split_dir, ident)
     root = Path(cache) if cache else cache_dir() / "index"
-    folder = root / key
+    full_folder = root / key
+    every = [w for w in split.windows if w.scene is not None]
+    if not every:
+        raise ValueError(f"{split_dir} has no annotated windows with a known scene (scene_info.npy)")
+    present = {w.task for w in every}
+    order = [t for t in TASKS if t in present] + sorted(present - set(TASKS))
+    chosen = order
+    if tasks is not None:
+        asked = list(dict.fromkeys(tasks))
+        unknown = [t for t in asked if t not in present]
+        if unknown:
+            raise ValueError(f"task(s) {', '.join(unknown)} have no annotated window in {split_dir}; "
+                             f"its tasks: {', '.join(order)}")
+        chosen = [t for t in order if t in set(asked)]
+    if (full_folder / "meta.json").is_file():
+        return MaskIndex(full_folder)
+    full = chosen == order
+    folder = full_folder if full else root / f"{key}-{hashlib.sha256(','.join(chosen).encode()).hexdigest()[:8]}"
     if (folder / "meta.json").is_file():
         return MaskIndex(folder)
-    windows = [w for w in split.windows if w.scene is not None]
-    if not windows:
-        raise ValueError(f"{split_dir} has no annotated windows with a known scene (scene_info.npy)")
-    scenes = sorted({w.scene for w in windows})
+    by_task = {t: [w for w in every if w.task == t] for t in chosen}
+    windows = [w for t in chosen for w in by_task[t]]
+    scenes = sorted({w.scene for w in every})
     scene_sizes = {s: load_scene(s).block_sizes for s in scenes}
     partial = root / f"{key}.partial"
     partial.mkdir(parents=True, exist_ok=True)
     scene_of = {w.start: w.scene for w in windows}
     jobs, chunks = [], []
-    for c, lo in enumerate(range(0, len(windows), CHUNK_WINDOWS)):
-        path = partial / f"chunk_{c:05d}.npz"
-        chunks.append(path)
-        if not path.is_file():
-            jobs.append((str(split_dir), segmenter_spec, scene_of, windows[lo:lo + CHUNK_WINDOWS], path))
+    for t in chosen:
+        for c, lo in enumerate(range(0, len(by_task[t]), CHUNK_WINDOWS)):
+            path = partial / f"{t}-{c:04d}.npz"
+            chunks.append(path)
+            if not path.is_file():
+                jobs.append((str(split_dir), segmenter_spec, scene_of, by_task[t][lo:lo + CHUNK_WINDOWS], path))
     from tqdm import tqdm
 
     bar = tqdm(total=len(windows), initial=len(windows) - sum(len(j[3]) for j in jobs), unit="window",
-               desc=f"mask index ({segmenter.label()})", disable=quiet)
+               desc=f"mask index ({segmenter.label()}{'' if full else f', {len(chosen)} tasks'})", disable=quiet)
     from sim.executor import parallel_map
 
     for n in parallel_map(_build_chunk, jobs, workers=workers, executor=executor, address=address):
         bar.update(n)
     bar.close()
     meta = {"version": FORMAT_VERSION, "key": key, "data": str(Path(data_root).resolve()), "segmenter": ident,
-            "spec": segmenter_spec, "windows": len(windows), "scenes": scenes}
+            "spec": segmenter_spec, "windows": len(windows), "scenes": scenes, "tasks": None if full else chosen}
     _assemble(folder, chunks, windows, scene_sizes, meta)
-    shutil.rmtree(partial, ignore_errors=True)
+    if full:
+        shutil.rmtree(partial, ignore_errors=True)
     return MaskIndex(folder)
 
 

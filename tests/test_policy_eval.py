@@ -52,11 +52,44 @@ def test_index_build_resumes_from_finished_chunks(tiny, tmp_path, monkeypatch):
     with pytest.raises(KeyboardInterrupt):
         build_index(root, "hsv", cache=tmp_path, quiet=True)
     (partial,) = tmp_path.glob("*.partial")
-    assert [p.name for p in partial.iterdir()] == ["chunk_00000.npz"]
+    first = calls[0][4].name
+    assert [p.name for p in partial.iterdir()] == [first]
     monkeypatch.setattr(pi, "_build_chunk", lambda job: calls.append(job) or real(job))
     ix = build_index(root, "hsv", cache=tmp_path, quiet=True)
-    assert len(calls) == 2 and calls[1][4].name == "chunk_00001.npz"  # only the missing chunk was built
+    assert len(calls) == 2 and calls[1][4].name != first  # only the missing chunk was built
     assert len(ix) == 2 and not partial.exists()
+
+
+def test_an_index_of_some_tasks_builds_only_theirs_and_the_full_one_reuses_it(tiny, tmp_path, monkeypatch):
+    import policy.index as pi
+
+    root, _ = tiny
+    tasks = sorted({w.task for w in CalvinSplit(root / "training").windows})
+    assert len(tasks) == 2
+    real, calls = pi._build_chunk, []
+    monkeypatch.setattr(pi, "_build_chunk", lambda job: calls.append(job) or real(job))
+    some = build_index(root, "hsv", tasks=[tasks[1]], cache=tmp_path, quiet=True)
+    assert [w.task for w in some.windows] == [tasks[1]] and some.meta["tasks"] == [tasks[1]]
+    assert len(calls) == 1 and {w.task for w in calls[0][3]} == {tasks[1]}
+    assert build_index(root, "hsv", tasks=[tasks[1]], cache=tmp_path, quiet=True).folder == some.folder  # cached
+    full = build_index(root, "hsv", cache=tmp_path, quiet=True)
+    assert len(calls) == 2 and {w.task for w in calls[1][3]} == {tasks[0]}  # the other task only
+    assert full.folder != some.folder and full.meta["tasks"] is None and len(full) == 2
+    mine = full.windows_for(tasks[1])[0]
+    w = full.windows[mine]
+    assert np.array_equal(full.static_bits[w.row:w.row + w.length], some.static_bits[:w.length])
+    # with the full index built, a subset request gets it (it holds every task)
+    assert build_index(root, "hsv", tasks=[tasks[0]], cache=tmp_path, quiet=True).folder == full.folder
+    with pytest.raises(ValueError, match=r"task\(s\) open_window have no annotated window .* its tasks: "):
+        build_index(root, "hsv", tasks=["open_window"], cache=tmp_path, quiet=True)
+
+
+def test_block_variants_of_tasks():
+    from policy.index import with_block_variants
+
+    assert with_block_variants(["open_drawer", "lift_red_block_slider"]) == [
+        "open_drawer", "lift_red_block_slider", "lift_blue_block_slider", "lift_pink_block_slider"]
+    assert with_block_variants(["stack_block"]) == ["stack_block"]
 
 
 def test_task_protocol_episodes_start_from_unseen_scene_d_demonstrations(tiny):

@@ -117,12 +117,18 @@ def collect_results(runs: Path, sets: list[dict], segmenter: str, seed: int, kep
     return out
 
 
+# sha-256 (lang.instructions.fingerprint) of lang/data/train.json up to commit fc1f829 (559 phrasings)
+LEGACY_INSTRUCTIONS = "4dbaa069d6ae694e46a07c603d4dbabdec9b20911458ffd6410a03cdef2f3b3e"
+
+
 def kept_rows(json_path: Path, protocol: dict) -> dict[str, dict]:
     """spec -> row of the report at ``json_path`` when it was made with the same ``protocol``."""
     if not json_path.is_file():
         return {}
     old = json.loads(json_path.read_text())
-    theirs, ours = old.get("protocol") or {}, dict(protocol)
+    theirs, ours = dict(old.get("protocol") or {}), dict(protocol)
+    # reports from before the train phrasings were fingerprinted were all made with this train.json
+    theirs.setdefault("instructions", LEGACY_INSTRUCTIONS)
     if theirs.get("data_identity") is None or ours.get("data_identity") is None:
         theirs, ours = {k: v for k, v in theirs.items() if k != "data_identity"}, \
                        {k: v for k, v in ours.items() if k != "data_identity"}
@@ -320,9 +326,12 @@ def main(argv=None) -> int:
     from policy.index import split_identity
 
     training = Path(args.data) / "training"
+    from lang.instructions import fingerprint, load_train
+
     protocol = {"segmenter": args.segmenter, "tasks_per": args.tasks_per, "neutral": args.neutral, "seed": args.seed,
                 "folds": args.folds, "protocols": args.protocols, "tasks": args.tasks, "max_steps": args.max_steps,
-                "data_identity": split_identity(training) if training.is_dir() else None}
+                "data_identity": split_identity(training) if training.is_dir() else None,
+                "instructions": fingerprint(load_train())}  # validation episodes draw train phrasings
     kept = kept_rows(md.with_suffix(".json"), protocol)
 
     def write() -> tuple[dict, dict | None]:
