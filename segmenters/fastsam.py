@@ -33,6 +33,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from segmenters.base import VIEWS, Option, Query, Requirements, Segmenter, check_image
+from segmenters.runtimes import PRECISIONS, RUNTIMES
 from sim.tasks import OBJECTS
 
 WEIGHTS_DIR = Path(__file__).with_name("weights")
@@ -43,6 +44,8 @@ EXPECTED = ("a FastSAM / YOLO-seg checkpoint (.pt) that ultralytics' FastSAM loa
 CLIP_HELP = ("text prompts through ultralytics need OpenAI's CLIP: install the clip package "
              "(pip install git+https://github.com/ultralytics/CLIP.git) and pass clip=/path/to/ViT-B-32.pt")
 _CACHE_SIZE = 32
+# measured side by side on one thread (python -m segmenters.tools.bench_runtime, results/performance.md)
+DEFAULT_RUNTIME = "openvino"  # f32: 1.34x torch, masks equal to torch on all 240 x 9 x 2 queries
 
 
 # ----------------------------------------------------------------------- ultralytics offline
@@ -146,6 +149,55 @@ def result_masks(result, shape: tuple[int, int]) -> np.ndarray:
     return masks[masks.any(axis=(1, 2))]
 
 
+def exported_model(weights_path: Path, weights_digest: str, runtime: str, imgsz: int, precision: str = "f32"):
+    """ultralytics ``FastSAM`` on an ONNX or OpenVINO export of ``weights_path`` at ``imgsz`` (made once
+    and cached), its session pinned to one thread (and, for OpenVINO, ``precision``)."""
+    import ultralytics
+
+    from segmenters.runtimes import cached_export, onnx_session, openvino_config
+
+    setup_ultralytics()
+    from ultralytics import FastSAM
+
+    def make(tmp: Path) -> None:
+        import warnings
+
+        src = tmp / "model.pt"
+        shutil.copyfile(weights_path, src)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # torch.jit tracing's deprecation notes
+            FastSAM(str(src)).export(format=runtime, imgsz=imgsz, batch=1, device="cpu", dynamic=False,
+                                     **({"simplify": True} if runtime == "onnx" else {}), verbose=False)
+        src.unlink()
+
+    import logging
+
+    from ultralytics.utils import LOGGER
+
+    level = LOGGER.level
+    LOGGER.setLevel(logging.WARNING)  # export and load talk a lot; failures still raise
+    try:
+        folder = cached_export(f"fastsam-{weights_digest}-{runtime}-{imgsz}-ul{ultralytics.__version__}", make)
+        target = folder / "model.onnx" if runtime == "onnx" else folder / "model_openvino_model"
+        model = FastSAM(str(target))
+        # ultralytics builds its runtime session at the first predict; then it is replaced by one on one thread
+        predict(model, [np.zeros((imgsz, imgsz, 3), np.uint8)], imgsz=imgsz, conf=0.25, iou=0.7)
+    finally:
+        LOGGER.setLevel(level)
+    backend = model.predictor.model.backend
+    if runtime == "onnx":
+        backend.session = onnx_session(target)
+    else:
+        from functools import partial
+
+        import openvino as ov
+
+        core = ov.Core()
+        backend.compile_model = partial(core.compile_model, device_name="CPU", config=openvino_config(precision))
+        backend.ov_compiled_model = backend.compile_model(core.read_model(str(target / "model.xml")))
+    return model
+
+
 class FastSAMSegmenter(Segmenter):
     name = "fastsam"
     summary = ("ultralytics FastSAM (class-agnostic masks) + a language prompt scorer trained on A-C "
@@ -162,7 +214,12 @@ class FastSAMSegmenter(Segmenter):
                                 "the checkpoint's training size)"),
         Option("conf", float, 0.25, "FastSAM's confidence threshold for candidate masks"),
         Option("iou", float, 0.7, "FastSAM's NMS IoU threshold"),
-        Option("device", str, "cpu", "torch device: cpu, cuda, cuda:0, ..."),
+        Option("device", str, "cpu", "torch device: cpu, cuda, cuda:0, ... (runtime=torch only)"),
+        Option("runtime", str, DEFAULT_RUNTIME, "CPU inference runtime of the network: torch, onnx (ONNX Runtime) or "
+                                                "openvino, on one thread; exports are made once and cached",
+               choices=RUNTIMES),
+        Option("precision", str, "f32", "runtime=openvino only: f32, or bf16 (faster on CPUs with AMX / AVX512-BF16; "
+                                        "masks may differ from torch's)", choices=PRECISIONS),
         Option("clip", str, "", "path to a local OpenAI CLIP checkpoint (ViT-B-32.pt): prompt with ultralytics' own "
                                 "CLIP text prompt instead of the scorer (off by default; needs the clip package)"),
     )
@@ -200,6 +257,15 @@ class FastSAMSegmenter(Segmenter):
         self.clip_path = None
         if s["clip"]:
             self.clip_path = self._check_clip(s["clip"])
+        if s["runtime"] != "torch":
+            from segmenters.runtimes import check_runtime
+
+            check_runtime(s["runtime"], "fastsam")
+            if s["device"] != "cpu":
+                raise ValueError(f"fastsam: runtime={s['runtime']} runs on the CPU; device={s['device']} needs runtime=torch")
+        if s["precision"] != "f32" and s["runtime"] != "openvino":
+            raise ValueError(f"fastsam: precision={s['precision']} applies to runtime=openvino only (runtime={s['runtime']})")
+        self._exported: dict[str, Any] = {}
         self._cache: OrderedDict = OrderedDict()
         self._encoder = None
         self._predictor_cls = None
@@ -213,9 +279,20 @@ class FastSAMSegmenter(Segmenter):
         return out
 
     # -------------------------------------------------------------- prediction
+    def network(self, view: str):
+        """The ultralytics model that runs ``view``: the torch checkpoint, or its export for the runtime."""
+        runtime = self.settings["runtime"]
+        if runtime == "torch":
+            return self.model
+        if view not in self._exported:
+            self._exported[view] = exported_model(self.weights_path, self.weights_digest, runtime, self.imgsz[view],
+                                                  self.settings["precision"])
+        return self._exported[view]
+
     def _predict(self, images: Sequence[np.ndarray], view: str, **prompts) -> list:
         s = self.settings
-        return predict(self.model, images, imgsz=self.imgsz[view], conf=s["conf"], iou=s["iou"], device=s["device"],
+        model = self.model if "texts" in prompts else self.network(view)  # CLIP text prompts: the torch path
+        return predict(model, images, imgsz=self.imgsz[view], conf=s["conf"], iou=s["iou"], device=s["device"],
                        predictor=self._predictor_cls, **prompts)
 
     def candidates(self, images: np.ndarray, view: str) -> list[tuple[np.ndarray, np.ndarray]]:

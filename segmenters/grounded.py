@@ -37,6 +37,7 @@ import numpy as np
 from segmenters.base import VIEWS, Option, Query, Requirements, Segmenter, check_image
 from segmenters.box_mask import BOX_MASKS, BoxToMask
 from segmenters.grounded_sim import UNSEEN
+from segmenters.runtimes import PRECISIONS, RUNTIMES
 
 DEFAULT_BACKEND = "sim"
 DEFAULT_BOX_MASK = "auto"
@@ -45,6 +46,8 @@ GDINO_BOX_MASK = "grabcut"  # measured on ground-truth boxes with python -m segm
 # grabcut 0.869 / 0.882 (static / gripper IoU); scene D was not looked at for the choice
 SIM_BOX_MASK = {"static": "heat", "gripper": "grabcut"}
 GDINO_BOX_THRESHOLD = 0.35
+# measured side by side on one thread (python -m segmenters.tools.bench_runtime, results/performance.md)
+DEFAULT_RUNTIME = "openvino"  # f32: 1.32x torch, masks equal to torch on all 240 x 9 x 2 queries
 BOX_MASK_CHOICES = ("auto", "heat", *BOX_MASKS)
 GDINO_EXPECTED = ("a Grounding DINO checkpoint folder (config.json with model_type 'grounding-dino', the model "
                   "weights, and the processor's files: preprocessor / processor config and tokenizer), e.g. "
@@ -161,7 +164,8 @@ def _load_sim(settings: Mapping[str, Any]):
         raise ValueError(f"grounded: model={settings['model']!r} is a Grounding DINO folder, which backend 'sim' "
                          f"does not read; pass backend=gdino with it, or weights=PATH for a sim checkpoint")
     return SimGroundingBackend(settings["weights"], box_threshold=settings["box_threshold"],
-                               device=settings["device"], unseen=settings["unseen"])
+                               device=settings["device"], unseen=settings["unseen"], runtime=settings["runtime"],
+                               precision=settings["precision"])
 
 
 # the backend option's values -> loaders
@@ -199,6 +203,11 @@ class GroundedSegmenter(Segmenter):
         Option("fastsam_weights", str, "sim", "box_mask=fastsam: FastSAM checkpoint ('sim': the shipped one)"),
         Option("imgsz", int, 0, "backend gdino: resize images to this many pixels a side (0: the processor's own)"),
         Option("device", str, "cpu", "torch device: cpu, cuda, cuda:0, ..."),
+        Option("runtime", str, DEFAULT_RUNTIME, "backend sim: CPU inference runtime of the net: torch, onnx (ONNX "
+                                                "Runtime) or openvino, on one thread; exports are made once and cached",
+               choices=RUNTIMES),
+        Option("precision", str, "f32", "runtime=openvino only: f32, or bf16 (faster on CPUs with AMX / AVX512-BF16; "
+                                        "masks may differ from torch's)", choices=PRECISIONS),
     )
     requirements = Requirements(weights=("backend sim: segmenters/weights/grounded_sim.pt (shipped)",
                                          "backend gdino: a local Grounding DINO checkpoint folder (option model)",
@@ -220,6 +229,8 @@ class GroundedSegmenter(Segmenter):
             raise ValueError("grounded: prompt='probe' (phrasings never used in training) is for backend 'sim'")
         if s["backend"] != "sim" and s["unseen"] != "nearest":
             raise ValueError(f"grounded: unseen={s['unseen']!r} is for backend 'sim' (gdino reads the phrase itself)")
+        if s["backend"] != "sim" and (s["runtime"] not in (DEFAULT_RUNTIME, "torch") or s["precision"] != "f32"):
+            raise ValueError(f"grounded: runtime / precision are for backend 'sim' (gdino runs on torch)")
         if s["imgsz"] < 0:
             raise ValueError(f"grounded: imgsz={s['imgsz']} must be 0 (the processor's) or positive")
         if s["box_mask"] != "auto":

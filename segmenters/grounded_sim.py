@@ -248,12 +248,22 @@ class SimGroundingBackend:
     name = "sim"
 
     def __init__(self, weights: str = SHIPPED, *, box_threshold: float = -1.0, device: str = "cpu",
-                 unseen: str = "nearest") -> None:
+                 unseen: str = "nearest", runtime: str = "torch", precision: str = "f32") -> None:
         import torch
+
+        from segmenters.runtimes import PRECISIONS, check_runtime
 
         if unseen not in UNSEEN:
             raise ValueError(f"grounded: unseen={unseen!r} is not known; choose one of: {', '.join(UNSEEN)}")
         self.unseen = unseen
+        self.runtime = check_runtime(runtime, "grounded")
+        if precision not in PRECISIONS or (precision != "f32" and runtime != "openvino"):
+            raise ValueError(f"grounded: precision={precision!r} must be one of {', '.join(PRECISIONS)}, and other than "
+                             f"f32 only with runtime=openvino (runtime={runtime})")
+        if runtime != "torch" and device != "cpu":
+            raise ValueError(f"grounded: runtime={runtime} runs on the CPU; device={device} needs runtime=torch")
+        self.precision = precision
+        self._sessions: dict[tuple[int, int], Any] = {}
 
         torch.set_num_threads(1)
         self.path = resolve_weights(weights)
@@ -327,11 +337,46 @@ class SimGroundingBackend:
         with torch.inference_mode():
             x = input_tensor(image[None], view).to(self.device)
             t = torch.from_numpy(self.embed(phrase)[None]).to(self.device)
-            prob = upsample_probs(self.net(x, t), image.shape[:2])[0, 0]
+            prob = upsample_probs(self.logits(x, t), image.shape[:2])[0, 0]
         self._probs[key] = prob
         while len(self._probs) > 8:
             self._probs.popitem(last=False)
         return prob
+
+    def logits(self, x, t):
+        """The net's alignment logits (B, 1, h, w) for input tensor ``x`` and phrase embedding ``t`` (1, d), on
+        the chosen runtime (ONNX / OpenVINO: an export per input size, made once and cached)."""
+        import torch
+
+        if self.runtime == "torch":
+            return self.net(x, t)
+        size = tuple(x.shape[-2:])
+        run = self._sessions.get(size)
+        if run is None:
+            run = self._sessions[size] = self._exported(size, int(t.shape[-1]))
+        return torch.from_numpy(np.asarray(run(x.numpy(), t.numpy())))
+
+    def _exported(self, size: tuple[int, int], text_dim: int):
+        import torch
+
+        from segmenters.runtimes import cached_export, onnx_session, openvino_model
+
+        def make(tmp: Path) -> None:
+            import warnings
+
+            x = torch.zeros(1, IN_CHANNELS, *size)
+            with warnings.catch_warnings(), torch.inference_mode():
+                warnings.simplefilter("ignore")
+                torch.onnx.export(self.net, (x, torch.zeros(1, text_dim)), str(tmp / "model.onnx"), dynamo=False,
+                                  input_names=["image", "text"], output_names=["logits"], opset_version=17)
+
+        h, w = size
+        folder = cached_export(f"grounded-{self.digest}-{h}x{w}-torch{torch.__version__.split('+')[0]}", make)
+        if self.runtime == "onnx":
+            session = onnx_session(folder / "model.onnx")
+            return lambda x, t: session.run(None, {"image": x, "text": t})[0]
+        compiled = openvino_model(folder / "model.onnx", self.precision)
+        return lambda x, t: compiled([x, t])[0]
 
     def detect(self, image: np.ndarray, text: str, view: str = "static") -> tuple[np.ndarray, np.ndarray, list[str]]:
         prob = self.probabilities(image, view, text)

@@ -78,3 +78,17 @@ def folder_digest(path: str | os.PathLike) -> str:
             for chunk in iter(lambda: fh.read(1 << 20), b""):
                 h.update(chunk)
     return h.hexdigest()
+
+
+def insert_between_markers(path: str | os.PathLike, text: str, begin: str, end: str, title: str = "") -> None:
+    """Replace what lies between the ``begin`` and ``end`` marker lines of ``path`` with ``text``
+    (appended when the markers are missing; a new file starts with ``title``); written atomically."""
+    path = Path(path)
+    old = path.read_text() if path.is_file() else (f"{title}\n" if title else "")
+    block = f"{begin}\n{text.rstrip()}\n{end}"
+    if begin in old and end in old:
+        head, rest = old.split(begin, 1)
+        new = head + block + rest.split(end, 1)[1]
+    else:
+        new = (old.rstrip() + "\n\n" if old else "") + block + "\n"
+    atomic_write_text(path, new)

@@ -31,19 +31,10 @@ BEGIN, END = "<!-- policy.tools.report: begin -->", "<!-- policy.tools.report: e
 
 
 def insert(path: Path, text: str, begin: str = BEGIN, end: str = END, title: str = "") -> None:
-    """Replace what lies between the ``begin`` and ``end`` marker lines of ``path`` with ``text``
-    (appended when the markers are missing; a new file starts with ``title``)."""
-    from sim.cache import atomic_write_text
+    """``sim.cache.insert_between_markers`` with this tool's markers by default."""
+    from sim.cache import insert_between_markers
 
-    old = path.read_text() if path.is_file() else (f"{title}\n" if title else "")
-    BEGIN, END = begin, end
-    block = f"{BEGIN}\n{text.rstrip()}\n{END}"
-    if BEGIN in old and END in old:
-        head, rest = old.split(BEGIN, 1)
-        new = head + block + rest.split(END, 1)[1]
-    else:
-        new = (old.rstrip() + "\n\n" if old else "") + block + "\n"
-    atomic_write_text(path, new)
+    insert_between_markers(path, text, begin, end, title)
 
 
 def summary_path(run: Path) -> Path:
