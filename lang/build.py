@@ -49,8 +49,13 @@ class RouterSettings:
     seed: int = 0  # K-Means and the gate's fold split
     n_init: int = 10  # K-Means restarts
     gate_folds: int = 3  # leave-fold-out in-domain scores for the gate's threshold
+    gate_rule: str = "no_false_reject"  # lang.gate.calibrate_threshold's rule
 
     def __post_init__(self) -> None:
+        from lang.gate import GATE_RULES
+
+        if self.gate_rule not in GATE_RULES:
+            raise ValueError(f"unknown gate_rule {self.gate_rule!r}; choose one of: {', '.join(GATE_RULES)}")
         if self.n_init < 1:
             raise ValueError(f"n_init must be >= 1, got {self.n_init}")
         if self.gate_folds < 2:
@@ -109,7 +114,7 @@ def build_router(encoder: TextEncoder, instructions: Mapping[str, list[str]], oo
     base_encode_s = time.perf_counter() - t0
     in_scores = leave_fold_out_scores(base_emb, fold_ids(instructions, settings.gate_folds, settings.seed))
     ood_scores = nearest_similarity(encoder.encode(list(ood_train)), base_emb)
-    calibration = calibrate_threshold(in_scores, ood_scores)
+    calibration = calibrate_threshold(in_scores, ood_scores, settings.gate_rule)
     gate = InDomainGate(base_emb, calibration["threshold"])
     log(f"  gate threshold {gate.threshold:.4f} (in-domain min {calibration['in_domain_min']:.4f}, "
         f"out-of-domain max {calibration['ood_max']:.4f})")

@@ -54,16 +54,35 @@ def leave_fold_out_scores(emb: np.ndarray, folds: np.ndarray) -> np.ndarray:
     return sims.max(axis=1)
 
 
-def calibrate_threshold(in_scores: np.ndarray, ood_scores: np.ndarray) -> dict:
-    """Threshold minimising (share of in-domain rejected) + (share of OOD accepted).
+GATE_RULES = ("no_false_reject", "min_errors")
 
-    Candidates are the midpoints between neighbouring scores (and just below / above all of
-    them); among equally good ones the midpoint of the widest gap wins. Returns the threshold
-    with the rates it gives on the calibration data.
+
+def calibrate_threshold(in_scores: np.ndarray, ood_scores: np.ndarray, rule: str = "min_errors") -> dict:
+    """The gate's threshold on calibration scores, by ``rule``:
+
+    - ``min_errors``: minimise (share of in-domain rejected) + (share of OOD accepted). Candidates
+      are the midpoints between neighbouring scores (and just below / above all of them); among
+      equally good ones the midpoint of the widest gap wins.
+    - ``no_false_reject``: reject no in-domain calibration score: the midpoint between the lowest
+      in-domain score and the highest out-of-domain score below it (or a little below the lowest
+      in-domain score when none is). A rejected real instruction stops the robot; an accepted
+      unrelated one is routed to some task, which a user sees at once.
+
+    Returns the threshold with the rates it gives on the calibration data.
     """
     in_scores, ood_scores = np.asarray(in_scores, float), np.asarray(ood_scores, float)
+    if rule not in GATE_RULES:
+        raise ValueError(f"unknown gate rule {rule!r}; choose one of: {', '.join(GATE_RULES)}")
     if not len(in_scores) or not len(ood_scores):
         raise ValueError("calibration needs in-domain and out-of-domain scores")
+    if rule == "no_false_reject":
+        low = float(in_scores.min())
+        below = ood_scores[ood_scores < low]
+        t = (low + float(below.max())) / 2 if len(below) else low - 1e-3
+        return {"threshold": t, "rule": rule, "in_domain_rejected": float((in_scores < t).mean()),
+                "ood_accepted": float((ood_scores >= t).mean()), "gap": low - (float(below.max()) if len(below) else t),
+                "in_domain_min": low, "ood_max": float(ood_scores.max()), "n_in_domain": int(len(in_scores)),
+                "n_ood": int(len(ood_scores))}
     values = np.unique(np.concatenate([in_scores, ood_scores]))
     cands = np.concatenate([[values[0] - 1e-3], (values[:-1] + values[1:]) / 2, [values[-1] + 1e-3]])
     gaps = np.concatenate([[0.0], values[1:] - values[:-1], [0.0]])
@@ -72,7 +91,7 @@ def calibrate_threshold(in_scores: np.ndarray, ood_scores: np.ndarray) -> dict:
     cost = frr + far
     best = np.flatnonzero(np.isclose(cost, cost.min()))
     i = best[np.argmax(gaps[best])]
-    return {"threshold": float(cands[i]), "in_domain_rejected": float(frr[i]), "ood_accepted": float(far[i]),
+    return {"threshold": float(cands[i]), "rule": rule, "in_domain_rejected": float(frr[i]), "ood_accepted": float(far[i]),
             "gap": float(gaps[i]), "in_domain_min": float(in_scores.min()), "ood_max": float(ood_scores.max()),
             "n_in_domain": int(len(in_scores)), "n_ood": int(len(ood_scores))}
 

@@ -47,3 +47,18 @@ def test_gate_scores_are_nearest_cosines():
     np.testing.assert_allclose(gate.score(np.array([[0.6, 0.8]], dtype=np.float32)), [0.8])
     with pytest.raises(ValueError, match="at least one reference"):
         nearest_similarity(refs, np.zeros((0, 2), np.float32))
+
+
+def test_no_false_reject_rule_keeps_every_in_domain_score():
+    from lang.gate import calibrate_threshold
+
+    ins = [0.70, 0.80, 0.90, 0.95]
+    ood = [0.30, 0.50, 0.72, 0.85]  # two out-of-domain scores above the lowest in-domain one
+    c = calibrate_threshold(ins, ood, "no_false_reject")
+    assert c["threshold"] == pytest.approx((0.70 + 0.50) / 2) and c["in_domain_rejected"] == 0.0
+    assert c["ood_accepted"] == 0.5 and c["rule"] == "no_false_reject"
+    assert calibrate_threshold([0.6], [0.7, 0.9], "no_false_reject")["threshold"] == pytest.approx(0.599)
+    m = calibrate_threshold(ins, ood)  # min_errors trades a rejected phrasing for accepted OOD ones
+    assert m["rule"] == "min_errors" and m["in_domain_rejected"] + m["ood_accepted"] <= 0.5
+    with pytest.raises(ValueError, match="unknown gate rule 'strict'; choose one of: no_false_reject, min_errors"):
+        calibrate_threshold(ins, ood, "strict")

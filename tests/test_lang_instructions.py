@@ -133,8 +133,6 @@ def test_the_independent_test_set_and_the_ood_sets_are_disjoint_from_each_other_
     check_disjoint(train, indep)
     check_disjoint(test, indep)
     cal, cal_kinds = load_ood_kinds(OOD_TRAIN_PATH)
-    more, more_kinds = load_ood_kinds(OOD_TRAIN_PATH.with_name("ood_train_more.json"))
-    cal, cal_kinds = cal + more, cal_kinds + more_kinds  # today's gate uses the first 40; a better one all
     held, held_kinds = load_ood_kinds(OOD_HELDOUT_PATH)
     probes = load_ood(OOD_PATH)
     assert len(cal) >= 200 and len(held) >= 200  # the gate's calibration, and its held-out false-accept rate

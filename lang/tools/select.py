@@ -44,7 +44,7 @@ CANDIDATES: tuple[FinetuneConfig, ...] = (
     FinetuneConfig(loss="mnrl_distinct", lr=1e-3, scale=5.0),
     FinetuneConfig(loss="mnrl_distinct", lr=5e-4, scale=3.0),
 )
-ACCURACY_SLACK = 0.01  # settings this close to the best held-out accuracy compete on silhouette
+ACCURACY_SLACK = 0.002  # settings this close to the best held-out accuracy (2 of 1000 phrasings) compete on silhouette
 
 
 def _label(cfg: FinetuneConfig | None) -> str:
@@ -58,8 +58,10 @@ def _label(cfg: FinetuneConfig | None) -> str:
 
 def choose(rows: list[dict]) -> dict:
     """The chosen setting: among those whose held-out accuracy is within ``ACCURACY_SLACK`` of the
-    best, the highest silhouette (the paper's measure of how well tasks separate; the issue's goal
-    sets both), then higher accuracy, then fewer fine-tuning seconds."""
+    best, the highest silhouette (the paper's measure of how well tasks separate), then higher
+    accuracy, then fewer fine-tuning seconds. The slack was one point while the train set had 559
+    phrasings; routing others' phrasings is what the router is for, so with the 1019 phrasings of
+    the wider set it is 0.2 points (two phrasings in a thousand)."""
     best_acc = max(r["cv"]["heldout_accuracy"] for r in rows)
     close = [r for r in rows if r["cv"]["heldout_accuracy"] >= best_acc - ACCURACY_SLACK]
     return min(close, key=lambda r: (-round(r["cv"]["silhouette"], 6), -round(r["cv"]["heldout_accuracy"], 6),
