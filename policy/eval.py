@@ -40,7 +40,7 @@ _worker: dict[str, Any] = {}
 # ----------------------------------------------------------------------------------------- workers
 def _init_worker(index_folder: str, spec: str, search: str, max_steps: int, video_dir: str | None,
                  videos: int, trace_dir: str | None, scene: str = "D", search_scenes=None,
-                 search_live: bool = False) -> None:
+                 search_live: bool = False, shift=None) -> None:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     import torch
 
@@ -50,7 +50,7 @@ def _init_worker(index_folder: str, spec: str, search: str, max_steps: int, vide
 
     segmenter = from_spec(spec)
     _worker.update(
-        env=make_env(scene, segmenter),
+        env=make_env(scene, segmenter, shift=shift),
         policy=make_policy("search", index=index_folder, segmenter=segmenter, search=search, scene=scene,
                            search_scenes=search_scenes, search_live=search_live),
         max_steps=max_steps, video_dir=video_dir, videos=videos, trace_dir=trace_dir)
@@ -162,6 +162,8 @@ def parser() -> argparse.ArgumentParser:
                     help="build the default data-set preset at --data when it does not exist")
     ap.add_argument("--out", help="run folder (default runs/eval/<segmenter>-<protocol>-<search>-seed<seed>)")
     ap.add_argument("--videos", type=int, default=0, help="save rollout GIFs and traces of the first K episodes")
+    ap.add_argument("--shift", default="clean", help="visual shift of the live cameras: a name from sim/shifts (or "
+                    "$SIM_SHIFT_PATH), NAME:1 for the lower severity, or a .json path (default: clean)")
     ap.add_argument("--routing", default="router", choices=("router", "task"),
                     help="router: instructions go through lang's router (default); task: the true task name "
                     "(as the authors' code)")
@@ -248,12 +250,19 @@ def main(argv=None) -> int:
         if scene in search_scenes and not args.search_live_scene:
             return _fail(f"--search-scenes {','.join(search_scenes)} includes the live scene {scene}: searching its "
                          "windows is not zero-shot (pass --search-live-scene for an ablation)")
+    try:
+        from sim.shift_spec import load_shift
+
+        shift = load_shift(args.shift)
+    except ValueError as e:
+        return _fail(f"--shift: {e}")
     data = Path(args.data)
     if not _is_default_data(data) and not args.build_data and not (data.is_dir() and any(data.iterdir())):
         return _fail(f"--data {args.data}: no data set there. Build one with python -m sim.demos.collect --out {args.data} "
                      f"(or pass --build-data to build the default preset there); the default data set is {DEFAULT_DATA}")
     n = args.episodes or DEFAULT_EPISODES[args.protocol]
-    out = Path(args.out or default_out(args.segmenter, args.protocol, args.search, args.seed, scene, search_scenes))
+    out = Path(args.out or default_out(args.segmenter, args.protocol, args.search, args.seed, scene, search_scenes,
+                                       shift.label))
     from policy.run_config import RunConfig
 
     run_config = RunConfig(segmenter=args.segmenter, segmenter_identity=segmenter.identity(), protocol=args.protocol,
@@ -261,7 +270,8 @@ def main(argv=None) -> int:
                            search_config=search.as_dict(), seed=args.seed, routing=args.routing,
                            data=str(Path(args.data).resolve()), scene=scene,
                            search_scenes=tuple(search_scenes) if search_scenes else None,
-                           search_live_scene=args.search_live_scene, instructions=args.instructions)
+                           search_live_scene=args.search_live_scene, instructions=args.instructions,
+                           shift=None if shift.clean else shift.identity())
     config = run_config.as_json()
     cfg_path = out / "config.json"
     if cfg_path.is_file():
@@ -328,7 +338,7 @@ def main(argv=None) -> int:
     for d in filter(None, (video_dir, trace_dir)):
         Path(d).mkdir(parents=True, exist_ok=True)
     init = (str(index.folder), args.segmenter, args.search, args.max_steps, video_dir, args.videos, trace_dir,
-            args.scene, search_scenes, args.search_live_scene)
+            args.scene, search_scenes, args.search_live_scene, None if shift.clean else shift)
     jobs = [(e, {i: routes[i] for i in e.instructions}) for e in todo]
     old = out / "summary.json"
     wall_before = json.loads(old.read_text()).get("wall_seconds", 0.0) if old.is_file() else 0.0
@@ -375,7 +385,7 @@ def write_summary(out: Path, config: dict, rows, wall_total: float, workers: int
             "search": config["search"], "search_config": config["search_config"], "seed": config["seed"],
             "max_steps": config["max_steps"], "routing": config["routing"], "scene": config.get("scene", "D"),
             "search_scenes": config.get("search_scenes"), "instructions": config.get("instructions", "test"),
-            "workers": workers,
+            "shift": (config.get("shift") or {}).get("name", "clean"), "workers": workers,
             "wall_seconds": wall_total, "command": command.strip(), "planned_episodes": planned,
             "complete": planned is None or len(rows) >= planned}
     s = summarize(rows, meta)
@@ -398,13 +408,17 @@ def _is_default_data(data: Path) -> bool:
     return data.resolve() == Path(DEFAULT_DATA).resolve()
 
 
-def default_out(segmenter: str, protocol: str, search: str, seed: int, scene: str = "D", search_scenes=None) -> str:
-    """runs/eval/<segmenter>-<protocol>-<search>-seed<seed>, with -scene<S> (and -search<S...>) off the defaults."""
+def default_out(segmenter: str, protocol: str, search: str, seed: int, scene: str = "D", search_scenes=None,
+                shift: str = "clean") -> str:
+    """runs/eval/<segmenter>-<protocol>-<search>-seed<seed>, with -scene<S>, -search<S...> and -shift<name>
+    off the defaults."""
     out = f"runs/eval/{_slug(segmenter)}-{protocol}-{_slug(search)}-seed{seed}"
     if scene != "D":
         out += f"-scene{_slug(scene)}"
     if search_scenes:
         out += f"-search{''.join(search_scenes)}"
+    if shift != "clean":
+        out += f"-shift{_slug(Path(shift).stem if shift.endswith('.json') else shift)}"
     return out
 
 

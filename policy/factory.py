@@ -21,14 +21,15 @@ def check_policy(kind: str) -> str:
     return kind
 
 
-def make_env(scene: str = "D", segmenter=None, *, segmentation: bool | None = None):
+def make_env(scene: str = "D", segmenter=None, *, segmentation: bool | None = None, shift=None):
     """The look-alike environment in ``scene`` with mixed (absolute or relative) actions; ground-truth
-    segmentation rendered only when the segmenter needs it (the privileged oracle)."""
+    segmentation rendered only when the segmenter needs it (the privileged oracle); ``shift``: a
+    visual shift of the live cameras (sim.shift_spec; None: clean)."""
     from sim.env import CalvinLikeEnv
 
     if segmentation is None:
         segmentation = segmenter is not None and "seg" in segmenter.requirements.inputs
-    return CalvinLikeEnv(scene, action_mode="mixed", segmentation=segmentation)
+    return CalvinLikeEnv(scene, action_mode="mixed", segmentation=segmentation, shift=shift)
 
 
 def make_policy(kind: str = "search", *, index: str | Path | Any, segmenter, search: Any = "paper", scene: str = "D",

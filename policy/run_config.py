@@ -36,6 +36,7 @@ class RunConfig:
     search_scenes: tuple[str, ...] | None = None
     search_live_scene: bool = False
     instructions: str = "test"
+    shift: dict | None = None  # sim.shift_spec.Shift.identity() of the live cameras' shift; None: clean
 
     def __post_init__(self) -> None:
         for name in ("tasks", "search_scenes"):

@@ -65,7 +65,7 @@ def markdown(s: dict[str, Any]) -> str:
     lines = [f"# {s['protocol']} protocol, segmenter {s['segmenter']}{partial}", "",
              f"Command: `{s.get('command', '')}`", "",
              f"- episodes: {s['episodes']} (seed {s['seed']}, search `{s['search']}`, max {s['max_steps']} steps "
-             f"per subtask, scene {s.get('scene', 'D')})",
+             f"per subtask, scene {s.get('scene', 'D')}, shift {s.get('shift', 'clean')})",
              f"- success rate: **{100 * s['success_rate']:.1f} %** (95 % CI {100 * lo:.1f} to {100 * hi:.1f} %)"]
     if "rates" in s:
         lines.append("- tasks in a row: " + ", ".join(f"{k + 1}: {100 * r:.1f} %" for k, r in enumerate(s["rates"]))

@@ -37,8 +37,11 @@ def projection(spec: CameraSpec, client) -> list[float]:
     return client.computeProjectionMatrixFOV(spec.fov, spec.width / spec.height, spec.near, spec.far)
 
 
-def static_view(client) -> list[float]:
-    return client.computeViewMatrix(STATIC_EYE.tolist(), STATIC_TARGET.tolist(), STATIC_UP.tolist())
+def static_view(client, shift=None) -> list[float]:
+    """The static camera's view matrix; ``shift`` (a sim.shift_spec.Shift) may move it."""
+    eye, target, up = (STATIC_EYE, STATIC_TARGET, STATIC_UP) if shift is None else \
+        shift.static_pose(STATIC_EYE, STATIC_TARGET, STATIC_UP)
+    return client.computeViewMatrix(list(map(float, eye)), list(map(float, target)), list(map(float, up)))
 
 
 def gripper_view(client, tcp_pos: np.ndarray, tcp_quat: np.ndarray) -> list[float]:
@@ -52,8 +55,10 @@ def gripper_view(client, tcp_pos: np.ndarray, tcp_quat: np.ndarray) -> list[floa
 class Renderer:
     """Renders one camera; turns PyBullet's body/link segmentation into part ids."""
 
-    def __init__(self, client, spec: CameraSpec, body_part: dict[int, int], desk_uid: int) -> None:
+    def __init__(self, client, spec: CameraSpec, body_part: dict[int, int], desk_uid: int,
+                 options: dict | None = None) -> None:
         self.p, self.spec = client, spec
+        self.options = dict(options or {})  # extra getCameraImage arguments: a shift's light
         self.proj = projection(spec, client)
         # segmentation lookup: PyBullet encodes uid + ((link + 1) << 24)
         self._lut = {}
@@ -66,8 +71,9 @@ class Renderer:
     def render(self, view: list[float], *, segmentation: bool = False, depth: bool = False) -> dict[str, np.ndarray]:
         p, s = self.p, self.spec
         flags = p.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX if segmentation else p.ER_NO_SEGMENTATION_MASK
+        opts = {"shadow": 0, **self.options}
         w, h, rgba, zbuf, seg = p.getCameraImage(s.width, s.height, view, self.proj, renderer=p.ER_TINY_RENDERER,
-                                                 flags=flags, shadow=0)
+                                                 flags=flags, **opts)
         out = {"rgb": np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[:, :, :3].copy(),
                "zbuf": np.asarray(zbuf, dtype=np.float32).reshape(h, w)}
         if depth:
@@ -109,10 +115,12 @@ class CompositeStaticCamera:
         from sim.robot import BASE_POSITION, low_poly_urdf
 
         self.world = world
+        shift = getattr(world, "shift", None)
+        light = shift.render_options() if shift is not None else {}
         bg = new_client()
         handles = build_desk(bg, world.scene, visible=STATIC_PARTS)
-        bg_view = static_view(bg)
-        background = Renderer(bg, STATIC, {handles.plane: PART_IDS["background"]}, handles.desk)
+        bg_view = static_view(bg, shift)
+        background = Renderer(bg, STATIC, {handles.plane: PART_IDS["background"]}, handles.desk, light)
         self._bg = background.render(bg_view, segmentation=True)
         bg.disconnect()
 
@@ -123,8 +131,8 @@ class CompositeStaticCamera:
                                    flags=dyn.URDF_ENABLE_CACHED_GRAPHICS_SHAPES)
         body_part = {self._robot: PART_IDS["robot"], handles.plane: PART_IDS["background"],
                      **{uid: PART_IDS[f"{c}_block"] for c, uid in handles.blocks.items()}}
-        self._renderer = Renderer(dyn, STATIC, body_part, handles.desk)
-        self._view = static_view(dyn)
+        self._renderer = Renderer(dyn, STATIC, body_part, handles.desk, light)
+        self._view = static_view(dyn, shift)
         self._robot_joints = list(range(dyn.getNumJoints(self._robot)))
         self._lights: tuple | None = None
 

@@ -44,12 +44,14 @@ class CalvinLikeEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
 
     def __init__(self, scene: str = "A", action_mode: str = "relative", *, depth: bool = False,
-                 segmentation: bool = False, render_mode: str | None = None) -> None:
+                 segmentation: bool = False, render_mode: str | None = None, shift=None) -> None:
         if action_mode not in ENV_ACTION_MODES:
             raise ValueError(f"unknown action mode {action_mode!r}; choose one of: {', '.join(ENV_ACTION_MODES)}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"unknown render mode {render_mode!r}; choose one of: {', '.join(self.metadata['render_modes'])}")
-        self.world = DeskWorld(scene)
+        self.world = DeskWorld(scene, shift)  # shift: sim.shift_spec (textures, light, camera pose; images below)
+        self.shift = self.world.shift
+        self._shift_rng = np.random.default_rng(0)
         self.scene = self.world.scene
         self.action_mode, self.depth, self.segmentation, self.render_mode = action_mode, depth, segmentation, render_mode
         obs = {
@@ -83,6 +85,8 @@ class CalvinLikeEnv(gym.Env):
     # ------------------------------------------------------------------ API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
+        # the shift's sensor noise: its own generator, seeded by the episode (the scene draws from np_random)
+        self._shift_rng = np.random.default_rng([0x5E1F7, seed if seed is not None else 0])
         options = dict(options or {})
         unknown = sorted(set(options) - set(RESET_OPTIONS))
         if unknown:
@@ -156,7 +160,9 @@ class CalvinLikeEnv(gym.Env):
         w = self.world
         st = w.render_static(segmentation=self.segmentation, depth=self.depth)
         gr = w.render_gripper(segmentation=self.segmentation, depth=self.depth)
-        obs = {"rgb_static": st["rgb"], "rgb_gripper": gr["rgb"], "robot_obs": w.robot_obs(), "scene_obs": w.scene_obs()}
+        obs = {"rgb_static": self.shift.apply_image(st["rgb"], self._shift_rng),
+               "rgb_gripper": self.shift.apply_image(gr["rgb"], self._shift_rng),
+               "robot_obs": w.robot_obs(), "scene_obs": w.scene_obs()}
         for view, out in (("static", st), ("gripper", gr)):
             if self.depth:
                 obs[f"depth_{view}"] = np.clip(out["depth"], 0, (STATIC if view == "static" else GRIPPER).far)

@@ -58,8 +58,13 @@ def wrap_angle(a):
 class DeskWorld:
     """A scene in its own PyBullet client (DIRECT, CPU renderer); several may live in one process."""
 
-    def __init__(self, scene: str | SceneSpec = "A") -> None:
-        self.scene = load_scene(scene)
+    def __init__(self, scene: str | SceneSpec = "A", shift=None) -> None:
+        """``shift``: a visual shift (sim.shift_spec: a name, "name:1", a Shift or None) for the cameras
+        and textures of this world; the physics is the scene's own either way."""
+        from sim.shift_spec import load_shift
+
+        self.shift = load_shift(shift)
+        self.scene = self.shift.scene(load_scene(scene))
         self._build_physics()
         # the composite static camera only mirrors poses into clients of its own: it survives renew()
         self.static_composite = CompositeStaticCamera(self)
@@ -81,8 +86,9 @@ class DeskWorld:
                            **{uid: f"{c}_block" for c, uid in self.blocks.items()}}
         body_part = {self.robot.uid: PART_IDS["robot"], self.handles.plane: PART_IDS["background"],
                      **{uid: PART_IDS[f"{c}_block"] for c, uid in self.blocks.items()}}
-        self.static_cam = Renderer(p, STATIC, body_part, self.desk)
-        self.gripper_cam = Renderer(p, GRIPPER, body_part, self.desk)
+        light = self.shift.render_options()
+        self.static_cam = Renderer(p, STATIC, body_part, self.desk, light)
+        self.gripper_cam = Renderer(p, GRIPPER, body_part, self.desk, light)
         self._j = DESK_LINKS
         self._contact_bodies = (self.desk, self.robot.uid, self.handles.plane, *self.blocks.values())
         self.led_on = False
@@ -263,10 +269,11 @@ class DeskWorld:
     # ---------------------------------------------------------------- cameras
     def render_static(self, *, segmentation: bool = False, depth: bool = False, composite: bool = True
                       ) -> dict[str, np.ndarray]:
-        """The static view; ``composite=False`` renders the whole world directly (slower, same image)."""
-        if composite:
+        """The static view; ``composite=False`` renders the whole world directly (slower, same image). A
+        shift with shadows always renders directly (a shadow falls across the composite's layers)."""
+        if composite and not self.shift.shadows:
             return self.static_composite.render(segmentation=segmentation, depth=depth)
-        out = self.static_cam.render(static_view(self.p), segmentation=segmentation, depth=depth)
+        out = self.static_cam.render(static_view(self.p, self.shift), segmentation=segmentation, depth=depth)
         out.pop("zbuf")
         return out
 

@@ -156,6 +156,13 @@ def test_eval_cli_streams_resumes_and_summarises(tiny, tmp_path, monkeypatch):
 
     # other settings into the same folder are refused, naming what differs
     assert _run(root, out, "--videos", "1", "--max-steps", "5") == 2
+    # a shift of the live cameras is part of the run's settings, and of its default folder name
+    shifted = tmp_path / "run_noise"
+    assert _run(root, shifted, "--workers", "1", "--shift", "noise:1") == 0
+    cfg = json.loads((shifted / "config.json").read_text())
+    assert cfg["shift"]["name"] == "noise:1" and cfg["shift"]["settings"] == {"noise_std": 6}
+    assert json.loads((shifted / "summary.json").read_text())["shift"] == "noise:1" and config.get("shift") is None
+    assert ev.default_out("hsv", "tasks", "ours", 1, shift="noise:1").endswith("-shiftnoise_1")
     # two worker processes give the same per-episode results as one
     out2 = tmp_path / "run2"
     assert _run(root, out2, "--workers", "2") == 0
@@ -173,6 +180,8 @@ def test_eval_cli_streams_resumes_and_summarises(tiny, tmp_path, monkeypatch):
     (["--episodes", "0"], "--episodes must be >= 1"),
     (["--search", "fast"], "unknown search preset"),
     (["--protocol", "chains", "--tasks", "open_drawer"], "--tasks applies"),
+    (["--shift", "fog"], "--shift: unknown shift 'fog'; choose one of: "),
+    (["--shift", "noise:3"], "severity '3'; choose one of: 1, 2"),
 ])
 def test_bad_arguments_are_clear_errors(args, message, capsys, tmp_path):
     assert exit_code(ev.main, [*args, "--data", str(tmp_path / "none")]) == 2

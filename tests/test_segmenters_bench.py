@@ -125,3 +125,20 @@ def test_fastsam_training_renders_mix_in_demonstration_frames_from_alternate_win
     assert len(split_renders(["A"], 8, seed=3)) == 4
     with pytest.raises(SystemExit):
         parse_args(["--out", str(tmp_path), "--demo-share", "1.5"])
+
+
+def test_bench_under_a_shift_renders_the_same_states_shifted(tmp_path):
+    from segmenters.tools import bench
+    from segmenters.tools.renders import load_renders
+    from tests.cli_helpers import exit_code
+
+    clean = load_renders(["D"], 2, 0, cache=False)
+    noisy = load_renders(["D"], 2, 0, cache=False, shift="noise:1")
+    assert np.array_equal(clean.scene_obs, noisy.scene_obs) and np.array_equal(clean.seg_static, noisy.seg_static)
+    assert not np.array_equal(clean.rgb_static, noisy.rgb_static)
+    out = tmp_path / "noise.md"
+    assert bench.main(["--segmenters", "hsv", "--scenes", "D", "--n", "2", "--shift", "noise:1", "--no-figure",
+                       "--out", str(out)]) == 0
+    assert "**Visual shift noise:1**" in out.read_text()
+    assert exit_code(bench.main, ["--states", "demos", "--shift", "noise", "--out", str(tmp_path / "x.md")]) == 2
+    assert exit_code(bench.main, ["--shift", "fog", "--out", str(tmp_path / "y.md")]) == 2

@@ -212,6 +212,9 @@ def render_report(results: list[dict], render_info: dict, stale: list[str]) -> s
                   f"object of interest (cycling through {', '.join(OBJECTS)}, and one in ten at the neutral pose), "
                   f"both cameras at their native 200 x 200 and 84 x 84. The HSV parameters were tuned on a different "
                   f"render set (seed 1) of A-C; ")
+    if ri.get("shift"):
+        states = (f"**Visual shift {ri['shift']['name']}** (sim/shifts; settings {json.dumps(ri['shift']['settings'])}) "
+                  f"on every render, as the live cameras would see it. ") + states
     L += [states + f"**scene D is held out** and reported apart. IoU and Dice are means over "
           f"frames whose ground truth has at least {MIN_GT_PIXELS} pixels; *FP* is the share of frames without "
           f"the object where the mask is not empty; *ms* is one `segment` call on one image (this machine's "
@@ -318,13 +321,26 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--first-steps", type=int, default=None,
                     help="first frames per block-free task and scene for the block-choice table; 0 skips it "
                          "(default: 20 with --states aimed, 0 with demos)")
+    ap.add_argument("--shift", default="clean", help="--states aimed: render the states under a visual shift "
+                    "(sim/shifts: NAME, NAME:1, or a .json path; default: clean); the report defaults to "
+                    "results/segmentation_shifts/<shift>.md")
     ap.add_argument("--no-figure", action="store_true", help="skip the failure figures")
     ap.add_argument("--debug", action="store_true", help="a tiny run (4 states per scene, 2 first frames) in seconds")
     args = ap.parse_args(argv)
+    from sim.shift_spec import load_shift
+
+    try:
+        shift = load_shift(args.shift)
+    except ValueError as e:
+        ap.error(f"--shift: {e}")
+    if not shift.clean and args.states != "aimed":
+        ap.error("--shift applies to --states aimed (a data set's recordings are never shifted)")
     if args.out is None:
         args.out = "results/segmentation.md" if args.states == "aimed" else "results/segmentation_demos.md"
+        if not shift.clean:
+            args.out = f"results/segmentation_shifts/{slug(shift.label)}.md"
     if args.first_steps is None:
-        args.first_steps = 20 if args.states == "aimed" else 0
+        args.first_steps = 20 if args.states == "aimed" and shift.clean else 0
     if args.debug:
         args.n, args.first_steps = 4, 2
     try:
@@ -345,7 +361,7 @@ def main(argv: list[str] | None = None) -> int:
         except ValueError as e:
             ap.error(str(e))
     else:
-        renders = load_renders(scenes, args.n, args.seed)
+        renders = load_renders(scenes, args.n, args.seed, shift=shift)
     first = load_first_steps(scenes, FIRST_STEP_TASKS, args.first_steps, args.seed) if args.first_steps else {}
     print(f"renders: {len(renders)} states, {sum(len(r) for r in first.values())} first frames "
           f"({time.time() - t0:.1f} s)", file=sys.stderr)
@@ -356,6 +372,8 @@ def main(argv: list[str] | None = None) -> int:
                    "renders_digest": hashlib.sha1(digest.encode()).hexdigest()[:12], "format": FORMAT}
     if args.states == "demos":  # (aimed records keep their old render_info, so they stay comparable)
         render_info.update(states="demos", data=args.data)
+    if not shift.clean:
+        render_info.update(shift=shift.identity())
     out = Path(args.out)
     data_dir = out.with_suffix("")  # results/segmentation.md -> results/segmentation/
     command = "python -m segmenters.tools.bench " + shlex.join(argv)

@@ -123,12 +123,15 @@ def _stack(scene: str, aims: list[str], rows: list[dict]) -> RenderSet:
 
 
 # --------------------------------------------------------------------- mask-quality set
-def make_renders(scene: str, n: int, seed: int) -> RenderSet:
-    """``n`` states of ``scene`` (see the module docstring); state i uses rng([seed, scene, i])."""
+def make_renders(scene: str, n: int, seed: int, shift=None) -> RenderSet:
+    """``n`` states of ``scene`` (see the module docstring); state i uses rng([seed, scene, i]). ``shift``
+    (sim.shift_spec): render them under a visual shift (the same states; the shift's noise seeded per state)."""
+    from sim.shift_spec import load_shift
     from sim.start_states import random_scene_obs
     from sim.world import DeskWorld
 
-    world = DeskWorld(scene)
+    shift = load_shift(shift)
+    world = DeskWorld(scene, shift)
     try:
         rows, aims = [], []
         for i in range(n):
@@ -142,7 +145,12 @@ def make_renders(scene: str, n: int, seed: int) -> RenderSet:
                 pos = target + [rng.uniform(-0.06, 0.06), rng.uniform(-0.06, 0.06), rng.uniform(0.10, 0.28)]
                 robot_obs, _ = robot_obs_at(world, pos, yaw=rng.uniform(-np.pi / 2, np.pi / 2))
             world.set_state(robot_obs, scene_obs)
-            rows.append(_render(world))
+            row = _render(world)
+            if not shift.clean:
+                noise = np.random.default_rng([seed, ord(scene[0]), i, 0x5E1F7])
+                row["rgb_static"] = shift.apply_image(row["rgb_static"], noise)
+                row["rgb_gripper"] = shift.apply_image(row["rgb_gripper"], noise)
+            rows.append(row)
             aims.append(aim)
         return _stack(scene, aims, rows)
     finally:
@@ -331,12 +339,18 @@ def _cached(kind: str, request: tuple, make) -> RenderSet:
     return out
 
 
-def load_renders(scenes: Iterable[str], n: int, seed: int, cache: bool = True) -> RenderSet:
-    """The mask-quality set: ``n`` states per scene, from the cache when there."""
+def load_renders(scenes: Iterable[str], n: int, seed: int, cache: bool = True, shift=None) -> RenderSet:
+    """The mask-quality set: ``n`` states per scene, from the cache when there; ``shift``: under a visual shift."""
+    import json
+
+    from sim.shift_spec import load_shift
+
+    shift = load_shift(shift)
     sets = []
     for scene in scenes:
-        make = lambda scene=scene: make_renders(scene, n, seed)
-        sets.append(_cached("renders", (scene, n, seed), make) if cache else make())
+        make = lambda scene=scene: make_renders(scene, n, seed, shift)
+        request = (scene, n, seed) if shift.clean else (scene, n, seed, json.dumps(shift.identity(), sort_keys=True))
+        sets.append(_cached("renders", request, make) if cache else make())
     return RenderSet.concat(sets)
 
 
