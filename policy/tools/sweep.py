@@ -283,6 +283,8 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--tasks", help="a subset of tasks (a quick look; the report then says SMOKE)")
     ap.add_argument("--out", default="results/validation.md")
     ap.add_argument("--report-only", action="store_true", help="write the report of what has run; run nothing")
+    ap.add_argument("--train-fingerprint", help="the train phrasings' sha-256 (lang.instructions.fingerprint) the runs "
+                    "were made with, when not today's lang/data/train.json (e.g. a sweep run from an older checkout)")
     return ap
 
 
@@ -312,7 +314,11 @@ def main(argv=None) -> int:
         return _fail(str(e))
     sets = settings(args.base, fields, refs)
     runs, md = Path(args.runs), Path(args.out)
-    given = [a for a in (sys.argv[1:] if argv is None else list(argv)) if a != "--report-only"]
+    given = list(sys.argv[1:] if argv is None else argv)
+    if "--train-fingerprint" in given:  # a property of the runs, not an option of the command that makes them
+        i = given.index("--train-fingerprint")
+        del given[i:i + 2]
+    given = [a for a in given if a != "--report-only" and not a.startswith("--train-fingerprint=")]
     command = "python -m policy.tools.sweep " + shlex.join(given)  # what makes the runs; --report-only only redraws
     from policy import validate
 
@@ -331,7 +337,7 @@ def main(argv=None) -> int:
     protocol = {"segmenter": args.segmenter, "tasks_per": args.tasks_per, "neutral": args.neutral, "seed": args.seed,
                 "folds": args.folds, "protocols": args.protocols, "tasks": args.tasks, "max_steps": args.max_steps,
                 "data_identity": split_identity(training) if training.is_dir() else None,
-                "instructions": fingerprint(load_train())}  # validation episodes draw train phrasings
+                "instructions": args.train_fingerprint or fingerprint(load_train())}  # episodes draw train phrasings
     kept = kept_rows(md.with_suffix(".json"), protocol)
 
     def write() -> tuple[dict, dict | None]:
