@@ -129,8 +129,12 @@ class CompositeStaticCamera:
         self._desk, self._blocks = handles.desk, handles.blocks
         self._robot = dyn.loadURDF(str(low_poly_urdf()), BASE_POSITION, useFixedBase=True,
                                    flags=dyn.URDF_ENABLE_CACHED_GRAPHICS_SHAPES)
+        from sim.desk import add_distractors
+
+        self._distractors = add_distractors(dyn, shift.distractors if shift is not None else [])
         body_part = {self._robot: PART_IDS["robot"], handles.plane: PART_IDS["background"],
-                     **{uid: PART_IDS[f"{c}_block"] for c, uid in handles.blocks.items()}}
+                     **{uid: PART_IDS[f"{c}_block"] for c, uid in handles.blocks.items()},
+                     **{uid: PART_IDS["background"] for uid in self._distractors}}
         self._renderer = Renderer(dyn, STATIC, body_part, handles.desk, light)
         self._view = static_view(dyn, shift)
         self._robot_joints = list(range(dyn.getNumJoints(self._robot)))
@@ -156,6 +160,9 @@ class CompositeStaticCamera:
         for color, uid in w.blocks.items():
             pos, orn = w.p.getBasePositionAndOrientation(uid)
             dyn.resetBasePositionAndOrientation(self._blocks[color], pos, orn)
+        for mine, uid in zip(self._distractors, getattr(w, "distractors", ())):
+            pos, orn = w.p.getBasePositionAndOrientation(uid)
+            dyn.resetBasePositionAndOrientation(mine, pos, orn)
         lights = (w.led_on, w.bulb_on)
         if lights != self._lights:
             dyn.changeVisualShape(self._desk, DESK_LINKS["led"], rgbaColor=LED_ON_RGBA if w.led_on else OFF_RGBA)

@@ -229,3 +229,37 @@ def drawer_box(scene: SceneSpec, drawer_q: float) -> tuple[tuple[float, float], 
     robot can reach into when the drawer is open."""
     y0 = DRAWER_ORIGIN[0] - drawer_q
     return (scene.drawer_x - 0.14, scene.drawer_x + 0.14), (y0 - 0.15, y0 + 0.0)
+
+
+def add_distractors(client, distractors) -> list[int]:
+    """Bodies for a visual shift's distractors (``sim.shift_spec``: box or cylinder, size, rgba, table
+    position, yaw), standing on the table top; returns their ids. They take part in the physics (the
+    robot can push them) but not in the oracle's contacts (DeskWorld leaves them out)."""
+    p = client
+    uids = []
+    for d in distractors:
+        if d["shape"] == "box":
+            half = [v / 2 for v in d["size"]]
+            col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half)
+            vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=list(d["rgba"]))
+            height = d["size"][2]
+        else:
+            r, height = d["size"]
+            col = p.createCollisionShape(p.GEOM_CYLINDER, radius=r, height=height)
+            vis = p.createVisualShape(p.GEOM_CYLINDER, radius=r, length=height, rgbaColor=list(d["rgba"]))
+        pos, quat = distractor_pose(d)
+        uid = p.createMultiBody(baseMass=0.3, baseCollisionShapeIndex=col, baseVisualShapeIndex=vis,
+                                basePosition=pos, baseOrientation=quat)
+        p.changeDynamics(uid, -1, lateralFriction=0.7)
+        uids.append(uid)
+    return uids
+
+
+def distractor_pose(d) -> tuple[list[float], list[float]]:
+    """(position, quaternion) of a distractor standing on the table at its (x, y) and yaw."""
+    import math
+
+    height = d["size"][2] if d["shape"] == "box" else d["size"][1]
+    pos = [float(d["position"][0]), float(d["position"][1]), TABLE_TOP_Z + height / 2 + 1e-4]
+    yaw = math.radians(float(d.get("yaw", 0.0)))
+    return pos, [0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)]

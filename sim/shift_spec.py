@@ -20,7 +20,12 @@ A shift file (``sim/shifts/<name>.json``, or any folder listed in $SIM_SHIFT_PAT
 - ``camera``: the static camera's pose offset: ``eye`` and ``target`` [dx, dy, dz] in metres and
   ``roll`` in degrees (the gripper camera rides on the hand and does not move);
 - ``textures``: ``desk`` / ``drawer`` / ``slider`` wood textures replacing the scene's
-  (``{"base", "grain", "rings", "seed"}`` as in scene files).
+  (``{"base", "grain", "rings", "seed"}`` as in scene files);
+- ``distractors``: objects standing on the table, ``{"shape": "box", "size": [x, y, z]}`` or
+  ``{"shape": "cylinder", "size": [radius, height]}`` with ``rgba`` (0..1), ``position`` [x, y] and
+  ``yaw`` (degrees): confusable colours (orange, purple, dark red) or clutter. The robot can push
+  them; the task oracle ignores them (they are in no contact set) and segmentation shows them as
+  background. Put them outside the scene's reset box, where no block starts.
 
 Shifts apply to the live scene only, when asked for (``CalvinLikeEnv(shift=...)``, ``policy.eval
 --shift``, ``segmenters.tools.bench --shift``): never to a data set's recordings or to training renders.
@@ -41,7 +46,7 @@ BUILTIN_DIR = Path(__file__).with_name("shifts")
 CLEAN = "clean"
 SEVERITIES = ("1", "2")
 DEFAULT_SEVERITY = "2"
-KEYS = ("light", "white_balance", "gain", "noise_std", "jpeg_quality", "blur", "camera", "textures")
+KEYS = ("light", "white_balance", "gain", "noise_std", "jpeg_quality", "blur", "camera", "textures", "distractors")
 LIGHT_KEYS = {"direction": "lightDirection", "color": "lightColor", "distance": "lightDistance",
               "ambient": "lightAmbientCoeff", "diffuse": "lightDiffuseCoeff", "specular": "lightSpecularCoeff",
               "shadow": "shadow"}
@@ -96,6 +101,10 @@ class Shift:
             # Rodrigues: turn the up vector about the viewing axis
             up = up * np.cos(roll) + np.cross(axis, up) * np.sin(roll) + axis * np.dot(axis, up) * (1 - np.cos(roll))
         return eye, target, up
+
+    @property
+    def distractors(self) -> list[dict]:
+        return list(self.settings.get("distractors") or [])
 
     def scene(self, spec):
         """The scene spec with the shift's textures."""
@@ -190,6 +199,17 @@ def _check_severity(d: Mapping[str, Any], where: str) -> dict[str, Any]:
     bad = sorted(set(cam) - {"eye", "target", "roll"})
     if bad:
         raise ValueError(f"{where}.camera: unknown key(s) {', '.join(bad)}; valid: eye, target, roll")
+    for i, obj in enumerate(d.get("distractors", [])):
+        w = f"{where}.distractors[{i}]"
+        if not isinstance(obj, Mapping) or obj.get("shape") not in ("box", "cylinder"):
+            raise ValueError(f"{w}: expected an object with shape box or cylinder, got {obj!r}")
+        n = 3 if obj["shape"] == "box" else 2
+        if not (isinstance(obj.get("size"), list) and len(obj["size"]) == n and all(isinstance(v, (int, float)) and v > 0 for v in obj["size"])):
+            raise ValueError(f"{w}.size: expected {n} positive numbers for a {obj['shape']}, got {obj.get('size')!r}")
+        if not (isinstance(obj.get("rgba"), list) and len(obj["rgba"]) == 4 and all(isinstance(v, (int, float)) and 0 <= v <= 1 for v in obj["rgba"])):
+            raise ValueError(f"{w}.rgba: expected 4 numbers in [0, 1], got {obj.get('rgba')!r}")
+        if not (isinstance(obj.get("position"), list) and len(obj["position"]) == 2):
+            raise ValueError(f"{w}.position: expected [x, y] on the table, got {obj.get('position')!r}")
     tex = d.get("textures", {})
     bad = sorted(set(tex) - set(TEXTURE_PARTS))
     if bad:

@@ -13,7 +13,7 @@ import numpy as np
 
 from sim import state as S
 from sim.cameras import GRIPPER, STATIC, CompositeStaticCamera, Renderer, gripper_view, static_view
-from sim.desk import BULB_ON_RGBA, LED_ON_RGBA, OFF_RGBA, build_desk
+from sim.desk import BULB_ON_RGBA, LED_ON_RGBA, OFF_RGBA, add_distractors, build_desk, distractor_pose
 from sim.parts import DESK_LINK_SURFACE, DESK_LINKS, PART_IDS
 from sim.robot import WORKSPACE_HIGH, WORKSPACE_LOW, ArmCommand, Panda
 from sim.scene_spec import COLORS, SceneSpec, load_scene
@@ -82,10 +82,13 @@ class DeskWorld:
         self.desk = self.handles.desk
         self.blocks = self.handles.blocks
         self.robot = Panda(p)
+        # a shift's distractors: in the physics, never in the oracle's contacts (_contact_bodies), background in seg
+        self.distractors = add_distractors(p, self.shift.distractors)
         self._body_name = {self.robot.uid: "robot", self.handles.plane: "floor",
                            **{uid: f"{c}_block" for c, uid in self.blocks.items()}}
         body_part = {self.robot.uid: PART_IDS["robot"], self.handles.plane: PART_IDS["background"],
-                     **{uid: PART_IDS[f"{c}_block"] for c, uid in self.blocks.items()}}
+                     **{uid: PART_IDS[f"{c}_block"] for c, uid in self.blocks.items()},
+                     **{uid: PART_IDS["background"] for uid in self.distractors}}
         light = self.shift.render_options()
         self.static_cam = Renderer(p, STATIC, body_part, self.desk, light)
         self.gripper_cam = Renderer(p, GRIPPER, body_part, self.desk, light)
@@ -155,6 +158,10 @@ class DeskWorld:
             p.resetBasePositionAndOrientation(self.blocks[color], pose[:3].tolist(),
                                               p.getQuaternionFromEuler(pose[3:].tolist()))
             p.resetBaseVelocity(self.blocks[color], [0, 0, 0], [0, 0, 0])
+        for uid, d in zip(self.distractors, self.shift.distractors):
+            pos, quat = distractor_pose(d)
+            p.resetBasePositionAndOrientation(uid, pos, quat)
+            p.resetBaseVelocity(uid, [0, 0, 0], [0, 0, 0])
         self.led_on = bool(scene_obs[S.LED] > 0.5)
         self.bulb_on = self.joint("switch") > SWITCH_ON
         self._button_was_pressed = self.joint("button") > BUTTON_PRESSED

@@ -9,8 +9,8 @@ import pytest
 
 from sim.shift_spec import CLEAN, SEVERITIES, Shift, list_shifts, load_shift
 
-BUILTIN = ("ambient", "camera_pose", "defocus", "gain", "jpeg", "light", "motion_blur", "noise", "shadows",
-           "textures", "white_balance")
+BUILTIN = ("ambient", "camera_pose", "defocus", "distractors", "gain", "jpeg", "light", "motion_blur", "noise",
+           "shadows", "textures", "white_balance")
 
 
 @pytest.fixture(scope="module")
@@ -103,3 +103,29 @@ def test_image_settings_do_what_they_say():
     assert Shift().apply_image(img) is img
     jpeg = load_shift("jpeg").apply_image(np.random.default_rng(0).integers(0, 255, (32, 32, 3), dtype=np.uint8))
     assert jpeg.shape == (32, 32, 3) and jpeg.dtype == np.uint8
+
+
+def test_distractors_stand_on_the_table_outside_every_contact_set_and_are_background_in_seg(state):
+    from sim.world import DeskWorld
+
+    w = DeskWorld("D", "distractors")
+    try:
+        w.set_state(*state)
+        assert len(w.distractors) == 5
+        for _ in range(10):
+            w.step(np.array([0, 0, 0, 0, 0, 0, 1.0]))
+        start = [w.p.getBasePositionAndOrientation(u)[0] for u in w.distractors]
+        assert all(abs(p[2] - 0.44) < 0.06 for p in start)  # standing on the table top
+        assert not any(set(w.contact_names(b)) & {"distractor", "floor"} for b in w.blocks.values())
+        fast, direct = w.render_static(segmentation=True), w.render_static(segmentation=True, composite=False)
+        assert np.array_equal(fast["rgb"], direct["rgb"])  # the composite mirrors them
+        clean = DeskWorld("D")
+        try:
+            clean.set_state(*state)
+            c = clean.render_static(segmentation=True)
+            changed = (fast["rgb"] != c["rgb"]).any(-1)
+            assert changed.sum() > 50 and (fast["seg"][changed & (c["seg"] == 0)] == 0).all()
+        finally:
+            clean.close()
+    finally:
+        w.close()
