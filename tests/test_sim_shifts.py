@@ -129,3 +129,21 @@ def test_distractors_stand_on_the_table_outside_every_contact_set_and_are_backgr
             clean.close()
     finally:
         w.close()
+
+
+def test_the_shipped_layouts_are_the_generators_and_stay_within_what_a_to_d_span():
+    from pathlib import Path
+
+    from sim.scene_spec import load_scene
+    from sim.tools.layouts import SWITCH_CLEARANCE, _spans, layout
+
+    spans = _spans()
+    files = sorted(Path("sim/layouts").glob("L*.json"))
+    assert len(files) >= 5
+    for k, f in enumerate(files, start=1):
+        assert json.loads(f.read_text()) == layout(k, 0, spans)  # python -m sim.tools.layouts made them
+        s = load_scene(f)
+        assert spans["button_x"][0] <= s.button_x <= spans["button_x"][1] and abs(s.button_x - s.switch_x) >= SWITCH_CLEARANCE
+        assert spans["drawer_x"][0] <= s.drawer_x <= spans["drawer_x"][1] and s.switch_x in (0.3, -0.32)
+        lo, hi = s.table_box[0]
+        assert all(lo <= x <= hi for x, _ in s.table_slots) and min(abs(lo - s.button_x), abs(hi - s.button_x)) >= 0.12 - 1e-9
