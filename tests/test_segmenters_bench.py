@@ -142,3 +142,21 @@ def test_bench_under_a_shift_renders_the_same_states_shifted(tmp_path):
     assert "**Visual shift noise:1**" in out.read_text()
     assert exit_code(bench.main, ["--states", "demos", "--shift", "noise", "--out", str(tmp_path / "x.md")]) == 2
     assert exit_code(bench.main, ["--shift", "fog", "--out", str(tmp_path / "y.md")]) == 2
+
+
+def test_bench_shifts_reports_robustness_and_reruns_only_what_is_missing(tmp_path, monkeypatch):
+    from segmenters.tools import bench_shifts
+
+    out = tmp_path / "shifts.md"
+    args = ["--segmenters", "hsv,oracle", "--shifts", "gain", "--n", "2", "--out", str(out)]
+    assert bench_shifts.main(args) == 0
+    text = out.read_text()
+    assert "| gain:2 |" in text and "(x1.00)" in text  # the oracle reads ground truth: unmoved
+    assert (tmp_path / "shifts" / "masks_heatmap.png").stat().st_size > 1000
+    kept = json.loads((tmp_path / "shifts" / "masks.json").read_text())["masks"]
+    assert {tuple(m["key"]) for m in kept} == {(s, sh) for s in ("hsv", "oracle (privileged)")
+                                               for sh in ("clean", "gain:1", "gain:2")}
+    calls = []
+    monkeypatch.setattr(bench_shifts, "measure", lambda *a, **k: calls.append(a))
+    assert bench_shifts.main(args) == 0 and calls == []  # everything kept
+    assert exit_code(bench_shifts.main, ["--shifts", "fog", "--out", str(out)]) == 2
