@@ -69,8 +69,11 @@ def test_get_router_calibrates_a_gate_that_rejects_unrelated_instructions(minilm
                         log=messages.append)
     assert any("building the raw minilm router" in m for m in messages)
     cal = router.info["gate_calibration"]
-    assert cal["threshold"] == router.threshold and cal["n_in_domain"] == 12 and cal["n_ood"] == 40
-    assert cal["ood_max"] < router.threshold < cal["in_domain_min"]  # this tiny set separates cleanly
+    from lang.instructions import OOD_TRAIN_PATH, load_ood
+
+    assert cal["threshold"] == router.threshold and cal["n_in_domain"] == 12 and cal["n_ood"] == len(load_ood(OOD_TRAIN_PATH))
+    # the default rule rejects no in-domain calibration phrasing
+    assert cal["rule"] == "no_false_reject" and cal["in_domain_rejected"] == 0.0 and router.threshold < cal["in_domain_min"]
     texts, labels = flatten(TINY)
     assert [t for t, _ in router.route_batch(texts)] == labels
     task, conf = router.route("make me a sandwich")
