@@ -18,6 +18,7 @@ from __future__ import annotations
 import hashlib
 import time
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -55,10 +56,26 @@ def check_protocol(name: str) -> str:
 
 
 def scene_name(scene) -> str:
-    """The name of a scene given by name, $SIM_SCENE_PATH name or .json path (sim's scene loader)."""
+    """The name of a scene given by name, $SIM_SCENE_PATH name or .json path (sim's scene loader). A
+    .json path's folder joins $SIM_SCENE_PATH (of this process and the workers it starts), so that the
+    name resolves wherever the run looks it up; the file must be named after its scene."""
+    import os
+
     from sim.scene_spec import load_scene
 
-    return load_scene(scene).name
+    spec = load_scene(scene)
+    path = Path(str(scene))
+    if path.suffix == ".json":
+        if path.stem != spec.name:
+            raise ValueError(f"scene file {path} holds scene {spec.name!r}: name the file {spec.name}.json")
+        folders = [f for f in os.environ.get("SIM_SCENE_PATH", "").split(os.pathsep) if f]
+        folder = str(path.resolve().parent)
+        if folder not in folders:
+            os.environ["SIM_SCENE_PATH"] = os.pathsep.join([folder, *folders])
+        found = load_scene(spec.name).source
+        if Path(found).resolve() != path.resolve():
+            raise ValueError(f"scene {spec.name!r} of {path} is shadowed by {found}")
+    return spec.name
 
 
 def live_windows(data_root, scene: str, task: str | None = None) -> list[tuple[str, Any]]:

@@ -484,3 +484,16 @@ def test_sweep_specs_and_mcnemar():
     assert (m["paired"], m["only_base"], m["only_this"]) == (20, 0, 8) and m["diff"] == pytest.approx(0.4)
     assert m["p"] == pytest.approx(2 * 0.5 ** 8)
     assert sweep.mcnemar(a, a)["p"] == 1.0
+
+
+def test_a_scene_given_as_a_json_path_resolves_by_name_in_the_run_and_its_workers(tmp_path, monkeypatch):
+    from policy.protocols import scene_name
+    from sim.scene_spec import BUILTIN_DIR, load_scene
+
+    monkeypatch.setenv("SIM_SCENE_PATH", "")
+    data = json.loads((BUILTIN_DIR / "D.json").read_text())
+    (tmp_path / "E.json").write_text(json.dumps({**data, "name": "E"}))
+    assert scene_name(str(tmp_path / "E.json")) == "E" and load_scene("E").name == "E"  # workers inherit the path
+    (tmp_path / "F.json").write_text(json.dumps({**data, "name": "G"}))
+    with pytest.raises(ValueError, match="holds scene 'G': name the file G.json"):
+        scene_name(str(tmp_path / "F.json"))
