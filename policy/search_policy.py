@@ -33,7 +33,7 @@ import numpy as np
 from policy.base import Policy
 from policy.config import SearchConfig
 from policy.index import MaskIndex
-from policy.similarity import pack, popcount, similarity
+from policy.similarity import best_match, pack, popcount, similarity
 
 GRASP_WIDTH = 0.01  # gripper width (m) above which a closed gripper holds something
 WIDTH, LAST_GRIPPER = 6, 14  # robot_obs indices
@@ -211,10 +211,10 @@ class SearchPolicy(Policy):
     def search(self, live) -> Match:
         gb, ga, sb, sa = live
         c = self.cands
-        sims = similarity(gb, ga, sb, sa, c.gripper_bits, c.gripper_area, c.static_bits, c.static_area,
-                          self.config.alpha)
-        best = int(np.argmax(sims))  # per trajectory the best offset, then the best trajectory: one argmax
-        return Match(int(c.window[best]), int(c.offset[best]), float(sims[best]))
+        # per trajectory the best offset, then the best trajectory: one argmax (branch and bound, exact)
+        best, score = best_match(gb, ga, sb, sa, c.gripper_bits, c.gripper_area, c.static_bits, c.static_area,
+                                 self.config.alpha)
+        return Match(int(c.window[best]), int(c.offset[best]), score)
 
     def track(self, live) -> float:
         gb, ga, sb, sa = live

@@ -11,6 +11,10 @@ every candidate frame at once with a bitwise AND and a popcount (``np.bitwise_co
 words between the live mask's first and last set word can intersect, so only those columns of
 the candidates are read: an object covering a few rows of the static view costs a tenth of the
 full mask.
+``best_match`` finds the argmax without scoring every candidate: the intersection is at most
+the smaller area, which bounds every candidate's score from the areas alone; the candidates with
+the highest bounds are scored first, and the rest only when their bound could reach the best
+found. The answer is the exhaustive one, ties included (tests/test_policy_similarity.py).
 ``score_naive`` is the frame-by-frame reference (boolean arrays, one pair at a time).
 """
 
@@ -62,6 +66,60 @@ def similarity(gripper: np.ndarray, gripper_area: int, static: np.ndarray, stati
         return s_static
     s_gripper = scores(gripper, gripper_area, cand_gripper, cand_gripper_areas, cut)
     return alpha * s_gripper + (1.0 - alpha) * s_static
+
+
+def _bound(live_area: int, areas: np.ndarray) -> np.ndarray:
+    """Upper bound of ``scores`` from the areas alone: the intersection is at most the smaller area. The
+    same expressions as ``scores`` with ``inter`` replaced by ``min(areas, live_area)``, so in floating
+    point too every bound is at least its score (division and multiplication round monotonically)."""
+    if live_area == 0:
+        return np.zeros(len(areas))
+    areas = areas.astype(np.float64)
+    total = areas + live_area
+    small = np.minimum(areas, live_area)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        dice = np.where(total > 0, 2.0 * small / total, 0.0)
+        size = np.where(areas > 0, small / np.maximum(areas, live_area), 0.0)
+    return dice * size
+
+
+def upper_bound(gripper_area: int, static_area: int, cand_gripper_areas: np.ndarray, cand_static_areas: np.ndarray,
+                alpha: float) -> np.ndarray:
+    """A bound on ``similarity`` of every candidate from the mask areas alone (no bits read)."""
+    b_static = _bound(static_area, cand_static_areas)
+    if gripper_area == 0:
+        return b_static
+    return alpha * _bound(gripper_area, cand_gripper_areas) + (1.0 - alpha) * b_static
+
+
+PRUNE_CHUNK = 256  # candidates scored exactly first, by their bound
+
+
+def best_match(gripper: np.ndarray, gripper_area: int, static: np.ndarray, static_area: int,
+               cand_gripper: np.ndarray, cand_gripper_areas: np.ndarray, cand_static: np.ndarray,
+               cand_static_areas: np.ndarray, alpha: float, chunk: int = PRUNE_CHUNK) -> tuple[int, float]:
+    """(index, sim) of the best candidate: exactly ``argmax(similarity(...))`` (the first of equal best
+    ones), found by scoring first the ``chunk`` candidates with the highest area bound; the rest are
+    scored only when their bound could reach the best score found (branch and bound)."""
+    n = len(cand_static_areas)
+    if n <= 2 * chunk:
+        sims = similarity(gripper, gripper_area, static, static_area, cand_gripper, cand_gripper_areas,
+                          cand_static, cand_static_areas, alpha)
+        best = int(np.argmax(sims))
+        return best, float(sims[best])
+    ub = upper_bound(gripper_area, static_area, cand_gripper_areas, cand_static_areas, alpha)
+    top = np.sort(np.argpartition(ub, n - chunk)[n - chunk:])  # the chunk highest bounds, in index order
+    floor = float(ub[top].min())  # no candidate outside ``top`` is bounded above this
+    sims = similarity(gripper, gripper_area, static, static_area, cand_gripper[top], cand_gripper_areas[top],
+                      cand_static[top], cand_static_areas[top], alpha)
+    i = int(np.argmax(sims))
+    if sims[i] > floor:  # nothing outside can reach it, nor tie it
+        return int(top[i]), float(sims[i])
+    keep = np.flatnonzero(ub >= sims[i])  # every candidate that could reach or tie the best so far
+    sims = similarity(gripper, gripper_area, static, static_area, cand_gripper[keep], cand_gripper_areas[keep],
+                      cand_static[keep], cand_static_areas[keep], alpha)
+    j = int(np.argmax(sims))
+    return int(keep[j]), float(sims[j])
 
 
 def score_naive(a: np.ndarray, b: np.ndarray) -> float:

@@ -81,3 +81,32 @@ def test_the_word_range_cut_and_the_full_width_search_find_the_naive_best_match(
         assert np.allclose(cut, want) and np.allclose(full, want)
         best = {impl: search_once(impl, c, q, 0.9)[0] for impl in ("naive", "packed-full", "packed")}
         assert want[best["packed"]] == max(want) == want[best["naive"]] == want[best["packed-full"]]
+
+
+def test_best_match_is_the_exhaustive_argmax_ties_included():
+    from policy.similarity import best_match, pack, popcount, similarity, upper_bound
+
+    rng = np.random.default_rng(0)
+    n = 3000
+    # masks of varied sizes: random rectangles in both views, some empty; then exact duplicates (ties)
+    def masks(h, w, k):
+        out = np.zeros((k, h, w), bool)
+        for i in range(k):
+            if rng.random() < 0.1:
+                continue
+            y, x = rng.integers(0, h - 4), rng.integers(0, w - 4)
+            out[i, y:y + rng.integers(2, h // 3), x:x + rng.integers(2, w // 3)] = True
+        return out
+    g, s = masks(84, 84, n), masks(200, 200, n)
+    g[2000:2300], s[2000:2300] = g[100:400], s[100:400]  # duplicates later in the list: ties
+    cg, cs = pack(g), pack(s)
+    cga, csa = popcount(cg), popcount(cs)
+    for q in list(range(0, 3000, 97)) + [150, 2100]:
+        for live_g in (g[q], np.zeros((84, 84), bool)):  # with and without a gripper mask
+            gb, sb = pack(live_g), pack(s[q])
+            ga, sa = int(popcount(gb[None])[0]), int(popcount(sb[None])[0])
+            sims = similarity(gb, ga, sb, sa, cg, cga, cs, csa, 0.8)
+            assert (upper_bound(ga, sa, cga, csa, 0.8) >= sims).all()
+            for chunk in (8, 256):
+                i, score = best_match(gb, ga, sb, sa, cg, cga, cs, csa, 0.8, chunk=chunk)
+                assert i == int(np.argmax(sims)) and score == sims.max(), (q, chunk)

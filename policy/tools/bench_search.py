@@ -11,7 +11,9 @@ files at every search, which none of these do):
 
 - ``naive``: frame by frame, boolean masks, one ``similarity_naive`` call per candidate;
 - ``packed-full``: bit-packed masks, AND + popcount over all words of every candidate;
-- ``packed``: the policy's ``similarity``: the same, over the live mask's word range only.
+- ``packed``: ``similarity``: the same, over the live mask's word range only, every candidate;
+- ``pruned``: the policy's ``best_match``: ``packed`` on the candidates whose area bound could
+  reach the best score (branch and bound); the same best match as ``packed`` on every query.
 
 Queries are stored frames of the task's windows (real masks of the task's object); every implementation answers the same queries, and their best matches are
 checked to agree. Growth with data size: the ``all`` candidates tiled 1x, 2x, 5x, 10x. Runs on
@@ -31,11 +33,11 @@ from pathlib import Path
 
 import numpy as np
 
-from policy.similarity import similarity, similarity_naive
+from policy.similarity import best_match, similarity, similarity_naive
 from sim.cameras import GRIPPER, STATIC
 
 BEGIN, END = "<!-- policy.tools.bench_search: begin -->", "<!-- policy.tools.bench_search: end -->"
-IMPLS = ("naive", "packed-full", "packed")
+IMPLS = ("naive", "packed-full", "packed", "pruned")
 SHAPES = ((STATIC.height, STATIC.width), (GRIPPER.height, GRIPPER.width))  # (H, W) of the masks
 TITLE = "# Performance\n\nSpeed figures, each section written by the command it names.\n"
 
@@ -95,6 +97,10 @@ def search_once(impl: str, cands: CandidateSet, q: dict, alpha: float, masks=Non
                 s = similarity_naive(q["g"], q["s"], gr[i], st[i], alpha)
                 if s > best_s:
                     best, best_s = k * n + i, s
+        return best, time.perf_counter() - t0
+    if impl == "pruned":
+        t0 = time.perf_counter()
+        best, _ = best_match(q["gb"], q["ga"], q["sb"], q["sa"], cands.gb, cands.ga, cands.sb, cands.sa, alpha)
         return best, time.perf_counter() - t0
     fn = similarity if impl == "packed" else similarity_full_width
     t0 = time.perf_counter()
@@ -183,7 +189,8 @@ def main(argv: list[str] | None = None) -> int:
                         continue
                     bests[impl][qi], times[impl][qi] = search_once(impl, c, queries[qi], a.alpha, masks)
                     sizes[qi] = len(c)
-            for qi in qids:  # the packed searches find a match as good as the naive one
+            for qi in qids:  # the packed searches find a match as good as the naive one; pruned, packed's own
+                ok &= bests["pruned"][qi] == bests["packed"][qi]
                 if qi in naive_ids:
                     ok &= all(_same_score(c, queries[qi], bests["naive"][qi], bests[impl][qi], a.alpha)
                               for impl in ("packed", "packed-full"))
@@ -240,22 +247,24 @@ def markdown(p: dict, json_path: Path) -> str:
          f"{p['index_frames']} frames of {p['tasks']} tasks (hsv masks, scenes A-C). One search = one live frame "
          "(both views) against every candidate frame of the task, best match taken.", "",
          "| candidates | frames per search (mean) | naive p50 / p95 ms | packed, all words p50 / p95 ms | "
-         "packed (policy) p50 / p95 ms | speed-up of the policy's search vs naive |",
-         "|---|---|---|---|---|---|"]
+         "packed, every candidate p50 / p95 ms | pruned (policy) p50 / p95 ms | speed-up of the policy's search vs naive |",
+         "|---|---|---|---|---|---|---|"]
     keys = [("paper", 1)] + sorted({(s, k) for s, k, _ in rows if s == "all"}, key=lambda x: x[1])
     for s, k in keys:
         n, f, pk = rows[(s, k, "naive")], rows[(s, k, "packed-full")], rows[(s, k, "packed")]
+        pr = rows.get((s, k, "pruned"), pk)
         name = "paper (20 %, stride 4)" if s == "paper" else f"all frames x{k}"
         L.append(f"| {name} | {pk['candidates_mean']:.0f} | {n['p50_ms']:.2f} / {n['p95_ms']:.2f} | "
                  f"{f['p50_ms']:.3f} / {f['p95_ms']:.3f} | {pk['p50_ms']:.3f} / {pk['p95_ms']:.3f} | "
-                 f"{pk['speedup_vs_naive_median']:.0f}x |")
-    one = rows[("all", 1, "packed")]
+                 f"{pr['p50_ms']:.3f} / {pr['p95_ms']:.3f} | {pr['speedup_vs_naive_median']:.0f}x |")
+    one = rows.get(("all", 1, "pruned"), rows[("all", 1, "packed")])
     ok = all(p["best_match_agrees"].values())
     L += ["", f"All frames of the default data set, the policy's search: **{one['p50_ms']:.3f} ms** p50 "
               f"(goal: at most 0.5 ms), {one['speedup_vs_naive_median']:.0f}x the naive one "
               "(goal: at least 10x), both measured in this run. Best matches agree with the naive search on every "
               f"shared query: {'yes' if ok else 'NO'}. The paper reports 1.4-1.9 ms per search on its subset "
-              "(with file reads and segmentation inside).",
+              "(with file reads and segmentation inside). The pruned search's best match equals the exhaustive "
+              "packed one on every query (part of the agreement above).",
           f"Queries: {p['rows'][-1]['queries']} per setting ({rows[('all', 1, 'naive')]['queries']} of them also for "
           "naive); speed-up: the median over those shared queries of naive time / packed time."]
     return "\n".join(L)
