@@ -92,34 +92,43 @@ def upper_bound(gripper_area: int, static_area: int, cand_gripper_areas: np.ndar
     return alpha * _bound(gripper_area, cand_gripper_areas) + (1.0 - alpha) * b_static
 
 
-PRUNE_CHUNK = 256  # candidates scored exactly first, by their bound
+PRUNE_CHUNK = 256  # candidates scored exactly first, by their bound (then 4x as many, and so on)
+PRUNE_MIN = 2048  # below this many candidates the exhaustive search is as fast (results/performance.md)
 
 
 def best_match(gripper: np.ndarray, gripper_area: int, static: np.ndarray, static_area: int,
                cand_gripper: np.ndarray, cand_gripper_areas: np.ndarray, cand_static: np.ndarray,
-               cand_static_areas: np.ndarray, alpha: float, chunk: int = PRUNE_CHUNK) -> tuple[int, float]:
+               cand_static_areas: np.ndarray, alpha: float, chunk: int = PRUNE_CHUNK,
+               min_candidates: int = PRUNE_MIN) -> tuple[int, float]:
     """(index, sim) of the best candidate: exactly ``argmax(similarity(...))`` (the first of equal best
-    ones), found by scoring first the ``chunk`` candidates with the highest area bound; the rest are
-    scored only when their bound could reach the best score found (branch and bound)."""
+    ones). Branch and bound: the ``chunk`` candidates with the highest area bound are scored first; when
+    the best score found beats every bound left, the search stops, else the next 4x as many are scored
+    (at the end, every candidate whose bound could reach or tie the best). Fewer than
+    ``min_candidates``: every candidate is scored."""
     n = len(cand_static_areas)
-    if n <= 2 * chunk:
+    if n <= max(min_candidates, 2 * chunk):
         sims = similarity(gripper, gripper_area, static, static_area, cand_gripper, cand_gripper_areas,
                           cand_static, cand_static_areas, alpha)
         best = int(np.argmax(sims))
         return best, float(sims[best])
     ub = upper_bound(gripper_area, static_area, cand_gripper_areas, cand_static_areas, alpha)
-    top = np.sort(np.argpartition(ub, n - chunk)[n - chunk:])  # the chunk highest bounds, in index order
-    floor = float(ub[top].min())  # no candidate outside ``top`` is bounded above this
-    sims = similarity(gripper, gripper_area, static, static_area, cand_gripper[top], cand_gripper_areas[top],
-                      cand_static[top], cand_static_areas[top], alpha)
-    i = int(np.argmax(sims))
-    if sims[i] > floor:  # nothing outside can reach it, nor tie it
-        return int(top[i]), float(sims[i])
-    keep = np.flatnonzero(ub >= sims[i])  # every candidate that could reach or tie the best so far
-    sims = similarity(gripper, gripper_area, static, static_area, cand_gripper[keep], cand_gripper_areas[keep],
-                      cand_static[keep], cand_static_areas[keep], alpha)
-    j = int(np.argmax(sims))
-    return int(keep[j]), float(sims[j])
+    best_score, k = -1.0, chunk
+    while True:
+        if 4 * k >= n:  # the last round: everything that could reach or tie the best so far
+            keep = np.flatnonzero(ub >= best_score)
+            sims = similarity(gripper, gripper_area, static, static_area, cand_gripper[keep],
+                              cand_gripper_areas[keep], cand_static[keep], cand_static_areas[keep], alpha)
+            j = int(np.argmax(sims))
+            return int(keep[j]), float(sims[j])
+        top = np.sort(np.argpartition(ub, n - k)[n - k:])  # the k highest bounds, in index order
+        floor = float(ub[top].min())  # no candidate outside ``top`` is bounded above this
+        sims = similarity(gripper, gripper_area, static, static_area, cand_gripper[top], cand_gripper_areas[top],
+                          cand_static[top], cand_static_areas[top], alpha)
+        i = int(np.argmax(sims))
+        best_score = float(sims[i])
+        if best_score > floor:  # nothing outside can reach it, nor tie it
+            return int(top[i]), best_score
+        k *= 4
 
 
 def score_naive(a: np.ndarray, b: np.ndarray) -> float:

@@ -107,6 +107,6 @@ def test_best_match_is_the_exhaustive_argmax_ties_included():
             ga, sa = int(popcount(gb[None])[0]), int(popcount(sb[None])[0])
             sims = similarity(gb, ga, sb, sa, cg, cga, cs, csa, 0.8)
             assert (upper_bound(ga, sa, cga, csa, 0.8) >= sims).all()
-            for chunk in (8, 256):
-                i, score = best_match(gb, ga, sb, sa, cg, cga, cs, csa, 0.8, chunk=chunk)
+            for chunk in (8, 64, 256):
+                i, score = best_match(gb, ga, sb, sa, cg, cga, cs, csa, 0.8, chunk=chunk, min_candidates=0)
                 assert i == int(np.argmax(sims)) and score == sims.max(), (q, chunk)
