@@ -138,7 +138,7 @@ def test_the_shipped_layouts_are_the_generators_and_stay_within_what_a_to_d_span
     from sim.tools.layouts import SWITCH_CLEARANCE, _spans, layout
 
     spans = _spans()
-    files = sorted(Path("sim/layouts").glob("L*.json"))
+    files = sorted((Path(__file__).resolve().parents[1] / "sim" / "layouts").glob("L*.json"))
     assert len(files) >= 5
     for k, f in enumerate(files, start=1):
         assert json.loads(f.read_text()) == layout(k, 0, spans)  # python -m sim.tools.layouts made them
