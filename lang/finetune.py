@@ -58,7 +58,7 @@ class FinetuneConfig:
     warmup_ratio: float = 0.1
     seed: int = 0
     negatives: int = 1  # cosine_pairs: other-task pairs per phrasing
-    scale: float = 5.0  # mnrl losses: the cosine's multiplier in the softmax (1 / temperature)
+    scale: float = 10.0  # mnrl losses: the cosine's multiplier in the softmax (1 / temperature)
 
     def asdict(self) -> dict:
         """The settings; fields added later only where the loss reads them and they differ from

@@ -34,6 +34,6 @@ def test_new_fields_stay_out_of_old_configs_and_labels():
     old = FinetuneConfig(loss="mnrl_distinct", lr=2e-4, scale=SCALE_BEFORE)
     assert "scale" not in old.asdict() and "negatives" not in old.asdict()  # cache keys of earlier routers hold
     assert FinetuneConfig(loss="mnrl_distinct", scale=5.0).asdict()["scale"] == 5.0
-    assert FinetuneConfig() == FinetuneConfig(loss="mnrl_distinct", lr=5e-4, scale=5.0)  # lang.tools.select's choice
+    assert FinetuneConfig() == FinetuneConfig(loss="mnrl_distinct", lr=5e-4, scale=10.0)  # lang.tools.select's choice
     assert _label(FinetuneConfig(loss="mnrl_distinct", lr=5e-4, scale=5.0)).endswith("scale 5")
     assert "scale" not in _label(old)

@@ -241,8 +241,10 @@ def write_markdown(rows: list[dict], command: str, out: Path, meta: dict) -> Non
                    if len(g["false_accept"]["sentences"]) > 12 else "")]
     L += ["", "## The unknown gate, and times", "",
           "Gate score: cosine of the base (not fine-tuned) encoder's embedding to the nearest train phrasing. Threshold: "
-          "minimises in-domain rejections + out-of-domain acceptances on train-side data only (leave-fold-out train "
-          "phrasings vs ood_train.json); see lang/gate.py.", "",
+          f"calibrated on train-side data only (leave-fold-out train phrasings vs the {meta.get('n_ood_train', 0)} "
+          f"sentences of ood_train.json) by the rule `{rows[0]['gate_calibration'].get('rule', 'min_errors') if rows else ''}` "
+          "(no_false_reject: just below the lowest in-domain score, so no in-domain calibration phrasing is rejected; "
+          "min_errors: the fewest rejections + acceptances); see lang/gate.py.", "",
           "| encoder | threshold | calib. in-domain min | calib. OOD-train max | test conf min | probe OOD conf max | "
           "probe OOD max centroid cos | fine-tune s | router build s | K-Means fit s | encode ms / sentence |",
           "|---|---|---|---|---|---|---|---|---|---|---|"]
