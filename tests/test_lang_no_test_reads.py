@@ -1,5 +1,5 @@
 """Selection and fitting stay on the train side: lang.tools.select, lang.build and the cross-validation
-never open the held-out test phrasings (lang/data/test.json). Every file open of the process is
+(and lang.tools.heads) never open the held-out test phrasings (lang/data/test.json). Every file open of the process is
 watched through an audit hook while they run."""
 
 from __future__ import annotations
@@ -70,5 +70,10 @@ def test_select_build_and_crossval_never_open_test_json(tmp_path, monkeypatch):
         build.get_router("minilm", True, instructions=str(tiny), cache_dir=tmp_path / "cache",
                          settings=build.RouterSettings(finetune=quick))
         build._MEMO.clear()
+        from lang.tools import heads
+
+        assert heads.main(["--instructions", str(tiny), "--folds", "2", "--out", str(tmp_path / "heads")]) == 0
     assert opened, "the watch recorded nothing"
+    rows = json.loads((tmp_path / "heads" / "router_heads.json").read_text())["rows"]
+    assert [r["head"] for r in rows] == list(heads.HEADS) and all(0 <= r["accuracy"] <= 1 for r in rows)
     assert _reads_test(opened) == []
