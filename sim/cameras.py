@@ -180,3 +180,73 @@ class CompositeStaticCamera:
         if segmentation:
             out["seg"] = np.where(front[..., 0], fg["seg"], self._bg["seg"])
         return out
+
+
+class MirrorGripperCamera:
+    """The gripper camera, rendered in a private client that mirrors the physics state, with the floor
+    created last.
+
+    PyBullet's CPU renderer draws bodies in the order they were made, and tests depth before shading
+    a pixel. In the physics client the floor comes first, so wherever the hand looks down at the desk
+    the whole floor is shaded and then overdrawn. Made last, the floor's hidden pixels fail the depth
+    test and cost almost nothing: about 1 ms less per frame. The image is the same, as
+    tests/test_sim_scenes.py checks on replayed demonstrations.
+    """
+
+    def __init__(self, world) -> None:
+        from sim.bullet import new_client
+
+        from sim.desk import ALL_PARTS, add_distractors, add_floor, build_desk
+        from sim.robot import BASE_POSITION, low_poly_urdf
+
+        self.world = world
+        shift = getattr(world, "shift", None)
+        self.p = c = new_client()
+        handles = build_desk(c, world.scene, visible=ALL_PARTS - {"floor"})
+        self._desk, self._blocks = handles.desk, handles.blocks
+        self._robot = c.loadURDF(str(low_poly_urdf()), BASE_POSITION, useFixedBase=True,
+                                 flags=c.URDF_ENABLE_CACHED_GRAPHICS_SHAPES)
+        self._distractors = add_distractors(c, shift.distractors if shift is not None else [])
+        plane = add_floor(c)
+        body_part = {self._robot: PART_IDS["robot"], plane: PART_IDS["background"],
+                     **{uid: PART_IDS[f"{k}_block"] for k, uid in handles.blocks.items()},
+                     **{uid: PART_IDS["background"] for uid in self._distractors}}
+        self._renderer = Renderer(c, GRIPPER, body_part, handles.desk,
+                                  shift.render_options() if shift is not None else {})
+        self._robot_joints = list(range(c.getNumJoints(self._robot)))
+        self._lights: tuple | None = None
+
+    def close(self) -> None:
+        try:
+            self.p.disconnect()
+        except Exception:
+            pass
+
+    def _sync(self) -> None:
+        from sim.desk import BULB_ON_RGBA, LED_ON_RGBA, OFF_RGBA
+        from sim.parts import DESK_LINKS
+
+        w, c = self.world, self.p
+        for j, st in zip(self._robot_joints, w.p.getJointStates(w.robot.uid, self._robot_joints)):
+            c.resetJointState(self._robot, j, st[0])
+        for name in ("drawer", "slider", "button", "switch"):
+            j = DESK_LINKS[name]
+            c.resetJointState(self._desk, j, w.p.getJointState(w.desk, j)[0])
+        for color, uid in w.blocks.items():
+            pos, orn = w.p.getBasePositionAndOrientation(uid)
+            c.resetBasePositionAndOrientation(self._blocks[color], pos, orn)
+        for mine, uid in zip(self._distractors, getattr(w, "distractors", ())):
+            pos, orn = w.p.getBasePositionAndOrientation(uid)
+            c.resetBasePositionAndOrientation(mine, pos, orn)
+        lights = (w.led_on, w.bulb_on)
+        if lights != self._lights:
+            c.changeVisualShape(self._desk, DESK_LINKS["led"], rgbaColor=LED_ON_RGBA if w.led_on else OFF_RGBA)
+            c.changeVisualShape(self._desk, DESK_LINKS["lightbulb"], rgbaColor=BULB_ON_RGBA if w.bulb_on else OFF_RGBA)
+            self._lights = lights
+
+    def render(self, tcp_pos: np.ndarray, tcp_quat: np.ndarray, *, segmentation: bool = False,
+               depth: bool = False) -> dict[str, np.ndarray]:
+        self._sync()
+        out = self._renderer.render(gripper_view(self.p, tcp_pos, tcp_quat), segmentation=segmentation, depth=depth)
+        out.pop("zbuf")
+        return out

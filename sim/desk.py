@@ -106,6 +106,15 @@ ALL_PARTS = frozenset({"floor", "desk", "blocks", *DESK_LINKS})
 STATIC_PARTS = frozenset({"floor", "desk", "shelf"})  # what never moves or changes colour
 
 
+def add_floor(client) -> int:
+    """The checkered floor plane (a thin textured box for the cameras); returns its id."""
+    p = client
+    floor_vis = p.createVisualShape(p.GEOM_BOX, halfExtents=[2.5, 2.5, 0.001], rgbaColor=[1, 1, 1, 1])
+    plane = p.createMultiBody(0, p.createCollisionShape(p.GEOM_PLANE), floor_vis, [0, 0, 0])
+    p.changeVisualShape(plane, -1, textureUniqueId=p.loadTexture(str(checker_file())))
+    return plane
+
+
 def build_desk(client, scene: SceneSpec, visible: frozenset[str] = ALL_PARTS) -> DeskHandles:
     """Create floor, desk and blocks for ``scene`` in ``client``; return their ids.
 
@@ -115,11 +124,7 @@ def build_desk(client, scene: SceneSpec, visible: frozenset[str] = ALL_PARTS) ->
     collision shapes in place of a missing visual.
     """
     p = client
-    plane = -1
-    if "floor" in visible:
-        floor_vis = p.createVisualShape(p.GEOM_BOX, halfExtents=[2.5, 2.5, 0.001], rgbaColor=[1, 1, 1, 1])
-        plane = p.createMultiBody(0, p.createCollisionShape(p.GEOM_PLANE), floor_vis, [0, 0, 0])
-        p.changeVisualShape(plane, -1, textureUniqueId=p.loadTexture(str(checker_file())))
+    plane = add_floor(p) if "floor" in visible else -1
 
     sx, bx, dx, swx = scene.slider_x, scene.button_x, scene.drawer_x, scene.switch_x
     base = _Link(p, scene.desk_texture)

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sim import state as S
-from sim.cameras import GRIPPER, STATIC, CompositeStaticCamera, Renderer, gripper_view, static_view
+from sim.cameras import GRIPPER, STATIC, CompositeStaticCamera, MirrorGripperCamera, Renderer, gripper_view, static_view
 from sim.desk import BULB_ON_RGBA, LED_ON_RGBA, OFF_RGBA, add_distractors, build_desk, distractor_pose
 from sim.parts import DESK_LINK_SURFACE, DESK_LINKS, PART_IDS
 from sim.robot import WORKSPACE_HIGH, WORKSPACE_LOW, ArmCommand, Panda
@@ -68,6 +68,7 @@ class DeskWorld:
         self._build_physics()
         # the composite static camera only mirrors poses into clients of its own: it survives renew()
         self.static_composite = CompositeStaticCamera(self)
+        self.gripper_mirror = MirrorGripperCamera(self)
         self.neutral_robot_obs = self.robot_obs()  # the Panda is built at CALVIN's neutral pose
 
     def _build_physics(self) -> None:
@@ -119,6 +120,7 @@ class DeskWorld:
 
     def close(self) -> None:
         self.static_composite.close()
+        self.gripper_mirror.close()
         try:
             self.p.disconnect()
         except Exception:  # already gone
@@ -284,8 +286,12 @@ class DeskWorld:
         out.pop("zbuf")
         return out
 
-    def render_gripper(self, *, segmentation: bool = False, depth: bool = False) -> dict[str, np.ndarray]:
+    def render_gripper(self, *, segmentation: bool = False, depth: bool = False, mirror: bool = True
+                       ) -> dict[str, np.ndarray]:
+        """The gripper view; ``mirror=False`` renders it in the physics client (slower, same image)."""
         pos, quat = self.robot.tcp_pose()
+        if mirror:
+            return self.gripper_mirror.render(pos, quat, segmentation=segmentation, depth=depth)
         out = self.gripper_cam.render(gripper_view(self.p, pos, quat), segmentation=segmentation, depth=depth)
         out.pop("zbuf")
         return out

@@ -62,6 +62,23 @@ def test_composite_static_render_equals_direct_render():
         w.close()
 
 
+@pytest.mark.parametrize("shift", [None, "distractors"])
+def test_mirrored_gripper_render_equals_the_physics_clients(shift):
+    w = DeskWorld("B", shift)
+    try:
+        obs = w.scene_obs()
+        obs[0], obs[1], obs[5] = 0.2, 0.15, 1.0  # slider, drawer open, LED on
+        w.set_state(w.neutral_robot_obs, obs)
+        for k in range(12):
+            w.step(np.array([0.4, 0.2, -0.6, 0.08 * k, 0, 0, 1.0 if k < 8 else -1.0]))
+            fast = w.render_gripper(segmentation=True, depth=True)
+            slow = w.render_gripper(segmentation=True, depth=True, mirror=False)
+            for key in ("rgb", "seg", "depth"):
+                assert np.array_equal(fast[key], slow[key]), (k, key)
+    finally:
+        w.close()
+
+
 def test_a_scene_e_is_added_by_data_alone(tmp_path, monkeypatch):
     data = json.loads((BUILTIN_DIR / "D.json").read_text())
     data.update(name="E", button_x=0.2, block_sizes={"red": "big", "blue": "middle", "pink": "small"})
