@@ -68,13 +68,17 @@ def choose(rows: list[dict]) -> dict:
                                      r["cv"]["finetune_seconds"]))
 
 
-def _reusable(path: Path, encoder_id: str, train_sha: str, folds: int, seed: int) -> dict[str, dict]:
-    """Rows of an earlier run of the same encoder, train set, folds and seed, by their config (JSON)."""
+def _reusable(path: Path, encoder_id: str, train_sha: str, folds: int, seed: int,
+              ood_sha: str | None = None) -> dict[str, dict]:
+    """Rows of an earlier run of the same encoder, train set, folds and seed (and, when given, the same
+    out-of-domain sentences, which the last column scores), by their config (JSON)."""
     if not path.is_file():
         return {}
     old = json.loads(path.read_text())
     if (old.get("encoder"), old.get("instructions_sha256"), old.get("n_folds"), old.get("seed")) != \
             (encoder_id, train_sha, folds, seed):
+        return {}
+    if ood_sha is not None and old.get("ood_sha256") != ood_sha:
         return {}
     return {json.dumps(r["config"], sort_keys=True): r for r in old.get("rows", []) if "cv" in r}
 
@@ -99,8 +103,9 @@ def main(argv: list[str] | None = None) -> int:
     encoder = load_encoder(a.encoder)
     candidates: list[FinetuneConfig | None] = [None, *CANDIDATES[: a.limit]]
     out = Path(a.out)
+    ood_sha = fingerprint({"ood": list(ood)})
     reuse = {} if a.fresh else _reusable(out / "finetune_selection.json", encoder.identity, fingerprint(train),
-                                         a.folds, a.seed)
+                                         a.folds, a.seed, ood_sha)
     rows = []
     for i, cfg in enumerate(candidates):
         key = json.dumps(None if cfg is None else cfg.asdict(), sort_keys=True)
@@ -132,6 +137,7 @@ def main(argv: list[str] | None = None) -> int:
         best["n_heldout_errors"] = len(cv.heldout_errors)
     out.mkdir(parents=True, exist_ok=True)
     payload = {"command": command, "encoder": encoder.identity, "instructions_sha256": fingerprint(train),
+               "ood_sha256": ood_sha,
                "n_folds": a.folds, "seed": a.seed, "machine": platform.platform(), "rows": rows, "best": best["label"],
                "best_config": best["config"]}
     (out / "finetune_selection.json").write_text(json.dumps(payload, indent=2) + "\n")
