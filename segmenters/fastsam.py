@@ -33,7 +33,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from segmenters.base import VIEWS, Option, Query, Requirements, Segmenter, check_image
-from segmenters.runtimes import PRECISIONS, RUNTIMES
+from segmenters.runtimes import runtime_options
 from sim.tasks import OBJECTS
 
 WEIGHTS_DIR = Path(__file__).with_name("weights")
@@ -215,11 +215,7 @@ class FastSAMSegmenter(Segmenter):
         Option("conf", float, 0.25, "FastSAM's confidence threshold for candidate masks"),
         Option("iou", float, 0.7, "FastSAM's NMS IoU threshold"),
         Option("device", str, "cpu", "torch device: cpu, cuda, cuda:0, ... (runtime=torch only)"),
-        Option("runtime", str, DEFAULT_RUNTIME, "CPU inference runtime of the network: torch, onnx (ONNX Runtime) or "
-                                                "openvino, on one thread; exports are made once and cached",
-               choices=RUNTIMES),
-        Option("precision", str, "f32", "runtime=openvino only: f32, or bf16 (faster on CPUs with AMX / AVX512-BF16; "
-                                        "masks may differ from torch's)", choices=PRECISIONS),
+        *runtime_options(DEFAULT_RUNTIME),
         Option("clip", str, "", "path to a local OpenAI CLIP checkpoint (ViT-B-32.pt): prompt with ultralytics' own "
                                 "CLIP text prompt instead of the scorer (off by default; needs the clip package)"),
     )

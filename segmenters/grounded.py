@@ -37,7 +37,7 @@ import numpy as np
 from segmenters.base import VIEWS, Option, Query, Requirements, Segmenter, check_image
 from segmenters.box_mask import BOX_MASKS, BoxToMask
 from segmenters.grounded_sim import UNSEEN
-from segmenters.runtimes import PRECISIONS, RUNTIMES
+from segmenters.runtimes import runtime_options
 
 DEFAULT_BACKEND = "sim"
 DEFAULT_BOX_MASK = "auto"
@@ -203,11 +203,7 @@ class GroundedSegmenter(Segmenter):
         Option("fastsam_weights", str, "sim", "box_mask=fastsam: FastSAM checkpoint ('sim': the shipped one)"),
         Option("imgsz", int, 0, "backend gdino: resize images to this many pixels a side (0: the processor's own)"),
         Option("device", str, "cpu", "torch device: cpu, cuda, cuda:0, ..."),
-        Option("runtime", str, DEFAULT_RUNTIME, "backend sim: CPU inference runtime of the net: torch, onnx (ONNX "
-                                                "Runtime) or openvino, on one thread; exports are made once and cached",
-               choices=RUNTIMES),
-        Option("precision", str, "f32", "runtime=openvino only: f32, or bf16 (faster on CPUs with AMX / AVX512-BF16; "
-                                        "masks may differ from torch's)", choices=PRECISIONS),
+        *runtime_options(DEFAULT_RUNTIME, "backend sim: "),
     )
     requirements = Requirements(weights=("backend sim: segmenters/weights/grounded_sim.pt (shipped)",
                                          "backend gdino: a local Grounding DINO checkpoint folder (option model)",

@@ -87,3 +87,14 @@ def openvino_model(xml: str | Path, precision: str = "f32"):
 
     core = ov.Core()
     return core.compile_model(core.read_model(str(xml)), "CPU", openvino_config(precision))
+
+
+def runtime_options(default: str, prefix: str = "") -> tuple:
+    """The ``runtime`` and ``precision`` options of a learned segmenter (``prefix`` starts the help)."""
+    from segmenters.base import Option
+
+    return (Option("runtime", str, default, f"{prefix}CPU inference runtime of the network: torch, onnx (ONNX Runtime) "
+                                            "or openvino, on one thread; exports are made once and cached",
+                   choices=RUNTIMES),
+            Option("precision", str, "f32", "runtime=openvino only: f32, or bf16 (faster on CPUs with AMX / "
+                                            "AVX512-BF16; masks may differ from torch's)", choices=PRECISIONS))

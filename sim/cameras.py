@@ -98,7 +98,41 @@ class Renderer:
         return out
 
 
-class CompositeStaticCamera:
+class _Mirror:
+    """A private render client that mirrors the physics state: the robot's joints, the desk's joints,
+    the blocks', the distractors' poses, the lights' colours. Subclasses set ``world``, ``p``,
+    ``_robot``, ``_robot_joints``, ``_desk``, ``_blocks``, ``_distractors`` and ``_lights``."""
+
+    def close(self) -> None:
+        try:
+            self.p.disconnect()
+        except Exception:
+            pass
+
+    def _sync(self) -> None:
+        from sim.desk import BULB_ON_RGBA, LED_ON_RGBA, OFF_RGBA
+        from sim.parts import DESK_LINKS
+
+        w, c = self.world, self.p
+        for j, st in zip(self._robot_joints, w.p.getJointStates(w.robot.uid, self._robot_joints)):
+            c.resetJointState(self._robot, j, st[0])
+        for name in ("drawer", "slider", "button", "switch"):
+            j = DESK_LINKS[name]
+            c.resetJointState(self._desk, j, w.p.getJointState(w.desk, j)[0])
+        for color, uid in w.blocks.items():
+            pos, orn = w.p.getBasePositionAndOrientation(uid)
+            c.resetBasePositionAndOrientation(self._blocks[color], pos, orn)
+        for mine, uid in zip(self._distractors, getattr(w, "distractors", ())):
+            pos, orn = w.p.getBasePositionAndOrientation(uid)
+            c.resetBasePositionAndOrientation(mine, pos, orn)
+        lights = (w.led_on, w.bulb_on)
+        if lights != self._lights:
+            c.changeVisualShape(self._desk, DESK_LINKS["led"], rgbaColor=LED_ON_RGBA if w.led_on else OFF_RGBA)
+            c.changeVisualShape(self._desk, DESK_LINKS["lightbulb"], rgbaColor=BULB_ON_RGBA if w.bulb_on else OFF_RGBA)
+            self._lights = lights
+
+
+class CompositeStaticCamera(_Mirror):
     """The static camera, rendered as a fixed background plus the parts that move.
 
     The static camera never moves, and most of what it sees (floor, desk body, shelf) never
@@ -140,35 +174,6 @@ class CompositeStaticCamera:
         self._robot_joints = list(range(dyn.getNumJoints(self._robot)))
         self._lights: tuple | None = None
 
-    def close(self) -> None:
-        try:
-            self.p.disconnect()
-        except Exception:
-            pass
-
-    def _sync(self) -> None:
-        from sim.desk import BULB_ON_RGBA, LED_ON_RGBA, OFF_RGBA
-        from sim.parts import DESK_LINKS
-
-        w, dyn = self.world, self.p
-        states = w.p.getJointStates(w.robot.uid, self._robot_joints)
-        for j, st in zip(self._robot_joints, states):
-            dyn.resetJointState(self._robot, j, st[0])
-        for name in ("drawer", "slider", "button", "switch"):
-            j = DESK_LINKS[name]
-            dyn.resetJointState(self._desk, j, w.p.getJointState(w.desk, j)[0])
-        for color, uid in w.blocks.items():
-            pos, orn = w.p.getBasePositionAndOrientation(uid)
-            dyn.resetBasePositionAndOrientation(self._blocks[color], pos, orn)
-        for mine, uid in zip(self._distractors, getattr(w, "distractors", ())):
-            pos, orn = w.p.getBasePositionAndOrientation(uid)
-            dyn.resetBasePositionAndOrientation(mine, pos, orn)
-        lights = (w.led_on, w.bulb_on)
-        if lights != self._lights:
-            dyn.changeVisualShape(self._desk, DESK_LINKS["led"], rgbaColor=LED_ON_RGBA if w.led_on else OFF_RGBA)
-            dyn.changeVisualShape(self._desk, DESK_LINKS["lightbulb"], rgbaColor=BULB_ON_RGBA if w.bulb_on else OFF_RGBA)
-            self._lights = lights
-
     def render(self, *, segmentation: bool = False, depth: bool = False) -> dict[str, np.ndarray]:
         self._sync()
         fg = self._renderer.render(self._view, segmentation=segmentation)
@@ -182,7 +187,7 @@ class CompositeStaticCamera:
         return out
 
 
-class MirrorGripperCamera:
+class MirrorGripperCamera(_Mirror):
     """The gripper camera, rendered in a private client that mirrors the physics state, with the floor
     created last.
 
@@ -215,34 +220,6 @@ class MirrorGripperCamera:
                                   shift.render_options() if shift is not None else {})
         self._robot_joints = list(range(c.getNumJoints(self._robot)))
         self._lights: tuple | None = None
-
-    def close(self) -> None:
-        try:
-            self.p.disconnect()
-        except Exception:
-            pass
-
-    def _sync(self) -> None:
-        from sim.desk import BULB_ON_RGBA, LED_ON_RGBA, OFF_RGBA
-        from sim.parts import DESK_LINKS
-
-        w, c = self.world, self.p
-        for j, st in zip(self._robot_joints, w.p.getJointStates(w.robot.uid, self._robot_joints)):
-            c.resetJointState(self._robot, j, st[0])
-        for name in ("drawer", "slider", "button", "switch"):
-            j = DESK_LINKS[name]
-            c.resetJointState(self._desk, j, w.p.getJointState(w.desk, j)[0])
-        for color, uid in w.blocks.items():
-            pos, orn = w.p.getBasePositionAndOrientation(uid)
-            c.resetBasePositionAndOrientation(self._blocks[color], pos, orn)
-        for mine, uid in zip(self._distractors, getattr(w, "distractors", ())):
-            pos, orn = w.p.getBasePositionAndOrientation(uid)
-            c.resetBasePositionAndOrientation(mine, pos, orn)
-        lights = (w.led_on, w.bulb_on)
-        if lights != self._lights:
-            c.changeVisualShape(self._desk, DESK_LINKS["led"], rgbaColor=LED_ON_RGBA if w.led_on else OFF_RGBA)
-            c.changeVisualShape(self._desk, DESK_LINKS["lightbulb"], rgbaColor=BULB_ON_RGBA if w.bulb_on else OFF_RGBA)
-            self._lights = lights
 
     def render(self, tcp_pos: np.ndarray, tcp_quat: np.ndarray, *, segmentation: bool = False,
                depth: bool = False) -> dict[str, np.ndarray]:
