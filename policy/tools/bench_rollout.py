@@ -135,6 +135,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--scene", default="D", help="live scene: a name or a .json path (default D)")
     ap.add_argument("--search-scenes", help="comma-separated searched scenes (default: every training scene but the live one)")
+    ap.add_argument("--tasks", help="comma-separated tasks to start from (default: every task); the mask index "
+                    "then holds only theirs, so a slow segmenter's index builds in minutes")
     ap.add_argument("--json", default="results/performance/rollout.json")
     ap.add_argument("--md", default="results/performance.md")
     a = ap.parse_args(argv)
@@ -166,6 +168,13 @@ def main(argv: list[str] | None = None) -> int:
     ensure_data(data, workers=min(2, os.cpu_count() or 1))
     have = {w.task for _, w in live_windows(data, scene)}
     tasks = tuple(t for t in TASKS if t in have)  # all 34 in the default data set
+    only = None
+    if a.tasks:
+        only = [t.strip() for t in a.tasks.split(",") if t.strip()]
+        bad = [t for t in only if t not in tasks]
+        if bad:
+            ap.error(f"--tasks: {', '.join(bad)} not among the tasks with demonstrations in scene {scene}: {', '.join(tasks)}")
+        tasks = tuple(t for t in tasks if t in only)
     if not tasks:
         ap.error(f"the data set {data} has no demonstration in scene {scene} to start from")
     per_task = -(-a.episodes // len(tasks))
@@ -177,7 +186,10 @@ def main(argv: list[str] | None = None) -> int:
     load0 = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
     results = []
     for spec in specs:
-        index = build_index(data, spec, workers=min(2, os.cpu_count() or 1))
+        from policy.index import with_block_variants
+
+        index = build_index(data, spec, workers=min(2, os.cpu_count() or 1),
+                            tasks=with_block_variants(tasks) if only else None)
         try:
             searched_scenes(index, scene, search_scenes)
         except ValueError as e:
@@ -186,7 +198,8 @@ def main(argv: list[str] | None = None) -> int:
         results.append(measure(str(index.folder), spec, a.search, jobs, a.max_steps, a.processes, scene,
                                search_scenes))
     payload = {"command": command, "machine": f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}",
-               "load_at_start": load0, "search": a.search, "scene": scene, "max_steps": a.max_steps, "results": results}
+               "load_at_start": load0, "search": a.search, "scene": scene, "max_steps": a.max_steps,
+               "tasks": list(tasks) if only else None, "results": results}
     from policy.tools.bench_search import write_results
 
     write_results(payload, Path(a.json), Path(a.md), markdown, BEGIN, END)
@@ -198,7 +211,8 @@ def markdown(p: dict, json_path: Path) -> str:
          f"Command: `{p['command']}` (raw numbers: [{json_path.name}]({json_path.as_posix().removeprefix('results/')}))  ",
          f"Machine: {p['machine']}, load average at start {p['load_at_start']:.2f}. Search `{p['search']}`, "
          f"scene {p.get('scene', 'D')}, "
-         f"tasks-protocol starts, at most {p['max_steps']} steps per episode. A step: both live views segmented, "
+         f"tasks-protocol starts{' of ' + ', '.join(p['tasks']) if p.get('tasks') else ''}, at most {p['max_steps']} "
+         "steps per episode. A step: both live views segmented, "
          "scored (and searched when the policy searches), physics, both renders, task check.", "",
          "| segmenter | episodes | steps | steps/s, one process (wall) | steps/s per CPU second | "
          "all cores: processes, total steps/s, per process |", "|---|---|---|---|---|---|"]
