@@ -173,11 +173,9 @@ def main(argv: list[str] | None = None) -> int:
     for name in names:
         print(f"{name}: {len(renders.aim)} renders x {len(CONFIGS)} runtimes", file=sys.stderr)
         results[name] = measure(name, renders, log=lambda m: print(m, file=sys.stderr))
-    import numpy
-
     meta = {"command": "python -m segmenters.tools.bench_runtime " + shlex.join(argv), "load": load,
             "machine": f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
-                       f"numpy {numpy.__version__}", "scenes": ",".join(scenes), "images": len(renders.aim)}
+                       f"numpy {np.__version__}", "scenes": ",".join(scenes), "images": len(renders.aim)}
     Path(args.json).parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(Path(args.json), json.dumps({"meta": meta, "results": results, "min_iou": MIN_IOU}, indent=1))
     insert_between_markers(args.out, report(results, meta), BEGIN, END)
