@@ -4,6 +4,7 @@
     python -m policy.eval --segmenter hsv --scene A --search-scenes B,C   # a held-out training scene
     python -m policy.eval --segmenter hsv --protocol chains --episodes 100 --workers 2
     python -m policy.eval --segmenter hsv --protocol chains --executor ray --address auto --workers 64
+    python -m policy.eval --policy lcbc --protocol neutral      # the learned baseline (shipped weights)
 
 A run folder (``--out``, default runs/eval/<segmenter>-<protocol>-<search>-seed<seed>) receives
 config.json, episodes.jsonl (one line per finished episode, appended as episodes end), and at the
@@ -40,7 +41,8 @@ _worker: dict[str, Any] = {}
 # ----------------------------------------------------------------------------------------- workers
 def _init_worker(index_folder: str, spec: str, search: str, max_steps: int, video_dir: str | None,
                  videos: int, trace_dir: str | None, scene: str = "D", search_scenes=None,
-                 search_live: bool = False, shift=None) -> None:
+                 search_live: bool = False, shift=None, policy_kind: str = "search", weights: str | None = None,
+                 execution: str = "ensemble") -> None:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     import torch
 
@@ -48,11 +50,15 @@ def _init_worker(index_folder: str, spec: str, search: str, max_steps: int, vide
     from policy.factory import make_env, make_policy
     from segmenters.registry import from_spec
 
-    segmenter = from_spec(spec)
+    if policy_kind == "search":
+        segmenter = from_spec(spec)
+        policy = make_policy("search", index=index_folder, segmenter=segmenter, search=search, scene=scene,
+                             search_scenes=search_scenes, search_live=search_live)
+    else:
+        segmenter = None
+        policy = make_policy(policy_kind, weights=weights, scene=scene, search_live=search_live, execution=execution)
     _worker.update(
-        env=make_env(scene, segmenter, shift=shift),
-        policy=make_policy("search", index=index_folder, segmenter=segmenter, search=search, scene=scene,
-                           search_scenes=search_scenes, search_live=search_live),
+        env=make_env(scene, segmenter, shift=shift), policy=policy,
         max_steps=max_steps, video_dir=video_dir, videos=videos, trace_dir=trace_dir)
 
 
@@ -138,6 +144,12 @@ def parser() -> argparse.ArgumentParser:
     from policy.protocols import DEFAULT_EPISODES, PROTOCOLS
 
     ap = argparse.ArgumentParser(prog="python -m policy.eval", description=__doc__.splitlines()[0])
+    ap.add_argument("--policy", default="search", help="search (default: the search policy) or lcbc (the learned "
+                    "baseline; --segmenter and --search do not apply)")
+    ap.add_argument("--weights", help="lcbc: a weights file of policy.tools.train_lcbc (default: the shipped "
+                    "policy/weights/lcbc.pt)")
+    ap.add_argument("--execution", default="ensemble", help="lcbc: how its action chunks are played: ensemble "
+                    "(ACT's temporal ensemble, default), chunk or step")
     ap.add_argument("--segmenter", default="hsv", help="segmenter name or spec, e.g. hsv, oracle, hsv:positional=false")
     ap.add_argument("--protocol", default="tasks", help=f"one of: {', '.join(PROTOCOLS)} (default: tasks)")
     ap.add_argument("--episodes", type=int, help="rollouts per task (tasks) or episodes (neutral, chains); default: "
@@ -206,15 +218,32 @@ def main(argv=None) -> int:
 
     try:
         check_protocol(args.protocol)
+        from policy.factory import check_policy
+
+        check_policy(args.policy)
         from segmenters.registry import from_spec
 
-        segmenter = from_spec(args.segmenter)
+        segmenter = from_spec(args.segmenter) if args.policy == "search" else None
         search = parse_search(args.search)
         from sim.executor import check_executor
 
         check_executor(args.executor, args.address)
     except ValueError as e:
         return _fail(str(e))
+    learned = args.policy != "search"
+    policy_identity = None
+    if learned:
+        from policy.lcbc.policy import DEFAULT_WEIGHTS, EXECUTIONS, weights_identity
+
+        if args.execution not in EXECUTIONS:
+            return _fail(f"--execution {args.execution!r}: choose one of {', '.join(EXECUTIONS)}")
+        args.weights = str(Path(args.weights or DEFAULT_WEIGHTS))
+        try:
+            policy_identity = {**weights_identity(args.weights), "execution": args.execution}
+        except ValueError as e:
+            return _fail(f"--weights: {e}")
+    elif args.weights or args.execution != "ensemble":
+        return _fail("--weights and --execution apply to --policy lcbc only")
     for name in ("max_steps", "workers"):
         if getattr(args, name) < 1:
             return _fail(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
@@ -247,6 +276,9 @@ def main(argv=None) -> int:
             return _fail(f"--search-scenes: {e}")
         if not search_scenes:
             return _fail("--search-scenes is empty; give scenes such as A,B")
+        if learned:
+            return _fail("--search-scenes applies to the search policy; the learned one's scenes are those its weights "
+                         "were trained on")
         if scene in search_scenes and not args.search_live_scene:
             return _fail(f"--search-scenes {','.join(search_scenes)} includes the live scene {scene}: searching its "
                          "windows is not zero-shot (pass --search-live-scene for an ablation)")
@@ -260,18 +292,26 @@ def main(argv=None) -> int:
     if not _is_default_data(data) and not args.build_data and not (data.is_dir() and any(data.iterdir())):
         return _fail(f"--data {args.data}: no data set there. Build one with python -m sim.demos.collect --out {args.data} "
                      f"(or pass --build-data to build the default preset there); the default data set is {DEFAULT_DATA}")
+    if learned and scene in policy_identity["scenes"] and not args.search_live_scene:
+        return _fail(f"--weights {args.weights} were trained on scene {scene} (scenes "
+                     f"{', '.join(policy_identity['scenes'])}): running there is not zero-shot (pass --search-live-scene "
+                     "for an ablation)")
     n = args.episodes or DEFAULT_EPISODES[args.protocol]
-    out = Path(args.out or default_out(args.segmenter, args.protocol, args.search, args.seed, scene, search_scenes,
+    out = Path(args.out or default_out(args.policy if learned else args.segmenter, args.protocol,
+                                       args.execution if learned else args.search, args.seed, scene, search_scenes,
                                        shift.label))
     from policy.run_config import RunConfig
 
-    run_config = RunConfig(segmenter=args.segmenter, segmenter_identity=segmenter.identity(), protocol=args.protocol,
-                           episodes_arg=n, tasks=tasks or None, max_steps=args.max_steps, search=args.search,
-                           search_config=search.as_dict(), seed=args.seed, routing=args.routing,
+    run_config = RunConfig(segmenter="none" if learned else args.segmenter,
+                           segmenter_identity={} if learned else segmenter.identity(), protocol=args.protocol,
+                           episodes_arg=n, tasks=tasks or None, max_steps=args.max_steps,
+                           search="none" if learned else args.search,
+                           search_config={} if learned else search.as_dict(), seed=args.seed, routing=args.routing,
                            data=str(Path(args.data).resolve()), scene=scene,
                            search_scenes=tuple(search_scenes) if search_scenes else None,
                            search_live_scene=args.search_live_scene, instructions=args.instructions,
-                           shift=None if shift.clean else shift.identity())
+                           shift=None if shift.clean else shift.identity(), policy=args.policy,
+                           policy_identity=policy_identity)
     config = run_config.as_json()
     cfg_path = out / "config.json"
     if cfg_path.is_file():
@@ -305,14 +345,17 @@ def main(argv=None) -> int:
     routes = _routes(eps, args.routing)
     # the tasks protocol on a few tasks indexes only the windows of the tasks its instructions route to
     needed = None
-    if args.protocol == "tasks" and tasks:
+    if args.protocol == "tasks" and tasks and not learned:
         from policy.index import with_block_variants
 
         needed = with_block_variants(sorted({t for t in routes.values() if t != "unknown"}) or list(tasks))
     try:
-        index = build_index(data, args.segmenter, tasks=needed, workers=args.workers, executor=args.executor,
-                            address=args.address)
-        searched = searched_scenes(index, scene, search_scenes, search_live=args.search_live_scene)
+        if learned:
+            index, searched = None, policy_identity["scenes"]
+        else:
+            index = build_index(data, args.segmenter, tasks=needed, workers=args.workers, executor=args.executor,
+                                address=args.address)
+            searched = searched_scenes(index, scene, search_scenes, search_live=args.search_live_scene)
     except ValueError as e:
         return _fail(str(e))
     out.mkdir(parents=True, exist_ok=True)
@@ -328,24 +371,27 @@ def main(argv=None) -> int:
         drop_rows(results, out / STALE_FILE, {r["id"] for r in stale})
         done = {r["id"]: r for r in read_rows(results)}
     todo = [e for e in eps if e.id not in done]
-    print(f"{args.protocol} in scene {scene}: {len(eps)} episodes, {len(done)} already done; segmenter "
-          f"{segmenter.label()}, index {index.folder.name} ({len(index)} windows, {index.rows} frames), "
-          f"searching scenes {', '.join(searched)}", file=sys.stderr)
+    label = f"lcbc ({args.execution})" if learned else segmenter.label()
+    what = (f"policy lcbc, weights {args.weights} (trained on scenes {', '.join(searched)})" if learned else
+            f"segmenter {label}, index {index.folder.name} ({len(index)} windows, {index.rows} frames), "
+            f"searching scenes {', '.join(searched)}")
+    print(f"{args.protocol} in scene {scene}: {len(eps)} episodes, {len(done)} already done; {what}", file=sys.stderr)
     from tqdm import tqdm
 
     video_dir = str(out / "videos") if args.videos else None
     trace_dir = str(out / "traces") if args.videos else None
     for d in filter(None, (video_dir, trace_dir)):
         Path(d).mkdir(parents=True, exist_ok=True)
-    init = (str(index.folder), args.segmenter, args.search, args.max_steps, video_dir, args.videos, trace_dir,
-            args.scene, search_scenes, args.search_live_scene, None if shift.clean else shift)
+    init = (str(index.folder) if index else "", args.segmenter, args.search, args.max_steps, video_dir, args.videos,
+            trace_dir, args.scene, search_scenes, args.search_live_scene, None if shift.clean else shift, args.policy,
+            args.weights, args.execution)
     jobs = [(e, {i: routes[i] for i in e.instructions}) for e in todo]
     old = out / "summary.json"
     wall_before = json.loads(old.read_text()).get("wall_seconds", 0.0) if old.is_file() else 0.0
     t0 = time.perf_counter()
     summarise = lambda: write_summary(out, config, done.values(), wall_before + time.perf_counter() - t0,  # noqa: E731
-                                      args.workers, segmenter.label(), argv, planned=len(eps))
-    bar = tqdm(total=len(eps), initial=len(done), unit="ep", desc=f"{args.protocol} ({segmenter.label()})")
+                                      args.workers, label, argv, planned=len(eps))
+    bar = tqdm(total=len(eps), initial=len(done), unit="ep", desc=f"{args.protocol} ({label})")
     wins = sum(bool(r["success"]) for r in done.values())
     with open(results, "a") as f:
         def handle(row):
@@ -381,7 +427,7 @@ def write_summary(out: Path, config: dict, rows, wall_total: float, workers: int
 
     rows = list(rows)
     command = "python -m policy.eval " + " ".join(argv if argv is not None else sys.argv[1:])
-    meta = {"segmenter": config["segmenter"], "segmenter_label": label, "protocol": config["protocol"],
+    meta = {"policy": config.get("policy", "search"), "segmenter": config["segmenter"], "segmenter_label": label, "protocol": config["protocol"],
             "search": config["search"], "search_config": config["search_config"], "seed": config["seed"],
             "max_steps": config["max_steps"], "routing": config["routing"], "scene": config.get("scene", "D"),
             "search_scenes": config.get("search_scenes"), "instructions": config.get("instructions", "test"),

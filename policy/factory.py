@@ -2,6 +2,7 @@
 
     env = make_env("D", segmenter)
     policy = make_policy("search", index=index_folder, segmenter=segmenter, search="ours", scene="D")
+    policy = make_policy("lcbc", weights="policy/weights/lcbc.pt", scene="D")   # the learned baseline
 
 ``make_policy`` returns a ``policy.base.Policy``; the protocols drive it without knowing which
 kind it is. ``POLICIES`` lists the kinds.
@@ -12,7 +13,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-POLICIES = ("search",)
+POLICIES = ("search", "lcbc")
 
 
 def check_policy(kind: str) -> str:
@@ -32,11 +33,22 @@ def make_env(scene: str = "D", segmenter=None, *, segmentation: bool | None = No
     return CalvinLikeEnv(scene, action_mode="mixed", segmentation=segmentation, shift=shift)
 
 
-def make_policy(kind: str = "search", *, index: str | Path | Any, segmenter, search: Any = "paper", scene: str = "D",
-                search_scenes=None, search_live: bool = False):
-    """A policy of ``kind`` for live scene ``scene``. ``index``: a mask-index folder or a MaskIndex;
-    ``search``: a preset spec (``ours:alpha=0.8``) or a SearchConfig; ``segmenter``: a Segmenter."""
+def make_policy(kind: str = "search", *, index: str | Path | Any = None, segmenter=None, search: Any = "paper",
+                scene: str = "D", search_scenes=None, search_live: bool = False, weights: str | Path | None = None,
+                execution: str = "ensemble"):
+    """A policy of ``kind`` for live scene ``scene``.
+
+    search: ``index`` (a mask-index folder or a MaskIndex), ``segmenter`` (a Segmenter), ``search``
+    (a preset spec such as ``ours:alpha=0.8``, or a SearchConfig). lcbc: ``weights`` (a file of
+    policy.tools.train_lcbc; default the shipped ones) and ``execution`` (policy.lcbc.policy.EXECUTIONS).
+    ``search_live`` allows either to use the live scene's own data (an ablation, not zero-shot)."""
     check_policy(kind)
+    if kind == "lcbc":
+        from policy.lcbc.policy import DEFAULT_WEIGHTS, LCBCPolicy
+
+        return LCBCPolicy.load(weights or DEFAULT_WEIGHTS, live_scene=scene, allow_live=search_live, execution=execution)
+    if index is None:
+        raise ValueError("the search policy needs an index (a mask-index folder or a MaskIndex)")
     from policy.config import SearchConfig, parse_search
     from policy.index import MaskIndex
     from policy.search_policy import SearchPolicy

@@ -37,6 +37,8 @@ class RunConfig:
     search_live_scene: bool = False
     instructions: str = "test"
     shift: dict | None = None  # sim.shift_spec.Shift.identity() of the live cameras' shift; None: clean
+    policy: str = "search"  # policy.factory.POLICIES
+    policy_identity: dict | None = None  # lcbc: policy.lcbc.policy.weights_identity and the execution
 
     def __post_init__(self) -> None:
         for name in ("tasks", "search_scenes"):
@@ -57,7 +59,7 @@ class RunConfig:
 
         names = {f.name for f in fields(cls)}
         known = {k: v for k, v in d.items() if k in names}
-        if isinstance(known.get("search_config"), dict):  # options added since: their defaults are the old behaviour
+        if isinstance(known.get("search_config"), dict) and known["search_config"]:  # options added since: their defaults are the old behaviour
             known["search_config"] = {**SearchConfig().as_dict(), **known["search_config"]}
         required = {"segmenter", "segmenter_identity", "protocol", "episodes_arg", "max_steps", "search",
                     "search_config", "seed", "routing", "data"}

@@ -101,8 +101,10 @@ def test_the_factory_builds_what_eval_and_the_benchmarks_run(tiny, tmp_path):
         assert env.segmentation  # the oracle reads ground-truth segmentation
     finally:
         env.close()
-    with pytest.raises(ValueError, match="unknown policy 'lcbc'; choose one of: search"):
-        make_policy("lcbc", index=ix.folder, segmenter=seg)
+    with pytest.raises(ValueError, match="unknown policy 'bc'; choose one of: search, lcbc"):
+        make_policy("bc", index=ix.folder, segmenter=seg)
+    with pytest.raises(ValueError, match="the search policy needs an index"):
+        make_policy("search", segmenter=seg)
 
 
 def test_every_console_script_names_a_main_function():

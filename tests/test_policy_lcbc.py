@@ -1,0 +1,182 @@
+"""The learned baseline: its config, its batches, training (resumable, exactly), its weights
+behind the one Policy interface, and `policy.eval --policy lcbc` on the tiny data set."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from tests.cli_helpers import exit_code
+
+SMALL = "static_size=32,gripper_size=32,channels=8-16,keypoints=4,hidden=32,chunk=4,batch=8,steps=20"
+
+
+def test_config_specs_round_trip_and_bad_options_are_named():
+    from policy.lcbc.model import LCBCConfig
+
+    cfg = LCBCConfig.parse("chunk=1,channels=8-16,paraphrase=false")
+    assert cfg.chunk == 1 and cfg.channels == (8, 16) and cfg.paraphrase is False
+    assert LCBCConfig.from_dict(cfg.as_dict()) == cfg
+    with pytest.raises(ValueError, match="bad LCBC option 'size=3'.*static_size"):
+        LCBCConfig.parse("size=3")
+    with pytest.raises(ValueError, match="chunk must be >= 1"):
+        LCBCConfig.parse("chunk=0")
+    with pytest.raises(ValueError, match="takes true or false"):
+        LCBCConfig.parse("paraphrase=yes")
+
+
+def test_network_shapes_and_ranges():
+    import torch
+
+    from policy.lcbc.model import LCBCConfig, LCBCNet
+
+    cfg = LCBCConfig.parse(SMALL)
+    net = LCBCNet(cfg)
+    cont, grip = net(torch.rand(3, 3, 32, 32), torch.rand(3, 3, 32, 32), torch.randn(3, 15), torch.randn(3, 384))
+    assert cont.shape == (3, 4, 6) and grip.shape == (3, 4)
+    assert float(cont.abs().max()) <= 1.0
+
+
+def test_batches_stay_inside_their_window_and_mask_the_rest():
+    from policy.lcbc.data import BCData
+    from sim.dataset import AnnotatedWindow
+
+    n = 30
+    wins = [AnnotatedWindow("open_drawer", "open it", 0, 9, "A"), AnnotatedWindow("close_drawer", "close it", 20, 22, "B")]
+    data = BCData(np.zeros((n, 8, 8, 3), np.uint8), np.zeros((n, 8, 8, 3), np.uint8), np.zeros((n, 15), np.float32),
+                  np.arange(n, dtype=np.float32)[:, None].repeat(7, 1), wins)
+    assert data.samples == 13
+    b = data.batch(np.random.default_rng(0), 200, 5, lambda w, rng: np.full(384, len(w), np.float32))
+    first = b["actions"][:, 0, 0].astype(int)
+    assert set(first) <= set(range(0, 10)) | {20, 21, 22}
+    for row, t in enumerate(first):
+        end = 9 if t <= 9 else 22
+        want = np.minimum(np.arange(t, t + 5), end)
+        assert (b["actions"][row, :, 0] == want).all()
+        assert (b["mask"][row] == (np.arange(t, t + 5) <= end)).all()
+        assert b["lang"][row, 0] == (10 if t <= 9 else 3)
+
+
+def test_the_learned_policy_plays_chunks_three_ways():
+    import torch
+
+    from policy.lcbc.model import LCBCConfig, LCBCNet
+    from policy.lcbc.policy import LCBCPolicy
+
+    cfg = LCBCConfig.parse(SMALL)
+    torch.manual_seed(0)
+    weights = {"config": cfg.as_dict(), "model": LCBCNet(cfg).state_dict(), "obs_mean": np.zeros(15),
+               "obs_std": np.ones(15), "scenes": ["A"]}
+
+    class Enc:
+        def encode(self, texts):
+            return np.ones((len(texts), 384), np.float32) / 20
+
+    obs = {"rgb_static": np.zeros((200, 200, 3), np.uint8), "rgb_gripper": np.zeros((84, 84, 3), np.uint8),
+           "robot_obs": np.zeros(15)}
+    for execution in ("ensemble", "chunk", "step"):
+        p = LCBCPolicy(weights, live_scene="D", execution=execution, encoder=Enc())
+        p.reset("open_drawer", obs, "open the drawer")
+        for _ in range(6):
+            a, mode = p.act(obs)
+            assert a.shape == (7,) and mode == "relative" and a[6] in (-1.0, 1.0) and np.abs(a).max() <= 1
+        assert len(p.trace) == 6 and p.gave_up is None
+        if execution == "ensemble":
+            assert [t["queries"] for t in p.trace] == [1, 2, 3, 4, 4, 4]
+    with pytest.raises(ValueError, match="trained on scene A"):
+        LCBCPolicy(weights, live_scene="A", encoder=Enc())
+    with pytest.raises(ValueError, match="unknown execution 'all'"):
+        LCBCPolicy(weights, execution="all", encoder=Enc())
+
+
+@pytest.fixture(scope="module")
+def trained(tiny, tmp_path_factory):
+    """A tiny model trained on the tiny data set's scene A (once per module)."""
+    from policy.tools import train_lcbc
+
+    root, _ = tiny
+    out = tmp_path_factory.mktemp("lcbc") / "run"
+    assert train_lcbc.main(["--data", str(root), "--scenes", "A", "--config", SMALL, "--out", str(out),
+                            "--save-every", "10", "--eval-every", "10", "--threads", "1"]) == 0
+    return root, out
+
+
+@pytest.mark.slow
+def test_training_writes_weights_curve_and_report_and_resumes_exactly(trained, tmp_path, monkeypatch):
+    import torch
+
+    from policy.tools import train_lcbc
+
+    root, out = trained
+    for name in ("weights.pt", "checkpoint.pt", "curve.png", "report.json", "history.json"):
+        assert (out / name).is_file(), name
+    report = json.loads((out / "report.json").read_text())
+    assert report["steps"] == 20 and report["scenes"] == ["A"] and report["final_train_l1"] > 0
+    # killed after the checkpoint at step 10, then resumed: the same weights as the straight run
+    calls = {"n": 0}
+    real = train_lcbc.loss_of
+
+    def dies(*a, **k):
+        calls["n"] += 1
+        if calls["n"] == 11:
+            raise KeyboardInterrupt
+        return real(*a, **k)
+
+    monkeypatch.setattr(train_lcbc, "loss_of", dies)
+    args = ["--data", str(root), "--scenes", "A", "--config", SMALL, "--out", str(tmp_path / "r"), "--save-every", "10",
+            "--threads", "1"]
+    with pytest.raises(KeyboardInterrupt):
+        train_lcbc.main(args)
+    assert torch.load(tmp_path / "r" / "checkpoint.pt", weights_only=False)["step"] == 10
+    monkeypatch.setattr(train_lcbc, "loss_of", real)
+    assert train_lcbc.main(args) == 0
+    a = torch.load(out / "weights.pt", weights_only=False)["model"]
+    b = torch.load(tmp_path / "r" / "weights.pt", weights_only=False)["model"]
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    # other settings into the same folder are refused
+    assert train_lcbc.main([*args[:-2], "--config", SMALL.replace("steps=20", "steps=30"), "--threads", "1"]) == 2
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--scenes", "D"], "scene D is held out"),
+    (["--scenes", "A", "--val-scene", "A"], "--val-scene A is one of --scenes"),
+    (["--config", "chunk=zero"], "invalid literal"),
+])
+def test_training_refuses_held_out_scenes_and_bad_options(args, message, tmp_path, capsys):
+    from policy.tools import train_lcbc
+
+    try:
+        rc = train_lcbc.main([*args, "--data", str(tmp_path), "--out", str(tmp_path / "o")])
+    except ValueError as e:  # a config value that does not parse
+        assert message in str(e)
+        return
+    assert rc == 2 and message in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.slow
+def test_eval_runs_the_learned_policy_in_d_and_refuses_its_training_scene(trained, tmp_path, monkeypatch, capsys):
+    from policy import eval as ev
+
+    root, out = trained
+    monkeypatch.setenv("SEARCH_POLICY_CACHE", str(tmp_path / "cache"))
+    run = tmp_path / "run"
+    argv = ["--policy", "lcbc", "--weights", str(out / "weights.pt"), "--data", str(root), "--protocol", "neutral",
+            "--episodes", "2", "--max-steps", "5", "--workers", "1", "--routing", "task", "--out", str(run)]
+    assert exit_code(ev.main, argv) == 0
+    rows = [json.loads(x) for x in (run / ev.RESULT_FILE).read_text().splitlines()]
+    assert len(rows) == 2 and all(r["searches"] == 0 for r in rows)
+    cfg = json.loads((run / "config.json").read_text())
+    assert cfg["policy"] == "lcbc" and cfg["policy_identity"]["scenes"] == ["A"] and cfg["segmenter"] == "none"
+    assert json.loads((run / "summary.json").read_text())["policy"] == "lcbc"
+    assert exit_code(ev.main, argv) == 0  # a rerun resumes: nothing runs twice
+    assert len((run / ev.RESULT_FILE).read_text().splitlines()) == 2
+    capsys.readouterr()
+    assert exit_code(ev.main, [*argv[:-2], "--scene", "A", "--out", str(tmp_path / "a")]) == 2
+    assert "trained on scene A" in capsys.readouterr().err
+    assert exit_code(ev.main, [*argv[:2], "--weights", str(tmp_path / "nope.pt"), *argv[4:]]) == 2
+    assert "no LCBC weights at" in capsys.readouterr().err
+    assert exit_code(ev.main, ["--policy", "bc", "--data", str(root)]) == 2
+    assert "unknown policy 'bc'; choose one of: search, lcbc" in capsys.readouterr().err
