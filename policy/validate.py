@@ -2,6 +2,7 @@
 
     python -m policy.validate --segmenter hsv --search ours                     # 3 folds x (tasks, neutral)
     python -m policy.validate --segmenter hsv --search ours:switch_margin=0 --tasks-per 3 --neutral 100
+    python -m policy.validate --policy lcbc --weights 'runs/lcbc/fold{fold}/weights.pt'   # the learned baseline
 
 Scene D is the test scene: no choice may be made by looking at it. This protocol makes them on
 A, B and C only. Each fold holds one training scene out as the live scene and searches the other
@@ -37,10 +38,17 @@ def run_folder(out: Path, fold: str, protocol: str) -> Path:
 
 
 def eval_args(segmenter: str, search: str, fold: str, folds, protocol: str, n: int, seed: int, data: str,
-              workers: int, max_steps: int, out: Path, tasks: str | None = None) -> list[str]:
-    """The policy.eval command line of one fold and protocol."""
+              workers: int, max_steps: int, out: Path, tasks: str | None = None, policy: str = "search",
+              weights: str | None = None, execution: str = "ensemble") -> list[str]:
+    """The policy.eval command line of one fold and protocol. The learned policy (``policy`` lcbc)
+    runs the fold's weights, ``weights`` with ``{fold}`` replaced by the fold's scene: trained on the
+    other scenes (policy.eval refuses weights trained on the live scene)."""
     others = [s for s in folds if s != fold]
-    args = ["--segmenter", segmenter, "--search", search, "--scene", fold, "--search-scenes", ",".join(others),
+    if policy == "search":
+        who = ["--segmenter", segmenter, "--search", search, "--search-scenes", ",".join(others)]
+    else:
+        who = ["--policy", policy, "--weights", weights.format(fold=fold), "--execution", execution]
+    args = [*who, "--scene", fold,
             "--protocol", protocol, "--episodes", str(n), "--instructions", "train", "--seed", str(seed),
             "--data", data, "--workers", str(workers), "--max-steps", str(max_steps),
             "--out", str(run_folder(out, fold, protocol))]
@@ -102,9 +110,13 @@ def planned_n(planned: dict[str, int], protocol: str, fold: str, out: Path) -> i
 
 def markdown(s: dict[str, Any]) -> str:
     pct = lambda r: "-" if r["rate"] is None else f"{100 * r['rate']:.1f} % [{100 * r['ci95'][0]:.0f}, {100 * r['ci95'][1]:.0f}] (n={r['episodes']})"  # noqa: E731
-    L = [f"# Validation: {s['segmenter']}, search `{s['search']}`, seed {s['seed']}", "",
-         f"Made by `{s['command']}`. Leave one training scene out: live in the fold's scene, search the other "
-         f"two; phrasings from the train set. Scene D is not used.", ""]
+    learned = s.get("policy", "search") != "search"
+    who = (f"{s['policy']} ({s['search']}), weights `{s['weights']}`" if learned
+           else f"{s['segmenter']}, search `{s['search']}`")
+    how = ("trained on the other two" if learned else "search the other two")
+    L = [f"# Validation: {who}, seed {s['seed']}", "",
+         f"Made by `{s['command']}`. Leave one training scene out: live in the fold's scene, {how}; phrasings "
+         "from the train set. Scene D is not used.", ""]
     if not s.get("complete", True):
         L += ["**PARTIAL**: not every fold holds its planned episodes yet.", ""]
     if s.get("smoke"):
@@ -122,6 +134,10 @@ def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m policy.validate", description=__doc__.splitlines()[0])
     ap.add_argument("--segmenter", default="hsv", help="segmenter name or spec (default hsv)")
     ap.add_argument("--search", default="ours", help="search preset with options, e.g. ours:switch_margin=0 (default ours)")
+    ap.add_argument("--policy", default="search", help="search (default) or lcbc (the learned baseline, with --weights)")
+    ap.add_argument("--weights", help="lcbc: the weights of each fold, a path with {fold} in it, e.g. "
+                    "runs/lcbc/fold{fold}/weights.pt (python -m policy.tools.train_lcbc --fold A writes them)")
+    ap.add_argument("--execution", default="ensemble", help="lcbc: ensemble (default), chunk or step")
     ap.add_argument("--tasks-per", type=int, default=DEFAULTS["tasks_per"],
                     help=f"tasks protocol: rollouts per task and fold (default and minimum {MIN['tasks_per']})")
     ap.add_argument("--neutral", type=int, default=DEFAULTS["neutral"],
@@ -171,7 +187,14 @@ def main(argv=None) -> int:
     for name in ("tasks_per", "neutral", "max_steps", "workers"):
         if getattr(args, name) < 1:
             return _fail(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
-    out = Path(args.out) if args.out else default_out(args.segmenter, args.search, args.seed)
+    if args.policy != "search":
+        if not args.weights or "{fold}" not in args.weights:
+            return _fail(f"--policy {args.policy} needs --weights with {{fold}} in the path (each fold has its own "
+                         f"weights, trained without its scene), got {args.weights!r}")
+    elif args.weights:
+        return _fail("--weights applies to --policy lcbc only")
+    who = (args.policy, args.execution) if args.policy != "search" else (args.segmenter, args.search)
+    out = Path(args.out) if args.out else default_out(*who, args.seed)
     from policy import eval as ev
 
     protocols = [p.strip() for p in args.protocols.split(",") if p.strip()]
@@ -184,7 +207,8 @@ def main(argv=None) -> int:
             print(f"fold {fold} ({protocol}): live scene {fold}, searching {','.join(f for f in folds if f != fold)}",
                   file=sys.stderr)
             rc = ev.main(eval_args(args.segmenter, args.search, fold, folds, protocol, sizes[protocol], args.seed,
-                                   args.data, args.workers, args.max_steps, out, args.tasks))
+                                   args.data, args.workers, args.max_steps, out, args.tasks, args.policy, args.weights,
+                                   args.execution))
             if rc != 0:
                 return rc
     write(out, args, folds, sizes, argv)
@@ -202,7 +226,10 @@ def write(out: Path, args, folds, sizes: dict[str, int], argv=None) -> None:
 
     s = summarize(out, folds, sizes)
     command = "python -m policy.validate " + shlex.join(sys.argv[1:] if argv is None else list(argv))
-    s = {"segmenter": args.segmenter, "search": args.search, "seed": args.seed, "folds": list(folds),
+    learned = getattr(args, "policy", "search") != "search"
+    s = {"policy": getattr(args, "policy", "search"), "segmenter": "none" if learned else args.segmenter,
+         "search": args.execution if learned else args.search, "weights": args.weights if learned else None,
+         "seed": args.seed, "folds": list(folds),
          "max_steps": args.max_steps, "command": command.strip(), **s,
          "protocols": list(sizes), "tasks": args.tasks,
          "smoke": bool(args.tasks) or sizes.get("tasks", 99) < MIN["tasks_per"] or sizes.get("neutral", 999) < MIN["neutral"]

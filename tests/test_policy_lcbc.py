@@ -142,6 +142,8 @@ def test_training_writes_weights_curve_and_report_and_resumes_exactly(trained, t
 @pytest.mark.parametrize("args, message", [
     (["--scenes", "D"], "scene D is held out"),
     (["--scenes", "A", "--val-scene", "A"], "--val-scene A is one of --scenes"),
+    (["--scenes", "A,B", "--fold", "C"], "--fold C is not one of --scenes A,B"),
+    (["--fold", "D"], "scene D is held out"),
     (["--config", "chunk=zero"], "invalid literal"),
 ])
 def test_training_refuses_held_out_scenes_and_bad_options(args, message, tmp_path, capsys):
@@ -180,3 +182,14 @@ def test_eval_runs_the_learned_policy_in_d_and_refuses_its_training_scene(traine
     assert "no LCBC weights at" in capsys.readouterr().err
     assert exit_code(ev.main, ["--policy", "bc", "--data", str(root)]) == 2
     assert "unknown policy 'bc'; choose one of: search, lcbc" in capsys.readouterr().err
+
+
+def test_validation_runs_each_fold_on_its_own_weights(tmp_path, capsys):
+    from policy import validate
+
+    args = validate.eval_args("hsv", "ours", "B", ["A", "B", "C"], "neutral", 100, 0, "data", 2, 360, tmp_path,
+                              policy="lcbc", weights="runs/lcbc/fold{fold}/weights.pt")
+    assert args[:6] == ["--policy", "lcbc", "--weights", "runs/lcbc/foldB/weights.pt", "--execution", "ensemble"]
+    assert "--search-scenes" not in args and args[args.index("--scene") + 1] == "B"
+    assert exit_code(validate.main, ["--policy", "lcbc", "--weights", "w.pt"]) == 2
+    assert "needs --weights with {fold}" in capsys.readouterr().err

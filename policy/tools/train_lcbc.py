@@ -2,6 +2,7 @@
 
     python -m policy.tools.train_lcbc --scenes A,B,C                         # the shipped weights' recipe
     python -m policy.tools.train_lcbc --scenes A,B --val-scene C --out runs/lcbc/AB   # a validation fold
+    python -m policy.tools.train_lcbc --fold C --out runs/lcbc/foldC        # the same: A,B with C held out
     python -m policy.tools.train_lcbc --scenes A,B,C --config chunk=1,steps=5000 --ship policy/weights/lcbc.pt
 
 It trains on the annotated windows of the data set's training split in ``--scenes`` (held-out
@@ -33,6 +34,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog="python -m policy.tools.train_lcbc", description=__doc__.splitlines()[0])
     ap.add_argument("--data", default="data/calvin_like")
     ap.add_argument("--scenes", default="A,B,C", help="training scenes (default A,B,C; D is refused)")
+    ap.add_argument("--fold", help="a validation fold: train on --scenes but this one, which becomes --val-scene")
     ap.add_argument("--val-scene", help="a training-split scene left out of --scenes, scored every --eval-every steps")
     ap.add_argument("--config", default="", help="LCBCConfig options, e.g. chunk=1,static_size=96,steps=5000")
     ap.add_argument("--out", help="run folder (default runs/lcbc/<scenes>-<config>)")
@@ -104,6 +106,13 @@ def main(argv=None) -> int:
     try:
         cfg = LCBCConfig.parse(args.config)
         scenes = training_scenes(args.scenes)
+        if args.fold:
+            if args.val_scene:
+                raise ValueError("give --fold or --val-scene, not both")
+            args.val_scene = training_scenes([args.fold])[0]
+            if args.val_scene not in scenes:
+                raise ValueError(f"--fold {args.fold} is not one of --scenes {','.join(scenes)}")
+            scenes = [x for x in scenes if x != args.val_scene]
         val = training_scenes([args.val_scene])[0] if args.val_scene else None
     except ValueError as e:
         return _fail(str(e))
