@@ -166,13 +166,14 @@ def test_eval_runs_the_learned_policy_in_d_and_refuses_its_training_scene(traine
     monkeypatch.setenv("SEARCH_POLICY_CACHE", str(tmp_path / "cache"))
     run = tmp_path / "run"
     argv = ["--policy", "lcbc", "--weights", str(out / "weights.pt"), "--data", str(root), "--protocol", "neutral",
-            "--episodes", "2", "--max-steps", "5", "--workers", "1", "--routing", "task", "--out", str(run)]
+            "--episodes", "2", "--max-steps", "5", "--workers", "1", "--routing", "task", "--videos", "1", "--out", str(run)]
     assert exit_code(ev.main, argv) == 0
     rows = [json.loads(x) for x in (run / ev.RESULT_FILE).read_text().splitlines()]
     assert len(rows) == 2 and all(r["searches"] == 0 for r in rows)
     cfg = json.loads((run / "config.json").read_text())
     assert cfg["policy"] == "lcbc" and cfg["policy_identity"]["scenes"] == ["A"] and cfg["segmenter"] == "none"
     assert json.loads((run / "summary.json").read_text())["policy"] == "lcbc"
+    assert (run / "videos" / "episode_00000.gif").is_file() and (run / "traces" / "episode_00000.png").is_file()
     assert exit_code(ev.main, argv) == 0  # a rerun resumes: nothing runs twice
     assert len((run / ev.RESULT_FILE).read_text().splitlines()) == 2
     capsys.readouterr()
