@@ -14,7 +14,7 @@ SMALL = "static_size=32,gripper_size=32,channels=8-16,keypoints=4,hidden=32,chun
 
 
 def test_config_specs_round_trip_and_bad_options_are_named():
-    from policy.lcbc.model import LCBCConfig
+    from policy.lcbc.config import LCBCConfig
 
     cfg = LCBCConfig.parse("chunk=1,channels=8-16,paraphrase=false")
     assert cfg.chunk == 1 and cfg.channels == (8, 16) and cfg.paraphrase is False
@@ -30,7 +30,8 @@ def test_config_specs_round_trip_and_bad_options_are_named():
 def test_network_shapes_and_ranges():
     import torch
 
-    from policy.lcbc.model import LCBCConfig, LCBCNet
+    from policy.lcbc.config import LCBCConfig
+    from policy.lcbc.model import LCBCNet
 
     cfg = LCBCConfig.parse(SMALL)
     net = LCBCNet(cfg)
@@ -62,7 +63,8 @@ def test_batches_stay_inside_their_window_and_mask_the_rest():
 def test_the_learned_policy_plays_chunks_three_ways():
     import torch
 
-    from policy.lcbc.model import LCBCConfig, LCBCNet
+    from policy.lcbc.config import LCBCConfig
+    from policy.lcbc.model import LCBCNet
     from policy.lcbc.policy import LCBCPolicy
 
     cfg = LCBCConfig.parse(SMALL)

@@ -1,11 +1,11 @@
 """The learned baseline: language-conditioned behaviour cloning (LCBC) on the same windows the
 search policy searches.
 
-Library: ``model`` (the network and its config), ``features`` (what it sees of an observation),
+Library: ``config`` (its settings), ``model`` (the network), ``features`` (what it sees of an observation),
 ``data`` (training batches from a data set's windows), ``lang_table`` (instruction embeddings),
 ``policy`` (``LCBCPolicy``, a ``policy.base.Policy``). Training: ``python -m policy.tools.train_lcbc``.
 """
 
-from policy.lcbc.model import LCBCConfig
+from policy.lcbc.config import LCBCConfig
 
 __all__ = ["LCBCConfig"]

@@ -36,7 +36,7 @@ def load_weights(path: str | Path) -> dict[str, Any]:
         w = torch.load(path, map_location="cpu", weights_only=False)
     except Exception as e:  # noqa: BLE001 - re-raised with the file named
         raise ValueError(f"{path} is not a readable LCBC weights file: {type(e).__name__}: {e}") from e
-    from policy.tools.train_lcbc import FORMAT
+    from policy.lcbc.config import FORMAT
 
     if not isinstance(w, dict) or w.get("format") != FORMAT:
         raise ValueError(f"{path} is not an LCBC weights file of format {FORMAT}")
@@ -56,7 +56,8 @@ class LCBCPolicy(Policy):
                  execution: str = "ensemble", encoder=None) -> None:
         import torch
 
-        from policy.lcbc.model import LCBCConfig, LCBCNet
+        from policy.lcbc.config import LCBCConfig
+        from policy.lcbc.model import LCBCNet
 
         if execution not in EXECUTIONS:
             raise ValueError(f"unknown execution {execution!r}; choose one of: {', '.join(EXECUTIONS)}")

@@ -26,7 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-FORMAT = "lcbc-v1"
+from policy.lcbc.config import FORMAT
+
 VAL_SAMPLES = 1024
 
 
@@ -100,7 +101,7 @@ def data_identity(data_root) -> dict:
 
 def main(argv=None) -> int:
     args = parse_args(argv)
-    from policy.lcbc.model import LCBCConfig
+    from policy.lcbc.config import LCBCConfig
     from sim.scene_spec import training_scenes
 
     try:
