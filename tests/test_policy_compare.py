@@ -133,3 +133,17 @@ def test_paired_tests_on_shared_episodes_with_holm_and_bootstrap(tmp_path):
     text = pairs_table(list(pairs.values()) + [pc])
     assert "| tasks | hsv vs oracle | 40 | 0 / 10 | +25.0 points |" in text and "| hsv vs oracle | 30 | +1.00 |" in text
     assert "open_drawer 15/20 of 20" in text
+
+
+def test_a_learned_policy_sits_beside_the_search_policy_whose_runs_still_agree_on_their_search(tmp_path):
+    a = _run(tmp_path / "a", "hsv", "neutral", 10, [_row(0, True), _row(1, True)])
+    lcbc = _run(tmp_path / "l", "none", "neutral", 10, [_row(0, False), _row(1, True)])
+    cfg = json.loads((lcbc / "config.json").read_text())
+    (lcbc / "config.json").write_text(json.dumps({**cfg, "policy": "lcbc", "search": "none"}))
+    out = {s["segmenter"]: s for s in compare([a, lcbc], {"neutral": 2})}
+    assert out["lcbc"]["success_rate"] == 0.5 and out["hsv"]["success_rate"] == 1.0
+    b = _run(tmp_path / "b", "oracle", "neutral", 10, [_row(0, True)])
+    cfg = json.loads((b / "config.json").read_text())
+    (b / "config.json").write_text(json.dumps({**cfg, "search": "paper"}))
+    with pytest.raises(ValueError, match="neutral runs disagree on search"):
+        compare([a, lcbc, b], {"neutral": 2})

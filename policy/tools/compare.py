@@ -223,7 +223,8 @@ def compare(folders: list[str | Path], subset: dict[str, int]) -> list[dict]:
         label, f = split_label(arg)
         cfg, rows = load_run(f)
         cfg["_folder"] = str(f)
-        cfg["_label"] = label or cfg["segmenter"]
+        learned = cfg.get("policy", "search") != "search"
+        cfg["_label"] = label or (cfg["policy"] if learned else cfg["segmenter"])
         if cfg["protocol"] not in subset:
             raise ValueError(f"{f}: protocol {cfg['protocol']!r} is not in --subset ({', '.join(subset)})")
         key = (cfg["_label"], cfg["protocol"])
@@ -235,8 +236,15 @@ def compare(folders: list[str | Path], subset: dict[str, int]) -> list[dict]:
     out = []
     for protocol, runs in found.items():
         ref = runs[0][0]
+        searching = [c for c, _ in runs if c.get("policy", "search") == "search"]
         for cfg, _ in runs[1:]:
             for key in MUST_AGREE:
+                if key == "search":  # a learned policy has no search preset: the search policy's runs agree on it
+                    if searching and cfg in searching and cfg.get(key) != searching[0].get(key):
+                        raise ValueError(f"{protocol} runs disagree on search: {searching[0]['_folder']} has "
+                                         f"{searching[0].get(key)!r}, {cfg['_folder']} has {cfg.get(key)!r}; compare "
+                                         "runs of one setting")
+                    continue
                 if cfg.get(key) != ref.get(key):
                     raise ValueError(f"{protocol} runs disagree on {key}: {ref['_folder']} has {ref.get(key)!r}, "
                                      f"{cfg['_folder']} has {cfg.get(key)!r}; compare runs of one setting")
@@ -245,7 +253,7 @@ def compare(folders: list[str | Path], subset: dict[str, int]) -> list[dict]:
         for cfg, rows in runs:
             s = summarize_subset(cfg, rows, subset[protocol])
             s["segmenter"] = cfg["_label"]
-            s["spec"] = cfg["segmenter"]
+            s["spec"] = cfg["segmenter"] if cfg.get("policy", "search") == "search" else cfg["policy"]
             s["run"] = Path(cfg["_folder"]).name
             s["search"] = cfg.get("search")
             s["seed"] = cfg.get("seed")
