@@ -89,6 +89,17 @@ def test_training_refuses_the_held_out_scene(tmp_path):
         main(["--out", str(tmp_path), "--scenes", "A,D", "--images", "2"])
 
 
+def test_training_names_a_bad_randomisation_and_refuses_other_settings_in_a_run_folder(tiny):
+    from segmenters.tools.fastsam_train import main
+
+    out, _ = tiny
+    with pytest.raises(SystemExit, match="--randomize: unknown randomisation 'fog'"):
+        main(["--out", str(out / "other"), "--images", "6", "--randomize", "fog"])
+    with pytest.raises(SystemExit, match="holds a training run with other settings \\(epochs, randomize differ\\)"):
+        main(["--out", str(out), "--images", "6", "--val-images", "6", "--epochs", "2", "--imgsz", "64",
+              "--batch", "6", "--randomize", "photometric"])
+
+
 def test_polygon_labels_fill_back_to_the_mask():
     import cv2
 

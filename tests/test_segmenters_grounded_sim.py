@@ -174,6 +174,11 @@ def test_training_cli_refuses_scene_d_and_other_settings_then_runs_tiny(tmp_path
         grounded_train.parse_args(["--out", str(tmp_path), "--scenes", "A,D"])
     with pytest.raises(SystemExit):
         grounded_train.parse_args(["--out", str(tmp_path), "--states", "0"])
+    with pytest.raises(SystemExit):
+        grounded_train.parse_args(["--out", str(tmp_path), "--randomize", "fog"])
+    a = grounded_train.parse_args(["--out", str(tmp_path), "--randomize", "scene"])
+    assert grounded_train.settings_of(a)["randomize"]["name"] == "scene"
+    assert "randomize" not in grounded_train.settings_of(grounded_train.parse_args(["--out", str(tmp_path)]))
     monkeypatch.setattr(grounded_train, "THRESHOLDS", (0.5,))
     args = ["--out", str(tmp_path / "run"), "--scenes", "A", "--states", "2", "--val-states", "1", "--epochs", "1",
             "--width", "4", "--dim", "8", "--threads", "1"]

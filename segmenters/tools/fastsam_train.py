@@ -52,11 +52,12 @@ MATCH_IOU, UNMATCHED_IOU = 0.5, 0.2
 
 # ------------------------------------------------------------------------------ data
 def split_renders(scenes: list[str], images: int, seed: int, demo_share: float = 0.0, data: str | Path = "",
-                  part: int = 0):
+                  part: int = 0, randomize=None):
     """Renders of ``scenes`` giving at least ``images`` images (two per state: both views): aimed
     states, and with ``demo_share`` > 0 that share of them demonstration frames of the data set
     ``data`` re-rendered (``segmenters.tools.renders.load_demo_states``; ``part`` 0 / 1: even / odd windows,
-    so training and validation share no demonstration)."""
+    so training and validation share no demonstration). ``randomize`` (sim.randomize): each state under
+    a random visual shift (domain randomisation; training renders only)."""
     from segmenters.tools.renders import RenderSet, load_demo_states, load_renders
     from tqdm import tqdm
 
@@ -65,9 +66,9 @@ def split_renders(scenes: list[str], images: int, seed: int, demo_share: float =
     sets = []
     for s in tqdm(scenes, desc=f"render {per_scene}/scene seed {seed}", leave=False):
         if per_scene - n_demo > 0:
-            sets.append(load_renders([s], per_scene - n_demo, seed))
+            sets.append(load_renders([s], per_scene - n_demo, seed, randomize=randomize))
         if n_demo:
-            sets.append(load_demo_states(data, [s], n_demo, seed, part=part))
+            sets.append(load_demo_states(data, [s], n_demo, seed, part=part, randomize=randomize))
     return RenderSet.concat(sets)
 
 
@@ -359,6 +360,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--demo-share", type=float, default=0.0,
                    help="share of the renders that are demonstration frames of --data re-rendered (grasp and carry "
                         "close-ups; A-C only), the rest aimed states (default 0)")
+    p.add_argument("--randomize", default="none", help="domain randomisation of the training renders (not the "
+                   "validation ones): a name in sim/randomizations (photometric, scene, all) or a .json path; "
+                   "default none")
     p.add_argument("--data", default="data/calvin_like", help="--demo-share: the data set (default: %(default)s)")
     p.add_argument("--model", default="yolov8n-seg.yaml", help="ultralytics model YAML (built offline)")
     p.add_argument("--hours", type=float, default=0.0, help="stop training after this many hours (ultralytics' time=)")
@@ -395,8 +399,28 @@ def main(argv=None) -> dict:
     seconds = {}
     t0 = time.time()
     val_images = args.val_images or max(6, args.images // 5)
+    from sim.randomize import load_randomization
+
     try:
-        train_r = split_renders(scenes, args.images, args.seed, args.demo_share, args.data, part=0)
+        rand = load_randomization(args.randomize)
+    except ValueError as e:
+        raise SystemExit(f"error: --randomize: {e}") from e
+    settings = {"scenes": scenes, "images": args.images, "val_images": val_images, "epochs": args.epochs,
+                "imgsz": args.imgsz, "batch": args.batch, "seed": args.seed, "demo_share": args.demo_share,
+                "model": args.model, "randomize": rand.identity() if rand else None}
+    sfile = out / "settings.json"
+    if sfile.is_file():
+        old = json.loads(sfile.read_text())
+        if {k: old.get(k) for k in settings} != json.loads(json.dumps(settings)):
+            diff = sorted(k for k in settings if old.get(k) != json.loads(json.dumps(settings))[k])
+            raise SystemExit(f"error: {out} holds a training run with other settings ({', '.join(diff)} differ); "
+                             "choose another --out or the same settings to resume it")
+    else:
+        from sim.cache import atomic_write_text
+
+        atomic_write_text(sfile, json.dumps(settings, indent=1) + "\n")
+    try:
+        train_r = split_renders(scenes, args.images, args.seed, args.demo_share, args.data, part=0, randomize=rand)
         val_r = split_renders(scenes, val_images, args.seed + VAL_SEED_OFFSET, args.demo_share, args.data, part=1)
     except ValueError as e:
         raise SystemExit(f"error: {e}") from e
@@ -443,6 +467,7 @@ def main(argv=None) -> dict:
     accuracy = scorer_accuracy(scorer, val_frames or candidate_frames(model, val_r, args.imgsz, args.conf, 0.7, "val"))
     seconds["scorer"] = time.time() - t0
     report = {"command": command, "scenes": scenes, "seed": args.seed, "demo_share": args.demo_share,
+              "randomize": rand.identity() if rand else None,
               "model": args.model, "imgsz": args.imgsz,
               "batch": args.batch, "epochs": args.epochs, "hours": args.hours, "data": data, "yolo": yolo,
               "validation": validation, "weights_mb": weights.stat().st_size / 1e6, "weights_sha1": file_digest(weights),

@@ -67,6 +67,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--seed", type=int, default=3)
     ap.add_argument("--threads", type=int, default=min(2, os.cpu_count() or 1))
     ap.add_argument("--encoder", default="minilm", help="lang encoder of the phrases (default: %(default)s)")
+    ap.add_argument("--randomize", default="none", help="domain randomisation of the training renders (not the "
+                    "validation ones): a name in sim/randomizations (photometric, scene, all) or a .json path; "
+                    "default none")
     ap.add_argument("--install", action="store_true", help="copy the result to segmenters/weights/grounded_sim.*")
     args = ap.parse_args(argv)
     from sim.scene_spec import training_scenes
@@ -80,12 +83,23 @@ def parse_args(argv=None) -> argparse.Namespace:
             ap.error(f"--{key.replace('_', '-')} must be >= 1, got {getattr(args, key)}")
     if args.lr <= 0 or args.hours < 0:
         ap.error(f"--lr must be > 0 and --hours >= 0, got {args.lr} and {args.hours}")
+    from sim.randomize import load_randomization
+
+    try:
+        load_randomization(args.randomize)
+    except ValueError as e:
+        ap.error(f"--randomize: {e}")
     return args
 
 
 def settings_of(args) -> dict:
-    return {k: getattr(args, k) for k in ("scenes", "states", "val_states", "epochs", "width", "dim", "lr", "seed",
-                                          "encoder")}
+    out = {k: getattr(args, k) for k in ("scenes", "states", "val_states", "epochs", "width", "dim", "lr", "seed",
+                                         "encoder")}
+    if getattr(args, "randomize", "none") not in ("none", "", None):  # older runs' settings have no key
+        from sim.randomize import load_randomization
+
+        out["randomize"] = load_randomization(args.randomize).identity()
+    return out
 
 
 # ----------------------------------------------------------------------------------------- data
@@ -367,7 +381,7 @@ def main(argv=None) -> dict:
     from segmenters.tools.renders import RenderSet, load_renders
 
     check_objects_covered()
-    renders = RenderSet.concat([load_renders([s], args.states, args.seed) for s in args.scenes])
+    renders = RenderSet.concat([load_renders([s], args.states, args.seed, randomize=args.randomize) for s in args.scenes])
     val = RenderSet.concat([load_renders([s], args.val_states, args.seed + VAL_SEED_OFFSET) for s in args.scenes])
     from sim.scene_spec import HELD_OUT_SCENES
 

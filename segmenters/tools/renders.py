@@ -123,18 +123,28 @@ def _stack(scene: str, aims: list[str], rows: list[dict]) -> RenderSet:
 
 
 # --------------------------------------------------------------------- mask-quality set
-def make_renders(scene: str, n: int, seed: int, shift=None) -> RenderSet:
+def make_renders(scene: str, n: int, seed: int, shift=None, randomize=None) -> RenderSet:
     """``n`` states of ``scene`` (see the module docstring); state i uses rng([seed, scene, i]). ``shift``
-    (sim.shift_spec): render them under a visual shift (the same states; the shift's noise seeded per state)."""
+    (sim.shift_spec): render them under a visual shift (the same states; the shift's noise seeded per state).
+    ``randomize`` (sim.randomize, for training renders): each state under its own random shift, drawn with
+    rng([seed, scene, i, 0xD0])."""
+    from sim.randomize import load_randomization
     from sim.shift_spec import load_shift
     from sim.start_states import random_scene_obs
     from sim.world import DeskWorld
 
     shift = load_shift(shift)
+    rand = load_randomization(randomize)
+    if rand is not None and not shift.clean:
+        raise ValueError("give a shift (evaluation) or a randomisation (training), not both")
     world = DeskWorld(scene, shift)
     try:
         rows, aims = [], []
         for i in range(n):
+            if rand is not None:
+                shift = rand.sample(np.random.default_rng([seed, ord(scene[0]), i, 0xD0]), world.scene)
+                world.close()
+                world = DeskWorld(scene, shift)
             rng = np.random.default_rng([seed, ord(scene[0]), i])
             scene_obs = random_scene_obs(world.scene, rng)
             aim = AIMS[i % len(AIMS)]
@@ -146,7 +156,7 @@ def make_renders(scene: str, n: int, seed: int, shift=None) -> RenderSet:
                 robot_obs, _ = robot_obs_at(world, pos, yaw=rng.uniform(-np.pi / 2, np.pi / 2))
             world.set_state(robot_obs, scene_obs)
             row = _render(world)
-            if not shift.clean:
+            if not shift.clean:  # an evaluation shift or this state's random one
                 noise = np.random.default_rng([seed, ord(scene[0]), i, 0x5E1F7])
                 row["rgb_static"] = shift.apply_image(row["rgb_static"], noise)
                 row["rgb_gripper"] = shift.apply_image(row["rgb_gripper"], noise)
@@ -269,28 +279,47 @@ def demo_frames(data_root: str | Path, scene: str, n: int, seed: int,
     return [(keys[k][0], keys[k][1], pool[keys[k]]) for k in pick]
 
 
-def demo_states(data_root: str | Path, scene: str, n: int, seed: int, part: int | None = None) -> RenderSet:
-    """``demo_frames`` re-rendered with ground truth (``aim`` holds each frame's task)."""
+def demo_states(data_root: str | Path, scene: str, n: int, seed: int, part: int | None = None,
+                randomize=None) -> RenderSet:
+    """``demo_frames`` re-rendered with ground truth (``aim`` holds each frame's task); ``randomize``
+    (sim.randomize): each frame under its own random shift, drawn with rng([seed, scene, frame, 0xD0])."""
     from sim.dataset import CalvinSplit
+    from sim.randomize import load_randomization
     from sim.world import DeskWorld
 
+    rand = load_randomization(randomize)
     picks = demo_frames(data_root, scene, n, seed, part)
     splits = {sp: CalvinSplit(Path(data_root) / sp) for sp in {sp for _, sp, _ in picks}}
     world = DeskWorld(scene)
     try:
         rows = []
         for i, sp, _task in picks:
+            if rand is not None:
+                shift = rand.sample(np.random.default_rng([seed, ord(scene[0]), i, 0xD0]), world.scene)
+                world.close()
+                world = DeskWorld(scene, shift)
             f = splits[sp].frame(i, keys=("robot_obs", "scene_obs"))
             world.set_state(f["robot_obs"], f["scene_obs"])
-            rows.append(_render(world))
+            row = _render(world)
+            if rand is not None:
+                noise = np.random.default_rng([seed, ord(scene[0]), i, 0x5E1F7])
+                row["rgb_static"] = shift.apply_image(row["rgb_static"], noise)
+                row["rgb_gripper"] = shift.apply_image(row["rgb_gripper"], noise)
+            rows.append(row)
         return _stack(scene, [t for _, _, t in picks], rows)
     finally:
         world.close()
 
 
 def load_demo_states(data_root: str | Path, scenes: Iterable[str], n: int, seed: int,
-                     cache: bool = True, part: int | None = None) -> RenderSet:
-    """``demo_states`` per scene, from the cache when there (keyed by the data set's manifests too)."""
+                     cache: bool = True, part: int | None = None, randomize=None) -> RenderSet:
+    """``demo_states`` per scene, from the cache when there (keyed by the data set's manifests too, and
+    by the randomisation's identity)."""
+    import json
+
+    from sim.randomize import load_randomization
+
+    rand = load_randomization(randomize)
     root = Path(data_root)
     data_id = hashlib.sha1()
     for split in ("training", "validation"):
@@ -299,8 +328,10 @@ def load_demo_states(data_root: str | Path, scenes: Iterable[str], n: int, seed:
             data_id.update(m.read_bytes())
     sets = []
     for scene in scenes:
-        make = lambda scene=scene: demo_states(root, scene, n, seed, part)
+        make = lambda scene=scene: demo_states(root, scene, n, seed, part, rand)
         request = (scene, n, seed, data_id.hexdigest()[:16]) + (() if part is None else (part,))
+        if rand is not None:
+            request += (json.dumps(rand.identity(), sort_keys=True),)
         sets.append(_cached("demo-states", request, make) if cache else make())
     return RenderSet.concat(sets)
 
@@ -339,17 +370,23 @@ def _cached(kind: str, request: tuple, make) -> RenderSet:
     return out
 
 
-def load_renders(scenes: Iterable[str], n: int, seed: int, cache: bool = True, shift=None) -> RenderSet:
-    """The mask-quality set: ``n`` states per scene, from the cache when there; ``shift``: under a visual shift."""
+def load_renders(scenes: Iterable[str], n: int, seed: int, cache: bool = True, shift=None,
+                 randomize=None) -> RenderSet:
+    """The mask-quality set: ``n`` states per scene, from the cache when there; ``shift``: under a visual shift;
+    ``randomize``: each state under a random one (training renders, sim.randomize)."""
     import json
 
+    from sim.randomize import load_randomization
     from sim.shift_spec import load_shift
 
     shift = load_shift(shift)
+    rand = load_randomization(randomize)
     sets = []
     for scene in scenes:
-        make = lambda scene=scene: make_renders(scene, n, seed, shift)
+        make = lambda scene=scene: make_renders(scene, n, seed, shift, rand)
         request = (scene, n, seed) if shift.clean else (scene, n, seed, json.dumps(shift.identity(), sort_keys=True))
+        if rand is not None:
+            request += ("random", json.dumps(rand.identity(), sort_keys=True))
         sets.append(_cached("renders", request, make) if cache else make())
     return RenderSet.concat(sets)
 

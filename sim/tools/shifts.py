@@ -1,9 +1,12 @@
 """python -m sim.tools.shifts: a picture of every visual shift (sim/shifts/*.json) in the unseen scene.
 
     python -m sim.tools.shifts [--scene D] [--shifts all] [--out results/shifts]
+    python -m sim.tools.shifts --randomizations all --scene A     # training renders' domain randomisation
 
 One state of the scene (a seeded random reset, the robot at its neutral pose), rendered clean and under each shift at severities 1 and 2, both views: ``<out>/<shift>.png``
-per shift and ``<out>/all.png`` with every shift's severity 2 side by side.
+per shift and ``<out>/all.png`` with every shift's severity 2 side by side. ``--randomizations``
+draws instead eight random draws of each named domain randomisation (sim/randomizations, for
+training renders) in a training scene: ``<out>/randomization_<name>.png``.
 """
 
 from __future__ import annotations
@@ -54,9 +57,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scene", default="D", help="scene (default: %(default)s, the unseen one)")
     ap.add_argument("--shifts", default="all", help="comma-separated shift names (default: every one)")
     ap.add_argument("--out", default="results/shifts", help="folder for the PNGs (default: %(default)s)")
+    ap.add_argument("--randomizations", help="comma-separated randomisations to draw (or all) instead of the shifts")
     args = ap.parse_args(argv)
     if args.scene not in list_scenes():
         ap.error(f"--scene: unknown scene {args.scene!r}; choose one of: {', '.join(list_scenes())}")
+    if args.randomizations:
+        return draw_randomizations(ap, args)
     names = [n for n in list_shifts() if n != CLEAN] if args.shifts == "all" else \
         [s.strip() for s in args.shifts.split(",") if s.strip()]
     try:
@@ -100,6 +106,44 @@ def main(argv: list[str] | None = None) -> int:
     fig.savefig(out / "all.png", dpi=80)
     plt.close(fig)
     print(f"wrote {out / 'all.png'}")
+    return 0
+
+
+def draw_randomizations(ap, args) -> int:
+    from sim.randomize import NONE, list_randomizations, load_randomization
+    from sim.scene_spec import HELD_OUT_SCENES, load_scene
+
+    if load_scene(args.scene).name in HELD_OUT_SCENES:
+        ap.error(f"--scene {args.scene}: randomisations are for training renders; draw them in a training scene")
+    names = ([n for n in list_randomizations() if n != NONE] if args.randomizations == "all" else
+             [x.strip() for x in args.randomizations.split(",") if x.strip()])
+    try:
+        rands = [load_randomization(n) for n in names]
+    except ValueError as e:
+        ap.error(f"--randomizations: {e}")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    ro, so = state(args.scene)
+    spec = load_scene(args.scene)
+    for r in rands:
+        fig, axes = plt.subplots(2, 4, figsize=(16, 4.6))
+        for i, ax in enumerate(axes.flat):
+            shift = r.sample(np.random.default_rng([7, i]), spec)
+            ax.imshow(_panel(*views(args.scene, shift, ro, so, seed=i)))
+            ax.set_title(", ".join(sorted(shift.settings)) or "(no family drawn)", fontsize=7)
+            ax.axis("off")
+        fig.suptitle(f"randomisation {r.name}: {r.description} (eight draws, scene {args.scene}; static | gripper)",
+                     fontsize=9)
+        fig.tight_layout()
+        path = out / f"randomization_{r.name}.png"
+        fig.savefig(path, dpi=60)
+        plt.close(fig)
+        print(f"wrote {path}")
     return 0
 
 
