@@ -215,3 +215,28 @@ def test_unseen_phrase_ways_weigh_the_anchors_and_the_cli_refuses_d_and_bad_ways
         for view in ("static", "gripper"):
             assert 0.0 <= result[way][view]["macro_iou"] <= 1.0
     assert "| nearest1 |" in gu.format_table(result)
+
+
+@pytest.mark.slow
+def test_recipes_are_trained_on_some_training_scenes_and_scored_on_another(tiny, tmp_path, monkeypatch, capsys):
+    import json
+
+    from segmenters.tools import randomize_select as rs
+
+    root, _ = tiny
+    monkeypatch.setenv("SEARCH_POLICY_CACHE", str(tmp_path / "cache"))
+    out = tmp_path / "rand.md"
+    argv = ["--segmenter", "grounded", "--candidates", "randomize=none;randomize=photometric", "--train-scenes", "B",
+            "--val-scene", "A", "--n", "2", "--data", str(root), "--runs", str(tmp_path / "runs"), "--out", str(out),
+            "--trainer-args", "--states 2 --val-states 1 --epochs 1 --width 4 --dim 8 --threads 1"]
+    assert rs.main(argv) == 0
+    text = out.read_text()
+    assert "randomize-none" in text and "randomize-photometric" in text and "(chosen)" in text
+    kept = json.loads((tmp_path / "rand" / "grounded.json").read_text())
+    assert len(kept) == 2 and all(set(r["scores"]) == {"aimed", "demos", "randomized", "mean"} for r in kept.values())
+    assert rs.main(argv) == 0  # a rerun trains and scores nothing again
+    assert "$ " not in capsys.readouterr().err.split("randomize-photometric")[-1]
+    with pytest.raises(SystemExit):
+        rs.main([*argv[:6], "--val-scene", "D"])
+    with pytest.raises(SystemExit):
+        rs.main(["--segmenter", "grounded", "--candidates", "demo_share=0.5"])
