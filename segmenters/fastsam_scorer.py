@@ -69,20 +69,27 @@ def mask_features(rgb: np.ndarray, masks: np.ndarray, view: str) -> np.ndarray:
     kernel = np.ones((2 * ring_px + 1, 2 * ring_px + 1), np.uint8)
     yy, xx = np.mgrid[0:H, 0:W]
     view_hot = [1.0, 0.0] if view == "static" else [0.0, 1.0]
-    for k, m in enumerate(masks):
-        n = int(m.sum())
+    for k, m_full in enumerate(masks):
+        n = int(m_full.sum())
         if n == 0:
             continue
-        px_rgb, px_s, px_v, px_h = rgbf[m], s[m], v[m], h[m]
+        # everything below reads the mask's box grown by the ring (and one pixel): the same pixels in the
+        # same order as the whole image, so the features are the same numbers, at a fraction of the cost
+        rows, cols = np.flatnonzero(m_full.any(1)), np.flatnonzero(m_full.any(0))
+        r0, r1 = max(0, rows[0] - ring_px - 1), min(H, rows[-1] + ring_px + 2)
+        c0, c1 = max(0, cols[0] - ring_px - 1), min(W, cols[-1] + ring_px + 2)
+        m = m_full[r0:r1, c0:c1]
+        cr_rgb, cr_s, cr_v, cr_h, cr_bin = (a[r0:r1, c0:c1] for a in (rgbf, s, v, h, hue_bin))
+        px_rgb, px_s, px_v, px_h = cr_rgb[m], cr_s[m], cr_v[m], cr_h[m]
         sat = px_s > 0.4
-        hist = np.bincount(hue_bin[m][sat], minlength=HUE_BINS)[:HUE_BINS] / n
+        hist = np.bincount(cr_bin[m][sat], minlength=HUE_BINS)[:HUE_BINS] / n
         ring = (cv2.dilate(m.astype(np.uint8), kernel) > 0) & ~m
         if ring.any():
-            r_rgb, r_s, r_v = rgbf[ring].mean(0), s[ring].mean(), v[ring].mean()
-            r_sat = (s[ring] > 0.4).mean()
+            r_rgb, r_s, r_v = cr_rgb[ring].mean(0), cr_s[ring].mean(), cr_v[ring].mean()
+            r_sat = (cr_s[ring] > 0.4).mean()
         else:
             r_rgb, r_s, r_v, r_sat = np.zeros(3), 0.0, 0.0, 0.0
-        ys, xs = yy[m], xx[m]
+        ys, xs = yy[r0:r1, c0:c1][m], xx[r0:r1, c0:c1][m]
         x0, x1, y0, y1 = xs.min(), xs.max() + 1, ys.min(), ys.max() + 1
         bw, bh = (x1 - x0) / W, (y1 - y0) / H
         cx, cy = xs.mean() / W, ys.mean() / H
