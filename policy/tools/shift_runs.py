@@ -1,0 +1,243 @@
+"""python -m policy.tools.shift_runs: the policy's success under every visual shift, per segmenter, paired with clean.
+
+    python -m policy.tools.shift_runs --segmenters hsv,oracle --search ours --seed 1          # run what is missing
+    python -m policy.tools.shift_runs --segmenters hsv,oracle,grounded,fastsam --report-only  # write the report
+
+For each segmenter: the neutral protocol (``--neutral`` episodes, default 100) clean and under every
+shift of sim/shifts at severity 2, and the tasks protocol (``--tasks-per`` rollouts per task,
+default 3) clean and under the ``--worst`` shifts that hurt masks most (default 3: the lowest mean
+robustness of the non-privileged segmenters at severity 2 in results/shifts/masks.json, written by
+segmenters.tools.bench_shifts, or named with ``--tasks-shifts``). Every run is an ordinary
+policy.eval run folder under ``--runs`` (``<segmenter>-<protocol>-<shift>``): it streams, resumes and
+refuses other settings. A shift run and its clean run hold the same episodes (the same seed), so
+each shift is compared with clean by an exact McNemar test on the episodes both finished, with
+Holm's correction over the shifts of one segmenter and protocol. Robustness is success under the
+shift over clean success.
+
+Writes the policy section of ``--out`` (default results/shifts.md, between its markers),
+``<out stem>/policy.json`` and a heat map ``<out stem>/policy_heatmap.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shlex
+import sys
+from pathlib import Path
+
+BEGIN, END = "<!-- policy.tools.shift_runs: begin -->", "<!-- policy.tools.shift_runs: end -->"
+PRIVILEGED = ("oracle",)
+
+
+def worst_shifts(masks_json: Path, k: int) -> list[str]:
+    """The ``k`` shifts (severity 2) with the lowest mean robustness of the non-privileged segmenters' masks."""
+    if not masks_json.is_file():
+        raise ValueError(f"{masks_json} is missing: run python -m segmenters.tools.bench_shifts first, or name the "
+                         "shifts with --tasks-shifts")
+    rows = json.loads(masks_json.read_text())["masks"]
+    clean = {r["segmenter"]: r["iou"] for r in rows if r["shift"] == "clean"}
+    score: dict[str, list[float]] = {}
+    for r in rows:
+        name, _, sev = r["shift"].partition(":")
+        if sev != "2" or r["segmenter"].split(":")[0] in PRIVILEGED or r["segmenter"] not in clean:
+            continue
+        c = clean[r["segmenter"]]
+        score.setdefault(name, []).append(sum(r["iou"][v] / c[v] for v in c if c[v]) / len(c))
+    return sorted(score, key=lambda n: sum(score[n]) / len(score[n]))[:k]
+
+
+def plan(segmenters, shifts, tasks_shifts, protocols=("neutral", "tasks")) -> list[tuple[str, str, str]]:
+    """(segmenter, protocol, shift) of every run, in the order given, clean before the shifts."""
+    out = []
+    for seg in segmenters:
+        if "neutral" in protocols:
+            out += [(seg, "neutral", s) for s in ("clean", *shifts)]
+        if "tasks" in protocols:
+            out += [(seg, "tasks", s) for s in ("clean", *tasks_shifts)]
+    return out
+
+
+def folder(runs: Path, seg: str, protocol: str, shift: str) -> Path:
+    from policy.eval import _slug
+
+    return runs / f"{_slug(seg)}-{protocol}-{_slug(shift)}"
+
+
+def eval_args(seg, protocol, shift, args) -> list[str]:
+    n = args.neutral if protocol == "neutral" else args.tasks_per
+    out = ["--segmenter", seg, "--search", args.search, "--protocol", protocol, "--episodes", str(n),
+           "--seed", str(args.seed), "--shift", f"{shift}:2" if shift != "clean" else "clean", "--data", args.data,
+           "--workers", str(args.workers), "--max-steps", str(args.max_steps),
+           "--out", str(folder(Path(args.runs), seg, protocol, shift))]
+    return out + (["--tasks", args.tasks] if args.tasks and protocol == "tasks" else [])
+
+
+def collect(runs: Path, segmenters, protocols: dict[str, list[str]]) -> list[dict]:
+    from policy.stats import adjust, mcnemar, wilson
+    from policy.validate import read_fold
+
+    rows = []
+    for seg in segmenters:
+        for protocol, shifts in protocols.items():
+            base = {r["id"]: bool(r["success"]) for r in read_fold(folder(runs, seg, protocol, "clean"))}
+            group = []
+            for shift in ("clean", *shifts):
+                res = {r["id"]: bool(r["success"]) for r in read_fold(folder(runs, seg, protocol, shift))}
+                n, k = len(res), sum(res.values())
+                row = {"segmenter": seg, "protocol": protocol, "shift": shift, "episodes": n, "successes": k,
+                       "rate": k / n if n else None, "ci95": list(wilson(k, n))}
+                if shift != "clean" and n and base:
+                    shared = sorted(set(res) & set(base))
+                    t = mcnemar({i: base[i] for i in shared}, {i: res[i] for i in shared})
+                    b = sum(base[i] for i in shared) / len(shared)
+                    row.update(paired=t, robustness=(sum(res[i] for i in shared) / len(shared)) / b if b else None)
+                    group.append(row)
+                rows.append(row)
+            for row, p in zip(group, adjust([r["paired"]["p"] for r in group])):
+                row["paired"]["p_holm"] = p
+    return rows
+
+
+def markdown(rows: list[dict], segmenters, command: str, args, tasks_shifts) -> str:
+    L = ["## The policy under visual shifts", "",
+         f"Made by `{command}`. Scene D, seed {args.seed}, search `{args.search}`; every shift at severity 2. Neutral: "
+         f"{args.neutral} episodes; tasks: {args.tasks_per} per task, on the shifts that hurt masks most "
+         f"({', '.join(tasks_shifts)}). A cell: success % (robustness: success under the shift over clean success on "
+         "the same episodes); `*` marks a difference from clean significant at 5 % by an exact McNemar test, Holm-"
+         "corrected over the shifts of one segmenter and protocol. A run still going shows how many episodes it holds.", ""]
+    for protocol in ("neutral", "tasks"):
+        prot = [r for r in rows if r["protocol"] == protocol]
+        if not prot:
+            continue
+        shifts = list(dict.fromkeys(r["shift"] for r in prot))
+        L += [f"### {protocol}", "", "| shift | " + " | ".join(segmenters) + " |", "|---|" + "---|" * len(segmenters)]
+        for shift in shifts:
+            cells = []
+            for seg in segmenters:
+                r = next((x for x in prot if x["segmenter"] == seg and x["shift"] == shift), None)
+                if r is None or not r["episodes"]:
+                    cells.append("-")
+                    continue
+                c = f"{100 * r['rate']:.0f}"
+                if r.get("robustness") is not None:
+                    c += f" (x{r['robustness']:.2f}{'*' if r['paired']['p_holm'] < 0.05 else ''})"
+                ntasks = len(args.tasks.split(",")) if args.tasks else 34
+                planned = args.neutral if protocol == "neutral" else args.tasks_per * ntasks
+                if r["episodes"] < planned:
+                    c += f" [{r['episodes']} of {planned}]"
+                cells.append(c)
+            L.append(f"| {shift} | " + " | ".join(cells) + " |")
+        L.append("")
+    return "\n".join(L)
+
+
+def heatmap(rows: list[dict], segmenters, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from sim.cache import atomic_path
+
+    protocol = "neutral" if any(r["protocol"] == "neutral" for r in rows) else "tasks"
+    prot = [r for r in rows if r["protocol"] == protocol and r["shift"] != "clean"]
+    shifts = list(dict.fromkeys(r["shift"] for r in prot))
+    if not shifts:
+        return
+    grid = np.full((len(shifts), len(segmenters)), np.nan)
+    for r in prot:
+        if r.get("robustness") is not None:
+            grid[shifts.index(r["shift"]), segmenters.index(r["segmenter"])] = r["robustness"]
+    fig, ax = plt.subplots(figsize=(1.6 + 1.3 * len(segmenters), 0.9 + 0.38 * len(shifts)))
+    im = ax.imshow(grid, cmap="RdYlGn", vmin=0, vmax=1.2, aspect="auto")
+    ax.set_xticks(range(len(segmenters)), segmenters)
+    ax.set_yticks(range(len(shifts)), [f"{s}:2" for s in shifts])
+    for i in range(len(shifts)):
+        for j in range(len(segmenters)):
+            if np.isfinite(grid[i, j]):
+                ax.text(j, i, f"{grid[i, j]:.2f}", ha="center", va="center", fontsize=7)
+    fig.colorbar(im, ax=ax, label="success under shift / clean")
+    ax.set_title(f"{protocol} protocol, scene D: robustness of the policy", fontsize=9)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m policy.tools.shift_runs", description=__doc__.splitlines()[0])
+    ap.add_argument("--segmenters", default="hsv,oracle,grounded,fastsam")
+    ap.add_argument("--search", default="ours")
+    ap.add_argument("--seed", type=int, default=1, help="episode seed (default 1: the reported seed)")
+    ap.add_argument("--neutral", type=int, default=100)
+    ap.add_argument("--tasks-per", type=int, default=3)
+    ap.add_argument("--shifts", default="all", help="comma-separated shifts for the neutral runs (default: every one)")
+    ap.add_argument("--worst", type=int, default=3, help="tasks runs on this many worst shifts for masks (default 3)")
+    ap.add_argument("--tasks-shifts", help="name the tasks runs' shifts instead of --worst")
+    ap.add_argument("--masks", default="results/shifts/masks.json", help="segmenters.tools.bench_shifts' JSON")
+    ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
+    ap.add_argument("--max-steps", type=int, default=360)
+    ap.add_argument("--protocols", default="neutral,tasks", help="neutral, tasks or both (default both)")
+    ap.add_argument("--tasks", help="the tasks runs on a comma-separated subset of tasks (a quick look)")
+    ap.add_argument("--data", default="data/calvin_like")
+    ap.add_argument("--runs", default="runs/shifts")
+    ap.add_argument("--out", default="results/shifts.md")
+    ap.add_argument("--report-only", action="store_true", help="write the report of what has run; run nothing")
+    args = ap.parse_args(argv)
+    from segmenters.registry import from_spec
+    from sim.shift_spec import CLEAN, list_shifts, load_shift
+
+    segmenters = [s.strip() for s in args.segmenters.split(",") if s.strip()]
+    try:
+        for s in segmenters:
+            from_spec(s)
+        shifts = [n for n in list_shifts() if n != CLEAN] if args.shifts == "all" else \
+            [s.strip() for s in args.shifts.split(",") if s.strip()]
+        for s in shifts:
+            load_shift(s)
+        tasks_shifts = ([s.strip() for s in args.tasks_shifts.split(",") if s.strip()] if args.tasks_shifts
+                        else worst_shifts(Path(args.masks), args.worst))
+        for s in tasks_shifts:
+            load_shift(s)
+    except ValueError as e:
+        ap.error(str(e))
+    protocols = [x.strip() for x in args.protocols.split(",") if x.strip()]
+    if not protocols or any(x not in ("neutral", "tasks") for x in protocols):
+        ap.error(f"--protocols {args.protocols!r}: choose from neutral, tasks")
+    for name in ("neutral", "tasks_per", "workers", "max_steps"):
+        if getattr(args, name) < 1:
+            ap.error(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
+    command = "python -m policy.tools.shift_runs " + shlex.join(sys.argv[1:] if argv is None else list(argv))
+    runs, out = Path(args.runs), Path(args.out)
+
+    def write() -> None:
+        from sim.cache import atomic_write_text, insert_between_markers
+
+        rows = collect(runs, segmenters, {k: v for k, v in (("neutral", shifts), ("tasks", tasks_shifts))
+                                          if k in protocols})
+        insert_between_markers(out, markdown(rows, segmenters, command.replace(" --report-only", ""), args,
+                                             tasks_shifts), BEGIN, END, title="# Visual shifts\n")
+        stem = out.with_suffix("")
+        stem.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(stem / "policy.json", json.dumps({"command": command, "tasks_shifts": tasks_shifts,
+                                                            "rows": rows}, indent=1) + "\n")
+        heatmap(rows, segmenters, stem / "policy_heatmap.png")
+
+    if not args.report_only:
+        from policy import eval as ev
+
+        for seg, protocol, shift in plan(segmenters, shifts, tasks_shifts, protocols):
+            rc = ev.main(eval_args(seg, protocol, shift, args))
+            if rc:
+                return rc
+            write()
+    write()
+    print(f"wrote the policy section of {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

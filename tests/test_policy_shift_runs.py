@@ -1,0 +1,55 @@
+"""policy.tools.shift_runs: runs under shifts paired with clean ones, the report, the worst shifts for masks."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from tests.cli_helpers import exit_code
+
+
+def test_worst_shifts_skip_privileged_segmenters_and_severity_one(tmp_path):
+    from policy.tools.shift_runs import worst_shifts
+
+    rows = [{"segmenter": s, "shift": sh, "iou": {"static": st, "gripper": gr}} for s, sh, st, gr in [
+        ("hsv", "clean", 1.0, 1.0), ("hsv", "noise:2", 0.2, 0.2), ("hsv", "blur:2", 0.5, 0.5), ("hsv", "gain:2", 0.9, 0.9),
+        ("hsv", "gain:1", 0.0, 0.0), ("oracle", "clean", 1.0, 1.0), ("oracle", "gain:2", 0.0, 0.0)]]
+    path = tmp_path / "masks.json"
+    path.write_text(json.dumps({"masks": rows}))
+    assert worst_shifts(path, 2) == ["noise", "blur"]
+    with pytest.raises(ValueError, match="run python -m segmenters.tools.bench_shifts first"):
+        worst_shifts(tmp_path / "none.json", 2)
+
+
+@pytest.mark.slow
+def test_runs_pair_each_shift_with_clean_and_write_the_report(tiny, tmp_path, monkeypatch):
+    from policy.tools import shift_runs
+
+    root, _ = tiny
+    monkeypatch.setenv("SEARCH_POLICY_CACHE", str(tmp_path / "cache"))
+    out = tmp_path / "shifts.md"
+    # the tiny data set lacks some neutral tasks' demonstrations: the tasks protocol on one task of it
+    argv = ["--segmenters", "hsv", "--search", "ours", "--protocols", "tasks", "--tasks-per", "2", "--shifts", "noise",
+            "--tasks-shifts", "noise", "--tasks", "open_drawer", "--max-steps", "4", "--workers", "1",
+            "--data", str(root), "--runs", str(tmp_path / "runs"), "--out", str(out)]
+    assert shift_runs.main(argv) == 0
+    for name in ("hsv-tasks-clean", "hsv-tasks-noise"):
+        assert (tmp_path / "runs" / name / "episodes.jsonl").is_file(), name
+    assert not (tmp_path / "runs" / "hsv-neutral-clean").exists()
+    cfg = json.loads((tmp_path / "runs" / "hsv-tasks-noise" / "config.json").read_text())
+    assert cfg["shift"]["name"] == "noise:2" and cfg["seed"] == 1
+    rows = json.loads((tmp_path / "shifts" / "policy.json").read_text())["rows"]
+    noise = next(r for r in rows if r["protocol"] == "tasks" and r["shift"] == "noise")
+    assert noise["paired"]["n"] == 2 and "p_holm" in noise["paired"]
+    text = out.read_text()
+    assert "## The policy under visual shifts" in text and "| noise |" in text
+    assert (tmp_path / "shifts" / "policy_heatmap.png").is_file()
+    assert shift_runs.main([*argv, "--report-only"]) == 0
+
+
+def test_bad_shift_names_are_clear_errors(capsys):
+    from policy.tools import shift_runs
+
+    assert exit_code(shift_runs.main, ["--shifts", "fog", "--tasks-shifts", "noise"]) == 2
+    assert "unknown shift 'fog'" in capsys.readouterr().err
