@@ -26,6 +26,7 @@ import numpy as np
 PROTOCOLS = ("tasks", "neutral", "chains")
 DEFAULT_EPISODES = {"tasks": 10, "neutral": 1000, "chains": 1000}  # tasks: per task
 LIVE_SCENE = "D"  # the default live scene: the unseen one
+TIMING_FIELDS = ("seconds", "search_ms")  # of an episode row: wall times, which differ between runs of one episode
 SPLITS = ("validation", "training")
 
 
@@ -154,6 +155,7 @@ class Rollout:
     searches: int = 0
     switches: int = 0
     relative_steps: int = 0
+    search_ms: list[float] = field(default_factory=list)  # wall time of each search (a learned policy: none)
 
     @property
     def success(self) -> bool:
@@ -214,6 +216,7 @@ def run_episode(env, policy, ep: Episode, routes: dict[str, str], max_steps: int
         out.searches += s.get("searches", 0)
         out.switches += s.get("switches", 0)
         out.relative_steps += s.get("relative_steps", 0)
+        out.search_ms += list(getattr(policy, "search_ms", ()))
         traces.append(policy.trace)
         if not done:
             if out.failure is None:

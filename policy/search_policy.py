@@ -196,6 +196,7 @@ class SearchPolicy(Policy):
         self._last_exhausted: tuple[int, int] | None = None
         self.steps = 0
         self.trace = []
+        self.search_ms: list[float] = []  # wall time of each search of this subtask (its cost, for benchmarks)
 
     @staticmethod
     def _extras(obs, view: str):
@@ -209,11 +210,15 @@ class SearchPolicy(Policy):
         return gb, int(popcount(gb[None])[0]), sb, int(popcount(sb[None])[0])
 
     def search(self, live) -> Match:
+        import time
+
         gb, ga, sb, sa = live
         c = self.cands
+        t0 = time.perf_counter()
         # per trajectory the best offset, then the best trajectory: one argmax (branch and bound, exact)
         best, score = best_match(gb, ga, sb, sa, c.gripper_bits, c.gripper_area, c.static_bits, c.static_area,
                                  self.config.alpha)
+        self.search_ms.append(round(1000 * (time.perf_counter() - t0), 4))
         return Match(int(c.window[best]), int(c.offset[best]), score)
 
     def track(self, live) -> float:

@@ -7,6 +7,8 @@ import json
 import numpy as np
 import pytest
 
+from policy.protocols import TIMING_FIELDS
+
 from sim.executor import check_executor, parallel_map
 
 
@@ -65,7 +67,8 @@ def test_ray_map_matches_local(local_ray):
 def _rows(path):
     rows = {r["id"]: r for r in map(json.loads, path.read_text().splitlines())}
     for r in rows.values():
-        r.pop("seconds")
+        for k in TIMING_FIELDS:
+            r.pop(k, None)
     return rows
 
 

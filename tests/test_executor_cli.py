@@ -19,6 +19,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from policy.protocols import TIMING_FIELDS
+
 pytestmark = pytest.mark.slow
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -34,7 +36,8 @@ def _run(args: list[str], cache: Path) -> subprocess.CompletedProcess:
 def _rows(path: Path) -> dict[int, dict]:
     rows = {r["id"]: r for r in map(json.loads, path.read_text().splitlines())}
     for r in rows.values():
-        r.pop("seconds")
+        for k in TIMING_FIELDS:
+            r.pop(k, None)
     return rows
 
 

@@ -7,6 +7,8 @@ import json
 import numpy as np
 import pytest
 
+from policy.protocols import TIMING_FIELDS
+
 from policy import eval as ev
 from policy.index import build_index
 from policy.protocols import episodes
@@ -134,6 +136,7 @@ def test_eval_cli_streams_resumes_and_summarises(tiny, tmp_path, monkeypatch):
     assert _run(root, out, "--videos", "1", "--workers", "1") == 0
     rows = [json.loads(x) for x in (out / ev.RESULT_FILE).read_text().splitlines()]
     assert sorted(r["id"] for r in rows) == [0, 1] and all(r["steps"] == [4] for r in rows)
+    assert all(len(r["search_ms"]) == r["searches"] >= 1 for r in rows)  # each search's wall time, for the cost figures
     s = json.loads((out / "summary.json").read_text())
     for key in ("segmenter", "protocol", "episodes", "seed", "success_rate", "success_ci95", "per_task",
                 "mean_steps_success", "seconds_per_episode", "wall_seconds", "steps_per_second"):
@@ -169,7 +172,8 @@ def test_eval_cli_streams_resumes_and_summarises(tiny, tmp_path, monkeypatch):
     two = {r["id"]: r for r in map(json.loads, (out2 / ev.RESULT_FILE).read_text().splitlines())}
     for r in rows:
         a, b = dict(r), dict(two[r["id"]])
-        a.pop("seconds"), b.pop("seconds")
+        for k in TIMING_FIELDS:
+            a.pop(k, None), b.pop(k, None)
         assert a == b
 
 
@@ -303,7 +307,8 @@ def test_rows_routed_by_an_older_router_run_again(tiny, tmp_path, monkeypatch):
     assert sorted(again) == sorted(first)
     for i in first:
         a, b = dict(first[i]), dict(again[i])
-        a.pop("seconds"), b.pop("seconds")
+        for k in TIMING_FIELDS:
+            a.pop(k, None), b.pop(k, None)
         assert a == b
     (kept,) = (out / ev.STALE_FILE).read_text().splitlines()
     assert json.loads(kept)["routed"] == ["close_drawer"]
