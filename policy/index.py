@@ -266,13 +266,20 @@ def build_index(data_root: str | os.PathLike, segmenter_spec: str, *, tasks=None
 
     bar = tqdm(total=len(windows), initial=len(windows) - sum(len(j[3]) for j in jobs), unit="window",
                desc=f"mask index ({segmenter.label()}{'' if full else f', {len(chosen)} tasks'})", disable=quiet)
+    import time
+
     from sim.executor import parallel_map
 
+    t0 = time.perf_counter()
     for n in parallel_map(_build_chunk, jobs, workers=workers, executor=executor, address=address):
         bar.update(n)
     bar.close()
     meta = {"version": FORMAT_VERSION, "key": key, "data": str(Path(data_root).resolve()), "segmenter": ident,
-            "spec": segmenter_spec, "windows": len(windows), "scenes": scenes, "tasks": None if full else chosen}
+            "spec": segmenter_spec, "windows": len(windows), "scenes": scenes, "tasks": None if full else chosen,
+            # the wall time of the call that finished the build, and the windows it segmented (a resumed
+            # build counts only its last part)
+            "build": {"seconds": round(time.perf_counter() - t0, 2), "workers": workers,
+                      "windows_built": sum(len(j[3]) for j in jobs)}}
     _assemble(folder, chunks, windows, scene_sizes, meta)
     if full:
         shutil.rmtree(partial, ignore_errors=True)

@@ -1,0 +1,302 @@
+"""python -m policy.tools.scaling: how search and learning grow with the demonstrations (1x, 2x, 4x, 8x).
+
+    python -m policy.tools.scaling --sizes 1,2,4 --build        # build the larger data sets (resumable)
+    python -m policy.tools.scaling --sizes 1,2,4 --run          # every run that is missing, then the report
+    python -m policy.tools.scaling --sizes 1,2,4 --report-only  # the report of what has run
+
+Data sets: size k is ``sim.demos.collect --per-task 2k`` (the default is 2 recordings per task and
+scene: 1x). Seed 0 throughout, so the recordings are nested (each unit's seed is its scene, task and
+repetition: 2x holds 1x's recordings and as many new ones) and the validation split, scene D's
+start states, is the same in every size: every size runs the same episodes. 1x is the default
+data set; size k lives in ``data/calvin_like_x<k>``.
+
+Runs, in D on ``--seed`` (default 1): the tasks protocol (``--tasks-per`` rollouts per task) and
+neutral (``--neutral`` episodes) for each segmenter and preset, and with ``--lcbc`` the learned
+baseline retrained on each size with the shipped weights' recipe. Each is a policy.eval run folder
+under ``--runs``/x<k>/ (resumes, refuses other settings).
+
+Costs per size and segmenter: the mask index's size on disk and in memory, its build time (the
+index's meta), and the wall time of each search in the runs of the first preset (p50, p95).
+
+Writes ``--out`` (default results/scaling.md), its JSON and ``<out stem>.png`` (success against
+annotated windows, log scale, 95 % intervals; cost against windows).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shlex
+import subprocess
+import sys
+from pathlib import Path
+
+DEFAULT_DATA = "data/calvin_like"
+PER_TASK_1X = 2
+
+
+def data_folder(k: int, base: str = DEFAULT_DATA) -> Path:
+    return Path(base) if k == 1 else Path(f"{base}_x{k}")
+
+
+def build(k: int, base: str, workers: int) -> None:
+    from sim.demos import collect
+
+    out = data_folder(k, base)
+    if collect.is_complete(out):
+        return
+    cmd = [sys.executable, "-m", "sim.demos.collect", "--out", str(out), "--per-task", str(PER_TASK_1X * k),
+           "--workers", str(workers)]
+    print("$ " + shlex.join(cmd), file=sys.stderr)
+    subprocess.run(cmd, check=True)
+
+
+def windows_of(data: Path) -> int:
+    from sim.dataset import CalvinSplit
+
+    return len(CalvinSplit(data / "training").windows)
+
+
+def run_folder(runs: Path, k: int, who: str, protocol: str) -> Path:
+    from policy.eval import _slug
+
+    return runs / f"x{k}" / f"{_slug(who)}-{protocol}"
+
+
+def lcbc_weights(runs: Path, k: int) -> Path:
+    return runs / f"x{k}" / "lcbc-train" / "weights.pt"
+
+
+def jobs(args, sizes) -> list[tuple[int, str, str, list[str]]]:
+    """(size, who, protocol, policy.eval argv) of every run."""
+    out = []
+    for k in sizes:
+        data = str(data_folder(k, args.base))
+        common = ["--seed", str(args.seed), "--data", data, "--workers", str(args.workers), "--max-steps",
+                  str(args.max_steps)]
+        for protocol, n in (("tasks", args.tasks_per), ("neutral", args.neutral)):
+            if protocol not in args.protocols:
+                continue
+            extra = ["--tasks", args.tasks] if args.tasks and protocol == "tasks" else []
+            for seg in args.segmenters:
+                for preset in args.presets:
+                    who = f"{seg}-{preset}"
+                    out.append((k, who, protocol, ["--segmenter", seg, "--search", preset, "--protocol", protocol,
+                                                   "--episodes", str(n), *common, *extra, "--out",
+                                                   str(run_folder(Path(args.runs), k, who, protocol))]))
+            if args.lcbc:
+                out.append((k, "lcbc", protocol, ["--policy", "lcbc", "--weights", str(lcbc_weights(Path(args.runs), k)),
+                                                  "--protocol", protocol, "--episodes", str(n), *common, *extra, "--out",
+                                                  str(run_folder(Path(args.runs), k, "lcbc", protocol))]))
+    return out
+
+
+def train_lcbc(k: int, args) -> None:
+    w = lcbc_weights(Path(args.runs), k)
+    if w.is_file():
+        return
+    from policy.lcbc.policy import DEFAULT_WEIGHTS, load_weights
+
+    cfg = load_weights(DEFAULT_WEIGHTS)["config"]
+    spec = ",".join(f"{key}={'-'.join(map(str, v)) if isinstance(v, list) else str(v).lower() if isinstance(v, bool) else v}"
+                    for key, v in cfg.items())
+    cmd = [sys.executable, "-m", "policy.tools.train_lcbc", "--data", str(data_folder(k, args.base)), "--scenes",
+           "A,B,C", "--config", spec, "--out", str(w.parent)]
+    print("$ " + shlex.join(cmd), file=sys.stderr)
+    subprocess.run(cmd, check=True)
+
+
+def costs(k: int, seg: str, args) -> dict:
+    """Index size on disk and in memory, its build time, and the searches' wall time (first preset's runs)."""
+    import numpy as np
+
+    from policy.index import build_index
+    from policy.validate import read_fold
+
+    data = data_folder(k, args.base)
+    ix = build_index(data, seg, workers=args.workers)
+    disk = sum(f.stat().st_size for f in ix.folder.iterdir() if f.is_file())
+    memory = sum(int(getattr(ix, a).nbytes) for a in ("static_bits", "static_area", "gripper_bits", "gripper_area"))
+    ms = [t for protocol in ("tasks", "neutral")
+          for r in read_fold(run_folder(Path(args.runs), k, f"{seg}-{args.presets[0]}", protocol))
+          for t in r.get("search_ms", [])]
+    return {"index_disk_mb": disk / 1e6, "masks_memory_mb": memory / 1e6, "rows": ix.rows,
+            "build": ix.meta.get("build"), "searches": len(ms),
+            "search_ms_p50": float(np.percentile(ms, 50)) if ms else None,
+            "search_ms_p95": float(np.percentile(ms, 95)) if ms else None}
+
+
+def collect_results(args, sizes) -> dict:
+    from policy.stats import wilson
+    from policy.validate import read_fold
+
+    out: dict = {"sizes": {}}
+    for k in sizes:
+        data = data_folder(k, args.base)
+        if not (data / "training").is_dir():
+            continue
+        entry = {"data": str(data), "windows": windows_of(data), "runs": {}, "costs": {}}
+        for _, who, protocol, argv in [j for j in jobs(args, [k])]:
+            rows = read_fold(Path(argv[argv.index("--out") + 1]))
+            n, s = len(rows), sum(bool(r["success"]) for r in rows)
+            entry["runs"].setdefault(who, {})[protocol] = {"episodes": n, "successes": s, "rate": s / n if n else None,
+                                                           "ci95": list(wilson(s, n))}
+        for seg in args.segmenters:
+            try:
+                entry["costs"][seg] = costs(k, seg, args)
+            except (ValueError, FileNotFoundError) as e:
+                entry["costs"][seg] = {"error": str(e)}
+        out["sizes"][str(k)] = entry
+    return out
+
+
+def markdown(res: dict, args, command: str) -> str:
+    sizes = list(res["sizes"])
+    who = list(dict.fromkeys(w for e in res["sizes"].values() for w in e["runs"]))
+    L = ["# Scaling with data", "", f"Made by `{command}`. Scene D, seed {args.seed}; tasks {args.tasks_per} per task, "
+         f"neutral {args.neutral}. Data set size k: `sim.demos.collect --per-task {PER_TASK_1X}k`, nested (1x's "
+         "recordings are in 2x), the same scene-D start states in every size.", "",
+         "| policy | protocol | " + " | ".join(f"{k}x ({res['sizes'][k]['windows']} windows)" for k in sizes) + " |",
+         "|---|---|" + "---|" * len(sizes)]
+    for w in who:
+        for protocol in ("tasks", "neutral"):
+            cells = []
+            for k in sizes:
+                r = res["sizes"][k]["runs"].get(w, {}).get(protocol)
+                if not r or not r["episodes"]:
+                    cells.append("-")
+                else:
+                    lo, hi = r["ci95"]
+                    cells.append(f"{100 * r['rate']:.1f} [{100 * lo:.0f}, {100 * hi:.0f}] (n={r['episodes']})")
+            L.append(f"| {w} | {protocol} | " + " | ".join(cells) + " |")
+    L += ["", "Costs (search wall time over the runs of the first preset, one process per core):", "",
+          "| segmenter | cost | " + " | ".join(f"{k}x" for k in sizes) + " |", "|---|---|" + "---|" * len(sizes)]
+    for seg in args.segmenters:
+        for key, label, fmt in (("search_ms_p50", "search p50 (ms)", "{:.3f}"), ("search_ms_p95", "search p95 (ms)", "{:.3f}"),
+                                ("index_disk_mb", "index on disk (MB)", "{:.0f}"),
+                                ("masks_memory_mb", "masks in memory (MB)", "{:.0f}")):
+            vals = [res["sizes"][k]["costs"].get(seg, {}).get(key) for k in sizes]
+            L.append(f"| {seg} | {label} | " + " | ".join("-" if v is None else fmt.format(v) for v in vals) + " |")
+        builds = [(res["sizes"][k]["costs"].get(seg, {}).get("build") or {}) for k in sizes]
+        L.append(f"| {seg} | index build (s, workers) | " + " | ".join(
+            f"{b['seconds']:.0f} ({b['workers']})" if b.get("seconds") and b.get("windows_built") else "-" for b in builds) + " |")
+    return "\n".join(L) + "\n"
+
+
+def chart(res: dict, args, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from sim.cache import atomic_path
+
+    sizes = list(res["sizes"])
+    x = [res["sizes"][k]["windows"] for k in sizes]
+    who = list(dict.fromkeys(w for e in res["sizes"].values() for w in e["runs"]))
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4))
+    for ax, protocol in zip(axes[:2], ("tasks", "neutral")):
+        for w in who:
+            pts = [(xi, res["sizes"][k]["runs"].get(w, {}).get(protocol)) for xi, k in zip(x, sizes)]
+            pts = [(xi, r) for xi, r in pts if r and r["episodes"]]
+            if not pts:
+                continue
+            xs = [p[0] for p in pts]
+            ys = [100 * p[1]["rate"] for p in pts]
+            err = [[100 * (p[1]["rate"] - p[1]["ci95"][0]) for p in pts], [100 * (p[1]["ci95"][1] - p[1]["rate"]) for p in pts]]
+            ax.errorbar(xs, ys, yerr=err, marker="o", capsize=3, label=w)
+        ax.set_xscale("log")
+        ax.set_xlabel("annotated windows (A-C)")
+        ax.set_ylabel("success %")
+        ax.set_title(f"{protocol} protocol, scene D")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    for seg in args.segmenters:
+        ys = [res["sizes"][k]["costs"].get(seg, {}).get("search_ms_p50") for k in sizes]
+        pts = [(xi, y) for xi, y in zip(x, ys) if y is not None]
+        if pts:
+            axes[2].plot([p[0] for p in pts], [p[1] for p in pts], marker="o", label=f"{seg}: search p50")
+    axes[2].set_xscale("log")
+    axes[2].set_xlabel("annotated windows (A-C)")
+    axes[2].set_ylabel("ms per search")
+    axes[2].set_title("cost of one search")
+    axes[2].grid(alpha=0.3)
+    axes[2].legend(fontsize=7)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=100)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m policy.tools.scaling", description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", default="1,2,4", help="data-set sizes in multiples of the default (default 1,2,4)")
+    ap.add_argument("--segmenters", default="hsv,oracle")
+    ap.add_argument("--presets", default="ours,paper", help="search presets; the first one's runs give the search times")
+    ap.add_argument("--lcbc", action="store_true", help="also the learned baseline, retrained on each size")
+    ap.add_argument("--tasks-per", type=int, default=3)
+    ap.add_argument("--neutral", type=int, default=200)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--protocols", default="tasks,neutral")
+    ap.add_argument("--tasks", help="the tasks protocol on a comma-separated subset of tasks (a quick look)")
+    ap.add_argument("--max-steps", type=int, default=360)
+    ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
+    ap.add_argument("--base", default=DEFAULT_DATA, help="the 1x data set; size k is <base>_x<k>")
+    ap.add_argument("--runs", default="runs/scaling")
+    ap.add_argument("--out", default="results/scaling.md")
+    ap.add_argument("--build", action="store_true", help="build the data sets that are missing (resumable)")
+    ap.add_argument("--run", action="store_true", help="run what is missing (after --build)")
+    ap.add_argument("--report-only", action="store_true")
+    args = ap.parse_args(argv)
+    try:
+        sizes = sorted({int(x) for x in args.sizes.split(",") if x.strip()})
+    except ValueError:
+        ap.error(f"--sizes {args.sizes!r}: give whole numbers such as 1,2,4")
+    if not sizes or sizes[0] < 1:
+        ap.error(f"--sizes {args.sizes!r}: sizes are multiples >= 1 of the default data set")
+    args.protocols = [s.strip() for s in args.protocols.split(",") if s.strip()]
+    if not args.protocols or any(p not in ("tasks", "neutral") for p in args.protocols):
+        ap.error(f"--protocols: choose from tasks, neutral, got {','.join(args.protocols)}")
+    args.segmenters = [s.strip() for s in args.segmenters.split(",") if s.strip()]
+    args.presets = [s.strip() for s in args.presets.split(",") if s.strip()]
+    from policy.config import parse_search
+    from segmenters.registry import from_spec
+
+    try:
+        for s in args.segmenters:
+            from_spec(s)
+        for p in args.presets:
+            parse_search(p)
+    except ValueError as e:
+        ap.error(str(e))
+    if not (args.build or args.run or args.report_only):
+        ap.error("give --build, --run or --report-only")
+    if args.build or args.run:
+        for k in sizes:
+            build(k, args.base, args.workers)
+    if args.run:
+        from policy import eval as ev
+
+        for k in sizes:
+            if args.lcbc:
+                train_lcbc(k, args)
+        for _, _, _, argv_k in jobs(args, sizes):
+            rc = ev.main(argv_k)
+            if rc:
+                return rc
+    command = "python -m policy.tools.scaling " + shlex.join(sys.argv[1:] if argv is None else list(argv))
+    res = collect_results(args, sizes)
+    res.update(command=command, seed=args.seed, segmenters=args.segmenters, presets=args.presets)
+    from sim.cache import atomic_write_text
+
+    out = Path(args.out)
+    atomic_write_text(out, markdown(res, args, command.replace(" --run", " --report-only").replace(" --build", "")))
+    atomic_write_text(out.with_suffix(".json"), json.dumps(res, indent=1, default=str) + "\n")
+    chart(res, args, out.with_suffix(".png"))
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,49 @@
+"""policy.tools.scaling: the nested data sets' commands, the runs per size, costs and the report."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from tests.cli_helpers import exit_code
+
+
+def test_size_k_is_collect_with_2k_recordings_per_task(tmp_path, monkeypatch):
+    from policy.tools import scaling
+
+    calls = []
+    monkeypatch.setattr(scaling.subprocess, "run", lambda cmd, check: calls.append(cmd))
+    scaling.build(4, str(tmp_path / "data"), 2)
+    (cmd,) = calls
+    assert cmd[1:4] == ["-m", "sim.demos.collect", "--out"] and cmd[4] == str(tmp_path / "data_x4")
+    assert cmd[cmd.index("--per-task") + 1] == "8" and "--seed" not in cmd  # seed 0: nested recordings
+    assert scaling.data_folder(1, "d") == scaling.Path("d")
+
+
+@pytest.mark.slow
+def test_runs_per_size_write_success_and_costs(tiny, tmp_path, monkeypatch):
+    from policy.tools import scaling
+
+    root, _ = tiny
+    monkeypatch.setenv("SEARCH_POLICY_CACHE", str(tmp_path / "cache"))
+    out = tmp_path / "scaling.md"
+    argv = ["--sizes", "1", "--base", str(root), "--segmenters", "hsv", "--presets", "ours", "--protocols", "tasks",
+            "--tasks", "open_drawer", "--tasks-per", "1", "--max-steps", "4", "--workers", "1",
+            "--runs", str(tmp_path / "runs"), "--out", str(out), "--run"]
+    assert scaling.main(argv) == 0
+    res = json.loads(out.with_suffix(".json").read_text())
+    size = res["sizes"]["1"]
+    assert size["runs"]["hsv-ours"]["tasks"]["episodes"] == 1
+    c = size["costs"]["hsv"]
+    assert c["searches"] >= 1 and c["search_ms_p50"] > 0 and c["index_disk_mb"] > 0 and c["build"]["seconds"] >= 0
+    assert "| hsv-ours | tasks |" in out.read_text() and out.with_suffix(".png").is_file()
+
+
+def test_bad_sizes_and_no_action_are_clear_errors(capsys):
+    from policy.tools import scaling
+
+    assert exit_code(scaling.main, ["--sizes", "0", "--report-only"]) == 2
+    assert "multiples >= 1" in capsys.readouterr().err
+    assert exit_code(scaling.main, ["--sizes", "1,2"]) == 2
+    assert "give --build, --run or --report-only" in capsys.readouterr().err
