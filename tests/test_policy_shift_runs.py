@@ -31,6 +31,7 @@ def test_runs_pair_each_shift_with_clean_and_write_the_report(tiny, tmp_path, mo
     out = tmp_path / "shifts.md"
     # the tiny data set lacks some neutral tasks' demonstrations: the tasks protocol on one task of it
     argv = ["--segmenters", "hsv", "--search", "ours", "--protocols", "tasks", "--tasks-per", "2", "--shifts", "noise",
+            "--layouts", "none",
             "--tasks-shifts", "noise", "--tasks", "open_drawer", "--max-steps", "4", "--workers", "1",
             "--data", str(root), "--runs", str(tmp_path / "runs"), "--out", str(out)]
     assert shift_runs.main(argv) == 0
@@ -53,3 +54,22 @@ def test_bad_shift_names_are_clear_errors(capsys):
 
     assert exit_code(shift_runs.main, ["--shifts", "fog", "--tasks-shifts", "noise"]) == 2
     assert "unknown shift 'fog'" in capsys.readouterr().err
+
+
+def test_layouts_are_paired_with_d_clean_by_episode(tmp_path):
+    from types import SimpleNamespace
+
+    from policy.tools.shift_runs import collect_layouts, folder, layout_folder, layouts_markdown
+
+    def write(path, wins):
+        path.mkdir(parents=True)
+        (path / "episodes.jsonl").write_text("".join(json.dumps({"id": i, "success": w}) + "\n" for i, w in enumerate(wins)))
+
+    write(folder(tmp_path, "hsv", "neutral", "clean"), [True] * 8 + [False] * 2)
+    write(layout_folder(tmp_path, "hsv", "sim/layouts/L1.json"), [False] * 8 + [False, True])
+    rows = collect_layouts(tmp_path, ["hsv"], ["sim/layouts/L1.json", "sim/layouts/L2.json"])
+    l1 = rows[0]
+    assert l1["layout"] == "L1" and l1["rate"] == 0.1 and l1["paired"]["only_a"] == 8 and l1["paired"]["only_b"] == 1
+    assert l1["robustness"] == pytest.approx(0.1 / 0.8) and rows[1]["episodes"] == 0
+    text = layouts_markdown(rows, ["hsv"], SimpleNamespace(layouts="sim/layouts/*.json", neutral=10))
+    assert "| L1 | 10 (x0.12" in text and "| L2 | - |" in text

@@ -14,6 +14,11 @@ each shift is compared with clean by an exact McNemar test on the episodes both 
 Holm's correction over the shifts of one segmenter and protocol. Robustness is success under the
 shift over clean success.
 
+Layout shifts beside the visual ones: every scene file of ``--layouts`` (default sim/layouts/*.json:
+new positions of the button, switch, slider and drawer, block sizes and woods) as the live scene,
+neutral protocol, for ``--layout-segmenters`` (default hsv,oracle). Their episodes are D's (the same
+symbolic start states and instructions by id), so each layout is paired with D clean as a shift is.
+
 Writes the policy section of ``--out`` (default results/shifts.md, between its markers),
 ``<out stem>/policy.json`` and a heat map ``<out stem>/policy_heatmap.png``.
 """
@@ -59,6 +64,12 @@ def plan(segmenters, shifts, tasks_shifts, protocols=("neutral", "tasks")) -> li
     return out
 
 
+def layout_folder(runs: Path, seg: str, layout: Path) -> Path:
+    from policy.eval import _slug
+
+    return runs / f"{_slug(seg)}-neutral-layout{Path(layout).stem}"
+
+
 def folder(runs: Path, seg: str, protocol: str, shift: str) -> Path:
     from policy.eval import _slug
 
@@ -72,6 +83,56 @@ def eval_args(seg, protocol, shift, args) -> list[str]:
            "--workers", str(args.workers), "--max-steps", str(args.max_steps),
            "--out", str(folder(Path(args.runs), seg, protocol, shift))]
     return out + (["--tasks", args.tasks] if args.tasks and protocol == "tasks" else [])
+
+
+def collect_layouts(runs: Path, segmenters, layouts) -> list[dict]:
+    """Per segmenter and layout: neutral success, paired with the segmenter's clean neutral run in D."""
+    from policy.stats import adjust, mcnemar, wilson
+    from policy.validate import read_fold
+
+    rows = []
+    for seg in segmenters:
+        base = {r["id"]: bool(r["success"]) for r in read_fold(folder(runs, seg, "neutral", "clean"))}
+        group = []
+        for lay in layouts:
+            res = {r["id"]: bool(r["success"]) for r in read_fold(layout_folder(runs, seg, lay))}
+            n, k = len(res), sum(res.values())
+            row = {"segmenter": seg, "protocol": "neutral", "layout": Path(lay).stem, "episodes": n, "successes": k,
+                   "rate": k / n if n else None, "ci95": list(wilson(k, n))}
+            shared = sorted(set(res) & set(base))
+            if shared:
+                b = sum(base[i] for i in shared) / len(shared)
+                row.update(paired=mcnemar({i: base[i] for i in shared}, {i: res[i] for i in shared}),
+                           robustness=(sum(res[i] for i in shared) / len(shared)) / b if b else None)
+                group.append(row)
+            rows.append(row)
+        for row, p in zip(group, adjust([r["paired"]["p"] for r in group])):
+            row["paired"]["p_holm"] = p
+    return rows
+
+
+def layouts_markdown(rows: list[dict], segmenters, args) -> str:
+    if not rows:
+        return ""
+    names = list(dict.fromkeys(r["layout"] for r in rows))
+    L = ["### layouts (neutral)", "", f"Each layout of `{args.layouts}` as the live scene, {args.neutral} neutral "
+         "episodes (D's, by id); robustness and `*` against D clean as above.", "",
+         "| layout | " + " | ".join(segmenters) + " |", "|---|" + "---|" * len(segmenters)]
+    for name in names:
+        cells = []
+        for seg in segmenters:
+            r = next((x for x in rows if x["segmenter"] == seg and x["layout"] == name), None)
+            if r is None or not r["episodes"]:
+                cells.append("-")
+                continue
+            c = f"{100 * r['rate']:.0f}"
+            if r.get("robustness") is not None:
+                c += f" (x{r['robustness']:.2f}{'*' if r['paired']['p_holm'] < 0.05 else ''})"
+            if r["episodes"] < args.neutral:
+                c += f" [{r['episodes']} of {args.neutral}]"
+            cells.append(c)
+        L.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(L) + "\n"
 
 
 def collect(runs: Path, segmenters, protocols: dict[str, list[str]]) -> list[dict]:
@@ -185,6 +246,9 @@ def main(argv=None) -> int:
     ap.add_argument("--data", default="data/calvin_like")
     ap.add_argument("--runs", default="runs/shifts")
     ap.add_argument("--out", default="results/shifts.md")
+    ap.add_argument("--layouts", default="sim/layouts/*.json", help="scene files run as layout shifts (a glob or "
+                    "comma-separated paths; 'none' for none)")
+    ap.add_argument("--layout-segmenters", default="hsv,oracle", help="segmenters of the layout runs")
     ap.add_argument("--report-only", action="store_true", help="write the report of what has run; run nothing")
     args = ap.parse_args(argv)
     from segmenters.registry import from_spec
@@ -210,6 +274,20 @@ def main(argv=None) -> int:
     for name in ("neutral", "tasks_per", "workers", "max_steps"):
         if getattr(args, name) < 1:
             ap.error(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
+    import glob
+
+    layouts = [] if args.layouts == "none" else sorted(
+        {str(x) for part in args.layouts.split(",") for x in (glob.glob(part.strip()) or [part.strip()]) if part.strip()})
+    layout_segs = [s.strip() for s in args.layout_segmenters.split(",") if s.strip()] if layouts else []
+    try:
+        from policy.protocols import scene_name
+
+        for lay in layouts:
+            scene_name(lay)
+        for s in layout_segs:
+            from_spec(s)
+    except (ValueError, FileNotFoundError) as e:
+        ap.error(f"--layouts: {e}")
     command = "python -m policy.tools.shift_runs " + shlex.join(sys.argv[1:] if argv is None else list(argv))
     runs, out = Path(args.runs), Path(args.out)
 
@@ -218,12 +296,14 @@ def main(argv=None) -> int:
 
         rows = collect(runs, segmenters, {k: v for k, v in (("neutral", shifts), ("tasks", tasks_shifts))
                                           if k in protocols})
-        insert_between_markers(out, markdown(rows, segmenters, command.replace(" --report-only", ""), args,
-                                             tasks_shifts), BEGIN, END, title="# Visual shifts\n")
+        lay_rows = collect_layouts(runs, layout_segs, layouts) if "neutral" in protocols else []
+        text = markdown(rows, segmenters, command.replace(" --report-only", ""), args, tasks_shifts)
+        insert_between_markers(out, text + "\n" + layouts_markdown(lay_rows, layout_segs, args), BEGIN, END,
+                               title="# Visual shifts\n")
         stem = out.with_suffix("")
         stem.mkdir(parents=True, exist_ok=True)
         atomic_write_text(stem / "policy.json", json.dumps({"command": command, "tasks_shifts": tasks_shifts,
-                                                            "rows": rows}, indent=1) + "\n")
+                                                            "rows": rows, "layouts": lay_rows}, indent=1) + "\n")
         heatmap(rows, segmenters, stem / "policy_heatmap.png")
 
     if not args.report_only:
@@ -234,6 +314,15 @@ def main(argv=None) -> int:
             if rc:
                 return rc
             write()
+        if "neutral" in protocols:
+            for seg in layout_segs:
+                for lay in layouts:
+                    argv_l = [*eval_args(seg, "neutral", "clean", args)[:-2], "--scene", lay,
+                              "--out", str(layout_folder(runs, seg, lay))]
+                    rc = ev.main(argv_l)
+                    if rc:
+                        return rc
+                    write()
     write()
     print(f"wrote the policy section of {out}")
     return 0
