@@ -42,7 +42,7 @@ _worker: dict[str, Any] = {}
 def _init_worker(index_folder: str, spec: str, search: str, max_steps: int, video_dir: str | None,
                  videos: int, trace_dir: str | None, scene: str = "D", search_scenes=None,
                  search_live: bool = False, shift=None, policy_kind: str = "search", weights: str | None = None,
-                 execution: str = "ensemble") -> None:
+                 execution: str = "ensemble", env: str = "calvin-like") -> None:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     import torch
 
@@ -58,7 +58,7 @@ def _init_worker(index_folder: str, spec: str, search: str, max_steps: int, vide
         segmenter = None
         policy = make_policy(policy_kind, weights=weights, scene=scene, search_live=search_live, execution=execution)
     _worker.update(
-        env=make_env(scene, segmenter, shift=shift), policy=policy,
+        env=make_env(scene, segmenter, shift=shift, env=env), policy=policy,
         max_steps=max_steps, video_dir=video_dir, videos=videos, trace_dir=trace_dir)
 
 
@@ -151,6 +151,8 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--execution", default="ensemble", help="lcbc: how its action chunks are played: ensemble "
                     "(ACT's temporal ensemble, default), chunk or step")
     ap.add_argument("--segmenter", default="hsv", help="segmenter name or spec, e.g. hsv, oracle, hsv:positional=false")
+    ap.add_argument("--env", default="calvin-like", help="calvin-like (our look-alike, default) or calvin (CALVIN's own "
+                    "calvin_env, optional: scenes A-D)")
     ap.add_argument("--protocol", default="tasks", help=f"one of: {', '.join(PROTOCOLS)} (default: tasks)")
     ap.add_argument("--episodes", type=int, help="rollouts per task (tasks) or episodes (neutral, chains); default: "
                     + ", ".join(f"{k} {v}" for k, v in DEFAULT_EPISODES.items()))
@@ -228,6 +230,21 @@ def main(argv=None) -> int:
         from sim.executor import check_executor
 
         check_executor(args.executor, args.address)
+        from policy.factory import check_env
+
+        check_env(args.env)
+        if args.env == "calvin":
+            from sim.calvin import calvin_missing, check_scene
+
+            why = calvin_missing()
+            if why:
+                raise ValueError(f"--env calvin: {why}")
+            check_scene(args.scene)
+            if segmenter is not None and "seg" in segmenter.requirements.inputs:
+                raise ValueError(f"--env calvin: the {args.segmenter} segmenter needs ground-truth segmentation, which "
+                                 "the calvin env does not render (use it in the look-alike)")
+            if args.shift != "clean":
+                raise ValueError("--env calvin: visual shifts apply to the look-alike only")
     except ValueError as e:
         return _fail(str(e))
     learned = args.policy != "search"
@@ -299,7 +316,7 @@ def main(argv=None) -> int:
     n = args.episodes or DEFAULT_EPISODES[args.protocol]
     out = Path(args.out or default_out(args.policy if learned else args.segmenter, args.protocol,
                                        args.execution if learned else args.search, args.seed, scene, search_scenes,
-                                       shift.label))
+                                       shift.label, args.env))
     from policy.run_config import RunConfig
 
     run_config = RunConfig(segmenter="none" if learned else args.segmenter,
@@ -311,7 +328,7 @@ def main(argv=None) -> int:
                            search_scenes=tuple(search_scenes) if search_scenes else None,
                            search_live_scene=args.search_live_scene, instructions=args.instructions,
                            shift=None if shift.clean else shift.identity(), policy=args.policy,
-                           policy_identity=policy_identity)
+                           policy_identity=policy_identity, env=args.env)
     config = run_config.as_json()
     cfg_path = out / "config.json"
     if cfg_path.is_file():
@@ -384,7 +401,7 @@ def main(argv=None) -> int:
         Path(d).mkdir(parents=True, exist_ok=True)
     init = (str(index.folder) if index else "", args.segmenter, args.search, args.max_steps, video_dir, args.videos,
             trace_dir, args.scene, search_scenes, args.search_live_scene, None if shift.clean else shift, args.policy,
-            args.weights, args.execution)
+            args.weights, args.execution, args.env)
     jobs = [(e, {i: routes[i] for i in e.instructions}) for e in todo]
     old = out / "summary.json"
     wall_before = json.loads(old.read_text()).get("wall_seconds", 0.0) if old.is_file() else 0.0
@@ -427,7 +444,7 @@ def write_summary(out: Path, config: dict, rows, wall_total: float, workers: int
 
     rows = list(rows)
     command = "python -m policy.eval " + " ".join(argv if argv is not None else sys.argv[1:])
-    meta = {"policy": config.get("policy", "search"), "segmenter": config["segmenter"], "segmenter_label": label, "protocol": config["protocol"],
+    meta = {"env": config.get("env", "calvin-like"), "policy": config.get("policy", "search"), "segmenter": config["segmenter"], "segmenter_label": label, "protocol": config["protocol"],
             "search": config["search"], "search_config": config["search_config"], "seed": config["seed"],
             "max_steps": config["max_steps"], "routing": config["routing"], "scene": config.get("scene", "D"),
             "search_scenes": config.get("search_scenes"), "instructions": config.get("instructions", "test"),
@@ -455,9 +472,9 @@ def _is_default_data(data: Path) -> bool:
 
 
 def default_out(segmenter: str, protocol: str, search: str, seed: int, scene: str = "D", search_scenes=None,
-                shift: str = "clean") -> str:
-    """runs/eval/<segmenter>-<protocol>-<search>-seed<seed>, with -scene<S>, -search<S...> and -shift<name>
-    off the defaults."""
+                shift: str = "clean", env: str = "calvin-like") -> str:
+    """runs/eval/<segmenter>-<protocol>-<search>-seed<seed>, with -scene<S>, -search<S...>, -shift<name> and
+    -env<name> off the defaults."""
     out = f"runs/eval/{_slug(segmenter)}-{protocol}-{_slug(search)}-seed{seed}"
     if scene != "D":
         out += f"-scene{_slug(scene)}"
@@ -465,6 +482,8 @@ def default_out(segmenter: str, protocol: str, search: str, seed: int, scene: st
         out += f"-search{''.join(search_scenes)}"
     if shift != "clean":
         out += f"-shift{_slug(Path(shift).stem if shift.endswith('.json') else shift)}"
+    if env != "calvin-like":
+        out += f"-env{_slug(env)}"
     return out
 
 

@@ -22,14 +22,36 @@ def check_policy(kind: str) -> str:
     return kind
 
 
-def make_env(scene: str = "D", segmenter=None, *, segmentation: bool | None = None, shift=None):
-    """The look-alike environment in ``scene`` with mixed (absolute or relative) actions; ground-truth
-    segmentation rendered only when the segmenter needs it (the privileged oracle); ``shift``: a
-    visual shift of the live cameras (sim.shift_spec; None: clean)."""
-    from sim.env import CalvinLikeEnv
+ENVS = ("calvin-like", "calvin")  # our look-alike (sim.env), CALVIN's own simulator (sim.calvin, optional)
 
+
+def check_env(name: str) -> str:
+    if name not in ENVS:
+        raise ValueError(f"unknown env {name!r}; choose one of: {', '.join(ENVS)}")
+    return name
+
+
+def make_env(scene: str = "D", segmenter=None, *, segmentation: bool | None = None, shift=None,
+             env: str = "calvin-like"):
+    """The environment in ``scene`` with mixed (absolute or relative) actions: our look-alike, or with
+    ``env="calvin"`` CALVIN's own calvin_env (scenes A-D). Ground-truth segmentation is rendered only
+    when the segmenter needs it (the privileged oracle; the look-alike only); ``shift``: a visual
+    shift of the live cameras (sim.shift_spec; None: clean; the look-alike only)."""
+    check_env(env)
     if segmentation is None:
         segmentation = segmenter is not None and "seg" in segmenter.requirements.inputs
+    if env == "calvin":
+        from sim.calvin import CalvinEnv
+        from sim.shift_spec import load_shift
+
+        if segmentation:
+            raise ValueError("the calvin env renders no ground-truth segmentation: the oracle segmenter runs in the "
+                             "look-alike only")
+        if not load_shift(shift).clean:
+            raise ValueError("visual shifts apply to the look-alike's cameras only, not to the calvin env")
+        return CalvinEnv(scene, action_mode="mixed")
+    from sim.env import CalvinLikeEnv
+
     return CalvinLikeEnv(scene, action_mode="mixed", segmentation=segmentation, shift=shift)
 
 

@@ -39,6 +39,7 @@ class RunConfig:
     shift: dict | None = None  # sim.shift_spec.Shift.identity() of the live cameras' shift; None: clean
     policy: str = "search"  # policy.factory.POLICIES
     policy_identity: dict | None = None  # lcbc: policy.lcbc.policy.weights_identity and the execution
+    env: str = "calvin-like"  # policy.factory.ENVS
 
     def __post_init__(self) -> None:
         for name in ("tasks", "search_scenes"):

@@ -186,6 +186,7 @@ def test_eval_cli_streams_resumes_and_summarises(tiny, tmp_path, monkeypatch):
     (["--protocol", "chains", "--tasks", "open_drawer"], "--tasks applies"),
     (["--shift", "fog"], "--shift: unknown shift 'fog'; choose one of: "),
     (["--shift", "noise:3"], "severity '3'; choose one of: 1, 2"),
+    (["--env", "mujoco"], "unknown env 'mujoco'; choose one of: calvin-like, calvin"),
 ])
 def test_bad_arguments_are_clear_errors(args, message, capsys, tmp_path):
     assert exit_code(ev.main, [*args, "--data", str(tmp_path / "none")]) == 2
@@ -502,3 +503,11 @@ def test_a_scene_given_as_a_json_path_resolves_by_name_in_the_run_and_its_worker
     (tmp_path / "F.json").write_text(json.dumps({**data, "name": "G"}))
     with pytest.raises(ValueError, match="holds scene 'G': name the file G.json"):
         scene_name(str(tmp_path / "F.json"))
+
+
+def test_the_calvin_env_when_missing_says_how_to_install_it(monkeypatch, capsys, tmp_path):
+    import sim.calvin
+
+    monkeypatch.setattr(sim.calvin, "calvin_missing", lambda: "the module 'calvin_env' is not installed; install it")
+    assert exit_code(ev.main, ["--env", "calvin", "--data", str(tmp_path / "none")]) == 2
+    assert "--env calvin: the module 'calvin_env' is not installed" in capsys.readouterr().err

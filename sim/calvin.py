@@ -1,0 +1,273 @@
+"""CALVIN's own simulator (calvin_env, optional) behind this project's Gymnasium interface.
+
+    from sim.calvin import CalvinEnv, calvin_missing
+    if calvin_missing() is None:
+        env = CalvinEnv("D", action_mode="mixed")
+        obs, info = env.reset(seed=0, options={"symbolic": 3, "task": "open_drawer"})
+        obs, reward, terminated, truncated, info = env.step({"mode": "relative", "action": a})
+
+calvin_env (MIT licence) is not on PyPI: install it from its public repository or from the copy in
+``../shared/third_party/calvin_env`` (see the README). This module imports it only when an env is
+made. The env is CALVIN's play-table env (``PlayTableSimEnv``) in scene A, B, C or D, with its
+static (200 x 200) and gripper (84 x 84) cameras, its robot (the Panda with longer fingers of
+CALVIN's data collection) and its scene config; the configs are read from calvin_env's own
+``conf/`` folder. The observations are ours: rgb_static, rgb_gripper, robot_obs (15) and
+scene_obs (24), as CALVIN defines them (depth on request). Actions as CALVIN defines them:
+relative (scaled TCP deltas in [-1, 1], euler, gripper) or absolute (TCP xyz, euler xyz, gripper),
+and ``mixed`` ({"mode": "absolute" | "relative", "action": 7 numbers}) as our env takes them. The
+judge is CALVIN's own task oracle (``calvin_env.envs.tasks.Tasks`` with its
+``conf/tasks/new_playtable_tasks.yaml``).
+
+reset(options=...) takes at most one of {"robot_obs", "scene_obs"} (a stored state), {"symbolic": 0..191
+or a name} (our 192 symbolic states placed in CALVIN's scene: its door and switch ranges read from the
+table's joints, table slots and shelf compartments from the scene config's surfaces; the robot at the
+scene's initial joints), and, with any, {"task": name}. Without a state option CALVIN's own random
+reset. start_task(name) begins a subtask from the current state, as ours does.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+SCENES = {"A": "calvin_scene_A", "B": "calvin_scene_B", "C": "calvin_scene_C", "D": "calvin_scene_D"}
+RESET_OPTIONS = ("robot_obs", "scene_obs", "symbolic", "task")
+MODES = ("absolute", "relative")
+ROBOT = ("robot/panda.yaml", "robot/panda_longer_finger.yaml")  # CALVIN's data-collection robot
+TASKS_CONFIG = "tasks/new_playtable_tasks.yaml"
+COLORS = ("red", "blue", "pink")  # scene_obs order of CALVIN's movable objects
+CALVIN_HELP = ("install CALVIN's simulator: pip install -e ../shared/third_party/calvin_env (or a clone of "
+               "github.com/mees/calvin_env) plus its requirements (pip install -e '.[calvin]')")
+
+
+def calvin_missing() -> str | None:
+    """Why calvin_env cannot be used here (None when it can)."""
+    import importlib.util
+
+    for mod in ("calvin_env", "hydra", "omegaconf", "gym", "quaternion"):
+        if importlib.util.find_spec(mod) is None:
+            return f"the module {mod!r} is not installed; {CALVIN_HELP}"
+    if not (conf_dir() / "scene").is_dir():
+        return f"calvin_env's conf/ folder was not found beside its package ({conf_dir()}); {CALVIN_HELP}"
+    return None
+
+
+def conf_dir() -> Path:
+    import importlib.util
+
+    spec = importlib.util.find_spec("calvin_env")
+    root = Path(spec.origin).parents[1] if spec and spec.origin else Path(".")
+    return Path(os.environ.get("CALVIN_ENV_CONF", root / "conf"))
+
+
+def check_scene(scene: str) -> str:
+    if scene not in SCENES:
+        raise ValueError(f"unknown calvin_env scene {scene!r}; choose one of: {', '.join(SCENES)}")
+    return scene
+
+
+def configs(scene: str):
+    """(robot, scene, cameras, tasks) configs of calvin_env for ``scene``, resolved."""
+    from omegaconf import OmegaConf
+
+    conf = conf_dir()
+    load = lambda rel: OmegaConf.load(conf / rel)  # noqa: E731
+    robot = load(ROBOT[0])
+    over = OmegaConf.to_container(load(ROBOT[1]))
+    robot = OmegaConf.merge(robot, {k: v for k, v in over.items() if k != "defaults"})
+    root = OmegaConf.create({"data_path": str(conf.parent / "data")})
+    root.robot = robot
+    root.scene = load(f"scene/{SCENES[check_scene(scene)]}.yaml")
+    root.cameras = {"static": load("cameras/cameras/static.yaml"), "gripper": load("cameras/cameras/gripper.yaml")}
+    root.tasks = load(TASKS_CONFIG)
+    OmegaConf.resolve(root)
+    return root.robot, root.scene, root.cameras, root.tasks
+
+
+def _import_quietly():
+    """calvin_env's env module, imported without gym's and hydra's notices on the terminal."""
+    import contextlib
+    import io
+    import logging
+    import warnings
+
+    logging.getLogger("calvin_env").setLevel(logging.WARNING)
+    with warnings.catch_warnings(), contextlib.redirect_stderr(io.StringIO()), contextlib.redirect_stdout(io.StringIO()):
+        warnings.simplefilter("ignore")
+        import calvin_env.envs.play_table_env as pte
+    return pte
+
+
+class CalvinEnv(gym.Env):
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
+
+    def __init__(self, scene: str = "D", action_mode: str = "mixed", *, depth: bool = False, seed: int = 0) -> None:
+        why = calvin_missing()
+        if why:
+            raise ValueError(f"the calvin env is not available: {why}")
+        check_scene(scene)
+        if action_mode not in (*MODES, "mixed"):
+            raise ValueError(f"unknown action mode {action_mode!r}; choose one of: absolute, relative, mixed")
+        import hydra
+
+        pte = _import_quietly()
+
+        # the copy in ../shared is not a git checkout; calvin_env only logs its commit
+        pte.get_git_commit_hash = lambda path: "unknown"
+        robot, scene_cfg, cameras, tasks = configs(scene)
+        self.name, self.action_mode, self.depth = scene, action_mode, depth
+        self.env = pte.PlayTableSimEnv(robot_cfg=robot, seed=seed, use_vr=False, bullet_time_step=240.0, cameras=cameras,
+                                       show_gui=False, scene_cfg=scene_cfg, use_scene_info=True, use_egl=False,
+                                       control_freq=30)
+        self.tasks = hydra.utils.instantiate(tasks)
+        self.scene_cfg = scene_cfg
+        self.observation_space = spaces.Dict({
+            "rgb_static": spaces.Box(0, 255, (200, 200, 3), np.uint8),
+            "rgb_gripper": spaces.Box(0, 255, (84, 84, 3), np.uint8),
+            "robot_obs": spaces.Box(-np.inf, np.inf, (15,), np.float64),
+            "scene_obs": spaces.Box(-np.inf, np.inf, (24,), np.float64)})
+        self.action_space = spaces.Box(-np.inf, np.inf, (7,), np.float64) if action_mode != "mixed" else spaces.Dict(
+            {"mode": spaces.Discrete(2), "action": spaces.Box(-np.inf, np.inf, (7,), np.float64)})
+        self.task: str | None = None
+        self._start = None
+        self._obs = None
+        self._limits = self._joint_limits()
+
+    # ------------------------------------------------------------------ geometry from calvin_env
+    def _joint_limits(self) -> dict[str, tuple[float, float]]:
+        """Upper and lower limits of the table's joints (doors, button, switch), as pybullet has them."""
+        p, s = self.env.p, self.env.scene
+        out = {}
+        for obj in (*s.doors, *s.buttons, *s.switches):
+            info = p.getJointInfo(obj.uid, obj.joint_index, physicsClientId=self.env.cid)
+            out[info[1].decode()] = (float(info[8]), float(info[9]))
+        return out
+
+    def _surface(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        lo, hi = (np.asarray(v, float) for v in self.scene_cfg.surfaces[name])
+        return lo, hi
+
+    def symbolic_scene_obs(self, key, rng: np.random.Generator) -> np.ndarray:
+        """scene_obs of one of our symbolic states in this CALVIN scene."""
+        from sim.start_states import SYMBOLIC_YAW, symbolic_state
+
+        st = symbolic_state(key)
+        obs = np.zeros(24)
+        slide, drawer, switch = (self._limits[k][1] for k in ("base__slide", "base__drawer", "base__switch"))
+        obs[0] = slide if st.slider == "left" else 0.0
+        obs[1] = drawer if st.drawer == "open" else 0.0
+        obs[3] = switch if st.lightbulb else 0.0
+        obs[4], obs[5] = st.lightbulb, st.led
+        lo, hi = self._surface("table")
+        slots = [np.array([lo[0] + f * (hi[0] - lo[0]), (lo[1] + hi[1]) / 2, lo[2]]) for f in (0.25, 0.75)]
+        slots = [slots[i] for i in rng.permutation(2)]
+        for color, place in st.blocks:
+            if place == "table":
+                pos = slots.pop(0)
+            else:
+                a, b = self._surface(place)
+                pos = (a + b) / 2
+            k = 6 + 6 * COLORS.index(color)
+            obs[k:k + 6] = [*pos, 0.0, 0.0, rng.uniform(*SYMBOLIC_YAW)]
+        return obs
+
+    # ------------------------------------------------------------------ gymnasium
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        options = dict(options or {})
+        unknown = sorted(set(options) - set(RESET_OPTIONS))
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {unknown}; valid: {', '.join(RESET_OPTIONS)}")
+        from sim.tasks import check_task
+
+        self.task = check_task(options["task"]) if options.get("task") is not None else None
+        has_state = "robot_obs" in options or "scene_obs" in options
+        if has_state and "symbolic" in options:
+            raise ValueError("give either robot_obs/scene_obs or symbolic in reset options, not both")
+        if has_state:
+            if not ("robot_obs" in options and "scene_obs" in options):
+                raise ValueError("a stored-state reset needs both robot_obs and scene_obs")
+            self.env.reset(robot_obs=np.asarray(options["robot_obs"], float), scene_obs=np.asarray(options["scene_obs"], float))
+        elif "symbolic" in options:
+            self.env.reset(robot_obs=None, scene_obs=self.symbolic_scene_obs(options["symbolic"], self.np_random))
+        else:
+            self.env.reset()
+        self._start = self.env.get_info()
+        self._obs = self._observe(self.env.get_obs())
+        return self._obs, self._info([])
+
+    def step(self, action):
+        if self._start is None:
+            raise RuntimeError("call reset() before step()")
+        action, mode = self._split(action)
+        a = np.asarray(action, dtype=float)
+        if a.shape != (7,) or not np.isfinite(a).all():
+            raise ValueError(f"an action is 7 finite numbers (xyz, euler xyz, gripper), got {action!r}")
+        a[6] = 1.0 if a[6] >= 0 else -1.0
+        obs, _, _, info = self.env.step(a if mode == "relative" else {"type": "cartesian_abs", "action": a})
+        if not (np.isfinite(obs["robot_obs"]).all() and np.isfinite(obs["scene_obs"]).all()):
+            return self._obs, 0.0, True, False, {**self._info([]), "failure": "physics blow-up: a non-finite state"}
+        self._obs = self._observe(obs)
+        done = sorted(self.tasks.get_task_info(self._start, info))
+        success = self.task is not None and self.task in done
+        return self._obs, float(success), bool(success), False, self._info(done)
+
+    def start_task(self, task: str | None):
+        from sim.tasks import check_task
+
+        if self._start is None:
+            raise RuntimeError("call reset() before start_task()")
+        self.task = check_task(task) if task is not None else None
+        self._start = self.env.get_info()
+        return self._info([])
+
+    def render(self):
+        return None if self._obs is None else self._obs["rgb_static"].copy()
+
+    def __del__(self) -> None:
+        if hasattr(self, "env"):
+            self.close()
+
+    def close(self) -> None:
+        import contextlib
+        import io
+
+        if getattr(self, "_closed", False):
+            return
+        with contextlib.redirect_stdout(io.StringIO()):  # calvin_env prints "disconnecting id ..."
+            try:
+                self.env.close()
+            except Exception:  # noqa: BLE001 - a client already gone
+                pass
+        self.env.close = lambda: None  # its __del__ closes (and prints) again
+        self._closed = True
+
+    # ------------------------------------------------------------------ helpers
+    def _split(self, action) -> tuple[Any, str]:
+        if self.action_mode != "mixed":
+            return action, self.action_mode
+        if not isinstance(action, dict) or set(action) != {"mode", "action"}:
+            raise ValueError(f'a mixed-mode action is a dict {{"mode": 0 or 1, "action": 7 numbers}}, got {action!r}')
+        mode = action["mode"]
+        if isinstance(mode, str) and mode in MODES:
+            return action["action"], mode
+        if mode not in (0, 1):
+            raise ValueError(f"mixed-mode action has mode {mode!r}; valid: 0 / 'absolute' or 1 / 'relative'")
+        return action["action"], MODES[int(mode)]
+
+    def _observe(self, raw: dict) -> dict[str, np.ndarray]:
+        obs = {"rgb_static": np.asarray(raw["rgb_obs"]["rgb_static"], np.uint8),
+               "rgb_gripper": np.asarray(raw["rgb_obs"]["rgb_gripper"], np.uint8),
+               "robot_obs": np.asarray(raw["robot_obs"], np.float64), "scene_obs": np.asarray(raw["scene_obs"], np.float64)}
+        if self.depth:
+            obs["depth_static"] = np.asarray(raw["depth_obs"]["depth_static"], np.float32)
+            obs["depth_gripper"] = np.asarray(raw["depth_obs"]["depth_gripper"], np.float32)
+        return obs
+
+    def _info(self, done: list[str]) -> dict[str, Any]:
+        return {"completed_tasks": done, "task": self.task, "backend": "calvin_env"}

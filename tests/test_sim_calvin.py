@@ -1,0 +1,113 @@
+"""The calvin_env backend (sim.calvin): CALVIN's own simulator behind our Gymnasium interface.
+
+These tests need calvin_env (not on PyPI: pip install -e ../shared/third_party/calvin_env and its
+requirements); without it they are skipped, saying why."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sim.calvin import calvin_missing
+
+pytestmark = pytest.mark.skipif(calvin_missing() is not None, reason=f"calvin_env unavailable: {calvin_missing()}")
+
+
+@pytest.fixture(scope="module")
+def env():
+    from sim.calvin import CalvinEnv
+
+    e = CalvinEnv("D")
+    yield e
+    e.close()
+
+
+def test_observations_are_calvins_cameras_and_states(env):
+    obs, info = env.reset(seed=0, options={"symbolic": 5})
+    assert obs["rgb_static"].shape == (200, 200, 3) and obs["rgb_gripper"].shape == (84, 84, 3)
+    assert obs["rgb_static"].dtype == np.uint8 and obs["rgb_static"].std() > 10
+    assert obs["robot_obs"].shape == (15,) and obs["scene_obs"].shape == (24,)
+    assert info["backend"] == "calvin_env" and info["completed_tasks"] == []
+
+
+def test_symbolic_states_use_calvins_geometry_and_are_seeded(env):
+    from sim.start_states import symbolic_state
+
+    for key in (0, 57, 191):
+        st = symbolic_state(key)
+        a = env.symbolic_scene_obs(key, np.random.default_rng(1))
+        assert np.array_equal(a, env.symbolic_scene_obs(key, np.random.default_rng(1)))
+        assert a[0] == (env._limits["base__slide"][1] if st.slider == "left" else 0.0)
+        assert a[1] == (env._limits["base__drawer"][1] if st.drawer == "open" else 0.0)
+        assert (a[4], a[5]) == (st.lightbulb, st.led)
+        lo, hi = (np.asarray(v) for v in env.scene_cfg.surfaces["table"])
+        for k, (color, place) in enumerate(st.blocks):
+            xy = a[6 + 6 * k:8 + 6 * k]
+            box = env.scene_cfg.surfaces[place]
+            assert box[0][0] <= xy[0] <= box[1][0] and box[0][1] <= xy[1] <= box[1][1], (color, place)
+
+
+def test_relative_and_absolute_actions_move_the_robot(env):
+    obs, _ = env.reset(seed=0, options={"symbolic": 0})
+    z0 = obs["robot_obs"][2]
+    for _ in range(10):
+        obs, *_ = env.step({"mode": "relative", "action": np.array([0, 0, -1.0, 0, 0, 0, 1])})
+    assert obs["robot_obs"][2] < z0 - 0.05
+    target = obs["robot_obs"][:6] + [0.05, 0, 0, 0, 0, 0]
+    for _ in range(15):
+        obs, *_ = env.step({"mode": "absolute", "action": np.array([*target, 1.0])})
+    assert abs(obs["robot_obs"][0] - target[0]) < 0.01
+    with pytest.raises(ValueError, match="7 finite numbers"):
+        env.step({"mode": "relative", "action": np.zeros(6)})
+    with pytest.raises(ValueError, match="mode 3"):
+        env.step({"mode": 3, "action": np.zeros(7)})
+
+
+def test_calvins_oracle_judges_the_task(env):
+    closed = env.symbolic_scene_obs(0, np.random.default_rng(0))
+    closed[1] = 0.0
+    obs, _ = env.reset(seed=0, options={"robot_obs": env.reset(seed=0)[0]["robot_obs"], "scene_obs": closed,
+                                        "task": "open_drawer"})
+    opened = obs["scene_obs"].copy()
+    opened[1] = 0.2
+    env.env.scene.reset(opened)  # as if the robot had pulled it
+    _, reward, terminated, _, info = env.step({"mode": "relative", "action": np.array([0, 0, 0, 0, 0, 0, 1.0])})
+    assert reward == 1.0 and terminated and "open_drawer" in info["completed_tasks"]
+    env.start_task("close_drawer")
+    _, reward, *_ = env.step({"mode": "relative", "action": np.array([0, 0, 0, 0, 0, 0, 1.0])})
+    assert reward == 0.0
+
+
+def test_bad_scenes_and_options_are_named():
+    from sim.calvin import CalvinEnv, check_scene
+
+    with pytest.raises(ValueError, match="unknown calvin_env scene 'E'; choose one of: A, B, C, D"):
+        check_scene("E")
+    with pytest.raises(ValueError, match="unknown action mode"):
+        CalvinEnv("D", action_mode="joint")
+
+
+def test_reset_options_are_checked(env):
+    with pytest.raises(ValueError, match="unknown reset option"):
+        env.reset(options={"state": 1})
+    with pytest.raises(ValueError, match="not both"):
+        env.reset(options={"symbolic": 1, "robot_obs": np.zeros(15), "scene_obs": np.zeros(24)})
+
+
+@pytest.mark.slow
+def test_eval_runs_the_search_policy_in_calvins_scene_d(tiny, tmp_path, monkeypatch):
+    import json
+
+    from policy import eval as ev
+    from tests.cli_helpers import exit_code
+
+    root, _ = tiny
+    monkeypatch.setenv("SEARCH_POLICY_CACHE", str(tmp_path / "cache"))
+    out = tmp_path / "run"
+    argv = ["--env", "calvin", "--segmenter", "hsv:params=segmenters/hsv_params_paper.json", "--search", "ours",
+            "--data", str(root), "--tasks", "open_drawer", "--episodes", "1", "--max-steps", "3", "--workers", "1",
+            "--routing", "task", "--out", str(out)]
+    assert exit_code(ev.main, argv) == 0
+    (row,) = [json.loads(x) for x in (out / ev.RESULT_FILE).read_text().splitlines()]
+    assert row["steps"] == [3] and json.loads((out / "config.json").read_text())["env"] == "calvin"
+    assert exit_code(ev.main, [*argv[:2], "--segmenter", "oracle", *argv[4:-1], str(tmp_path / "o")]) == 2
