@@ -172,6 +172,15 @@ def add_embeddings(split_dir: Path, encode) -> None:
 
 
 # --------------------------------------------------------------------------- reader
+CALVIN_SCENE_PREFIX = "calvin_scene_"
+
+
+def scene_label(name) -> str:
+    """A scene name of a split's scene_info: real CALVIN's ``calvin_scene_A`` is ``A``; ours stay as they are."""
+    name = str(name)
+    return name[len(CALVIN_SCENE_PREFIX):] if name.startswith(CALVIN_SCENE_PREFIX) else name
+
+
 @dataclass(frozen=True)
 class AnnotatedWindow:
     task: str
@@ -197,10 +206,12 @@ class CalvinSplit:
         ann = np.load(ann_path, allow_pickle=True).item()
         self.ep_start_end_ids = np.load(self.dir / "ep_start_end_ids.npy", allow_pickle=True).reshape(-1, 2)
         info = self.dir / "scene_info.npy"
-        self.scene_info: dict[str, list[int]] = np.load(info, allow_pickle=True).item() if info.is_file() else {}
+        raw = np.load(info, allow_pickle=True).item() if info.is_file() else {}
+        # real CALVIN names its scenes calvin_scene_A ... calvin_scene_D: here they are A ... D, as in ours
+        self.scene_info: dict[str, list[int]] = {scene_label(k): v for k, v in raw.items()}
         tasks, anns, indx = ann["language"]["task"], ann["language"]["ann"], ann["info"]["indx"]
         scenes = ann["info"].get("scene") or [self.scene_of(int(s)) for s, _ in indx]
-        self.windows = [AnnotatedWindow(str(t), str(a), int(s), int(e), sc)
+        self.windows = [AnnotatedWindow(str(t), str(a), int(s), int(e), None if sc is None else scene_label(sc))
                         for t, a, (s, e), sc in zip(tasks, anns, indx, scenes)]
         self.embeddings = ann["language"].get("emb")
 

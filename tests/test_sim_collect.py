@@ -172,6 +172,22 @@ def test_writer_reader_round_trip(tmp_path):
     np.testing.assert_array_equal(got["actions"][:6], frames[3].robot_obs[:6])
 
 
+def test_real_calvin_scene_names_read_as_ours(tmp_path):
+    rng = np.random.default_rng(0)
+    frames = [Frame(rng.normal(size=15), rng.normal(size=24), 1.0, rng.integers(0, 255, (200, 200, 3), dtype=np.uint8),
+                    rng.integers(0, 255, (84, 84, 3), dtype=np.uint8)) for _ in range(4)]
+    w = SplitWriter(tmp_path / "training", {"s": 1})
+    w.add("k0", Recording(scene="A", frames=frames, windows=[Window("open_drawer", 0, 3)]), {"open_drawer": "open it"})
+    # as CALVIN's task_ABC_D/training holds it: calvin_scene_A, and no scene in the annotations
+    np.save(tmp_path / "training" / "scene_info.npy", np.array({"calvin_scene_A": [0, 3]}, dtype=object))
+    ann_path = tmp_path / "training" / "lang_annotations" / "auto_lang_ann.npy"
+    ann = np.load(ann_path, allow_pickle=True).item()
+    del ann["info"]["scene"]
+    np.save(ann_path, np.array(ann, dtype=object))
+    split = CalvinSplit(tmp_path / "training")
+    assert split.scene_info == {"A": [0, 3]} and split.windows[0].scene == "A"
+
+
 def test_the_manifest_holds_a_digest_of_each_recordings_frames(tmp_path):
     import json
 
