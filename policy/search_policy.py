@@ -33,7 +33,7 @@ import numpy as np
 from policy.base import Policy
 from policy.config import SearchConfig
 from policy.index import MaskIndex
-from policy.similarity import best_match, pack, popcount, similarity
+from policy.similarity import best_match, pack, popcount, similarity, spans
 
 GRASP_WIDTH = 0.01  # gripper width (m) above which a closed gripper holds something
 WIDTH, LAST_GRIPPER = 6, 14  # robot_obs indices
@@ -50,6 +50,8 @@ class Candidates:
     static_area: np.ndarray
     gripper_bits: np.ndarray
     gripper_area: np.ndarray
+    static_spans: np.ndarray | None = None  # policy.similarity.spans of the masks: tighter search bounds
+    gripper_spans: np.ndarray | None = None
 
 
 @dataclass
@@ -163,9 +165,9 @@ class SearchPolicy(Policy):
                 raise LookupError(f"the index has no demonstration of task {task!r} (block {block!r}) to search")
             r = np.concatenate(rows)
             ix = self.index
-            self._cands[key] = Candidates(r, np.concatenate(win), np.concatenate(off),
-                                          np.ascontiguousarray(ix.static_bits[r]), np.asarray(ix.static_area[r]),
-                                          np.ascontiguousarray(ix.gripper_bits[r]), np.asarray(ix.gripper_area[r]))
+            sb, gb = np.ascontiguousarray(ix.static_bits[r]), np.ascontiguousarray(ix.gripper_bits[r])
+            self._cands[key] = Candidates(r, np.concatenate(win), np.concatenate(off), sb, np.asarray(ix.static_area[r]),
+                                          gb, np.asarray(ix.gripper_area[r]), spans(sb), spans(gb))
         return self._cands[key]
 
     # --------------------------------------------------------------------- episode
@@ -217,7 +219,7 @@ class SearchPolicy(Policy):
         t0 = time.perf_counter()
         # per trajectory the best offset, then the best trajectory: one argmax (branch and bound, exact)
         best, score = best_match(gb, ga, sb, sa, c.gripper_bits, c.gripper_area, c.static_bits, c.static_area,
-                                 self.config.alpha)
+                                 self.config.alpha, cand_gripper_spans=c.gripper_spans, cand_static_spans=c.static_spans)
         self.search_ms.append(round(1000 * (time.perf_counter() - t0), 4))
         return Match(int(c.window[best]), int(c.offset[best]), score)
 

@@ -12,9 +12,12 @@ words between the live mask's first and last set word can intersect, so only tho
 the candidates are read: an object covering a few rows of the static view costs a tenth of the
 full mask.
 ``best_match`` finds the argmax without scoring every candidate: the intersection is at most
-the smaller area, which bounds every candidate's score from the areas alone; the candidates with
-the highest bounds are scored first, and the rest only when their bound could reach the best
-found. The answer is the exhaustive one, ties included (tests/test_policy_similarity.py).
+the smaller area, which bounds every candidate's score from the areas alone; given each
+candidate's word span (``spans``: its first and last set word), the intersection is also at most
+the live mask's set bits inside the two spans' overlap (a prefix sum of the live mask's words),
+which is 0 for an object in other rows. The candidates with the highest bounds are scored first,
+and the rest only when their bound could reach the best found. The answer is the exhaustive
+one, ties included (tests/test_policy_similarity.py).
 ``score_naive`` is the frame-by-frame reference (boolean arrays, one pair at a time).
 """
 
@@ -34,6 +37,15 @@ def pack(masks: np.ndarray) -> np.ndarray:
         bits = np.pad(bits, ((0, 0), (0, pad)))
     words = np.ascontiguousarray(bits).view(np.uint64)
     return words[0] if single else words
+
+
+def spans(words: np.ndarray) -> np.ndarray:
+    """Per packed mask (N, words): [first set word, last set word + 1] as (N, 2) int64; [0, 0] when empty."""
+    nz = words != 0
+    any_ = nz.any(axis=1)
+    first = np.argmax(nz, axis=1)
+    last = words.shape[1] - np.argmax(nz[:, ::-1], axis=1)
+    return np.where(any_[:, None], np.stack([first, last], axis=1), 0).astype(np.int64)
 
 
 def popcount(words: np.ndarray) -> np.ndarray:
@@ -83,13 +95,38 @@ def _bound(live_area: int, areas: np.ndarray) -> np.ndarray:
     return dice * size
 
 
+def _band_bound(live: np.ndarray, live_area: int, cand_spans: np.ndarray, areas: np.ndarray) -> np.ndarray:
+    """Upper bound of ``scores``: the intersection is at most the live mask's set bits in the words where
+    its span and the candidate's overlap, and at most the smaller area. The same expressions as
+    ``scores`` with ``inter`` replaced by that bound, so every bound is at least its score."""
+    if live_area == 0:
+        return np.zeros(len(areas))
+    cum = np.concatenate([[0], np.cumsum(np.bitwise_count(live), dtype=np.int64)])
+    nz = np.flatnonzero(live)
+    lo = np.maximum(cand_spans[:, 0], int(nz[0]))
+    hi = np.minimum(cand_spans[:, 1], int(nz[-1]) + 1)
+    inside = np.where(hi > lo, cum[np.maximum(hi, lo)] - cum[lo], 0)
+    areas = areas.astype(np.float64)
+    inter = np.minimum(inside.astype(np.float64), np.minimum(areas, live_area))
+    total = areas + live_area
+    with np.errstate(divide="ignore", invalid="ignore"):
+        dice = np.where(total > 0, 2.0 * inter / total, 0.0)
+        size = np.where(areas > 0, np.minimum(areas, live_area) / np.maximum(areas, live_area), 0.0)
+    return dice * size
+
+
 def upper_bound(gripper_area: int, static_area: int, cand_gripper_areas: np.ndarray, cand_static_areas: np.ndarray,
-                alpha: float) -> np.ndarray:
-    """A bound on ``similarity`` of every candidate from the mask areas alone (no bits read)."""
-    b_static = _bound(static_area, cand_static_areas)
+                alpha: float, gripper=None, static=None, cand_gripper_spans=None, cand_static_spans=None) -> np.ndarray:
+    """A bound on ``similarity`` of every candidate: from the mask areas alone, or, given the live masks
+    and the candidates' spans (``spans``), from the overlap of the spans too (no candidate bits read)."""
+    banded = static is not None and cand_static_spans is not None
+    b_static = (_band_bound(static, static_area, cand_static_spans, cand_static_areas) if banded
+                else _bound(static_area, cand_static_areas))
     if gripper_area == 0:
         return b_static
-    return alpha * _bound(gripper_area, cand_gripper_areas) + (1.0 - alpha) * b_static
+    b_gripper = (_band_bound(gripper, gripper_area, cand_gripper_spans, cand_gripper_areas)
+                 if gripper is not None and cand_gripper_spans is not None else _bound(gripper_area, cand_gripper_areas))
+    return alpha * b_gripper + (1.0 - alpha) * b_static
 
 
 PRUNE_CHUNK = 256  # candidates scored exactly first, by their bound (then 4x as many, and so on)
@@ -99,19 +136,22 @@ PRUNE_MIN = 2048  # below this many candidates the exhaustive search is as fast 
 def best_match(gripper: np.ndarray, gripper_area: int, static: np.ndarray, static_area: int,
                cand_gripper: np.ndarray, cand_gripper_areas: np.ndarray, cand_static: np.ndarray,
                cand_static_areas: np.ndarray, alpha: float, chunk: int = PRUNE_CHUNK,
-               min_candidates: int = PRUNE_MIN) -> tuple[int, float]:
+               min_candidates: int = PRUNE_MIN, cand_gripper_spans: np.ndarray | None = None,
+               cand_static_spans: np.ndarray | None = None) -> tuple[int, float]:
     """(index, sim) of the best candidate: exactly ``argmax(similarity(...))`` (the first of equal best
     ones). Branch and bound: the ``chunk`` candidates with the highest area bound are scored first; when
     the best score found beats every bound left, the search stops, else the next 4x as many are scored
     (at the end, every candidate whose bound could reach or tie the best). Fewer than
-    ``min_candidates``: every candidate is scored."""
+    ``min_candidates``: every candidate is scored. With the candidates' ``spans`` the bounds use them
+    too (tighter; the same answer)."""
     n = len(cand_static_areas)
     if n <= max(min_candidates, 2 * chunk):
         sims = similarity(gripper, gripper_area, static, static_area, cand_gripper, cand_gripper_areas,
                           cand_static, cand_static_areas, alpha)
         best = int(np.argmax(sims))
         return best, float(sims[best])
-    ub = upper_bound(gripper_area, static_area, cand_gripper_areas, cand_static_areas, alpha)
+    ub = upper_bound(gripper_area, static_area, cand_gripper_areas, cand_static_areas, alpha, gripper, static,
+                     cand_gripper_spans, cand_static_spans)
     best_score, k = -1.0, chunk
     while True:
         if 4 * k >= n:  # the last round: everything that could reach or tie the best so far

@@ -84,7 +84,7 @@ def test_the_word_range_cut_and_the_full_width_search_find_the_naive_best_match(
 
 
 def test_best_match_is_the_exhaustive_argmax_ties_included():
-    from policy.similarity import best_match, pack, popcount, similarity, upper_bound
+    from policy.similarity import best_match, pack, popcount, similarity, spans, upper_bound
 
     rng = np.random.default_rng(0)
     n = 3000
@@ -101,12 +101,22 @@ def test_best_match_is_the_exhaustive_argmax_ties_included():
     g[2000:2300], s[2000:2300] = g[100:400], s[100:400]  # duplicates later in the list: ties
     cg, cs = pack(g), pack(s)
     cga, csa = popcount(cg), popcount(cs)
+    gsp, ssp = spans(cg), spans(cs)
+    assert (ssp[csa == 0] == 0).all() and all(cs[k, ssp[k, 0]] and cs[k, ssp[k, 1] - 1] for k in np.flatnonzero(csa)[:50])
+    tighter = []
     for q in list(range(0, 3000, 97)) + [150, 2100]:
         for live_g in (g[q], np.zeros((84, 84), bool)):  # with and without a gripper mask
             gb, sb = pack(live_g), pack(s[q])
             ga, sa = int(popcount(gb[None])[0]), int(popcount(sb[None])[0])
             sims = similarity(gb, ga, sb, sa, cg, cga, cs, csa, 0.8)
-            assert (upper_bound(ga, sa, cga, csa, 0.8) >= sims).all()
+            area = upper_bound(ga, sa, cga, csa, 0.8)
+            band = upper_bound(ga, sa, cga, csa, 0.8, gb, sb, gsp, ssp)
+            assert (area >= sims).all() and (band >= sims).all() and (band <= area).all()
+            if sa:
+                tighter.append((band < area).mean())
             for chunk in (8, 64, 256):
-                i, score = best_match(gb, ga, sb, sa, cg, cga, cs, csa, 0.8, chunk=chunk, min_candidates=0)
-                assert i == int(np.argmax(sims)) and score == sims.max(), (q, chunk)
+                for spans_ in ((None, None), (gsp, ssp)):
+                    i, score = best_match(gb, ga, sb, sa, cg, cga, cs, csa, 0.8, chunk=chunk, min_candidates=0,
+                                          cand_gripper_spans=spans_[0], cand_static_spans=spans_[1])
+                    assert i == int(np.argmax(sims)) and score == sims.max(), (q, chunk)
+    assert np.mean(tighter) > 0.3  # the spans tighten most bounds
