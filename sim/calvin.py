@@ -36,7 +36,6 @@ import numpy as np
 from gymnasium import spaces
 
 SCENES = {"A": "calvin_scene_A", "B": "calvin_scene_B", "C": "calvin_scene_C", "D": "calvin_scene_D"}
-RESET_OPTIONS = ("robot_obs", "scene_obs", "symbolic", "task")
 MODES = ("absolute", "relative")
 ROBOT = ("robot/panda.yaml", "robot/panda_longer_finger.yaml")  # CALVIN's data-collection robot
 TASKS_CONFIG = "tasks/new_playtable_tasks.yaml"
@@ -179,22 +178,13 @@ class CalvinEnv(gym.Env):
     # ------------------------------------------------------------------ gymnasium
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
-        options = dict(options or {})
-        unknown = sorted(set(options) - set(RESET_OPTIONS))
-        if unknown:
-            raise ValueError(f"unknown reset option(s) {unknown}; valid: {', '.join(RESET_OPTIONS)}")
-        from sim.tasks import check_task
+        from sim.env import reset_request
 
-        self.task = check_task(options["task"]) if options.get("task") is not None else None
-        has_state = "robot_obs" in options or "scene_obs" in options
-        if has_state and "symbolic" in options:
-            raise ValueError("give either robot_obs/scene_obs or symbolic in reset options, not both")
-        if has_state:
-            if not ("robot_obs" in options and "scene_obs" in options):
-                raise ValueError("a stored-state reset needs both robot_obs and scene_obs")
-            self.env.reset(robot_obs=np.asarray(options["robot_obs"], float), scene_obs=np.asarray(options["scene_obs"], float))
-        elif "symbolic" in options:
-            self.env.reset(robot_obs=None, scene_obs=self.symbolic_scene_obs(options["symbolic"], self.np_random))
+        self.task, kind, value = reset_request(options)
+        if kind == "stored":
+            self.env.reset(robot_obs=np.asarray(value[0], float), scene_obs=np.asarray(value[1], float))
+        elif kind == "symbolic":
+            self.env.reset(robot_obs=None, scene_obs=self.symbolic_scene_obs(value, self.np_random))
         else:
             self.env.reset()
         self._start = self.env.get_info()

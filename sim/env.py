@@ -40,6 +40,27 @@ ENV_ACTION_MODES = (*ACTION_MODES, "mixed")
 MIXED_MODES = ("absolute", "relative")  # index = the "mode" entry of a mixed action
 
 
+def reset_request(options: dict[str, Any] | None) -> tuple[str | None, str, Any]:
+    """(task, kind, value) of reset options: kind ``stored`` (value: (robot_obs, scene_obs)), ``symbolic``
+    (value: the state's index or name) or ``random`` (value None). Bad options are ValueErrors that name
+    the valid ones. Both environments (this one and sim.calvin's) read their options with it."""
+    options = dict(options or {})
+    unknown = sorted(set(options) - set(RESET_OPTIONS))
+    if unknown:
+        raise ValueError(f"unknown reset option(s) {unknown}; valid: {', '.join(RESET_OPTIONS)}")
+    task = check_task(options["task"]) if options.get("task") is not None else None
+    has_state = "robot_obs" in options or "scene_obs" in options
+    if has_state and "symbolic" in options:
+        raise ValueError("give either robot_obs/scene_obs or symbolic in reset options, not both")
+    if has_state:
+        if not ("robot_obs" in options and "scene_obs" in options):
+            raise ValueError("a stored-state reset needs both robot_obs and scene_obs")
+        return task, "stored", (options["robot_obs"], options["scene_obs"])
+    if "symbolic" in options:
+        return task, "symbolic", options["symbolic"]
+    return task, "random", None
+
+
 class CalvinLikeEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
 
@@ -87,20 +108,11 @@ class CalvinLikeEnv(gym.Env):
         super().reset(seed=seed)
         # the shift's sensor noise: its own generator, seeded by the episode (the scene draws from np_random)
         self._shift_rng = np.random.default_rng([0x5E1F7, seed if seed is not None else 0])
-        options = dict(options or {})
-        unknown = sorted(set(options) - set(RESET_OPTIONS))
-        if unknown:
-            raise ValueError(f"unknown reset option(s) {unknown}; valid: {', '.join(RESET_OPTIONS)}")
-        self.task = check_task(options["task"]) if options.get("task") is not None else None
-        has_state = "robot_obs" in options or "scene_obs" in options
-        if has_state and "symbolic" in options:
-            raise ValueError("give either robot_obs/scene_obs or symbolic in reset options, not both")
-        if has_state:
-            if not ("robot_obs" in options and "scene_obs" in options):
-                raise ValueError("a stored-state reset needs both robot_obs and scene_obs")
-            robot_obs, scene_obs = options["robot_obs"], options["scene_obs"]
-        elif "symbolic" in options:
-            robot_obs, scene_obs = self.world.neutral_robot_obs, symbolic_scene_obs(self.scene, options["symbolic"], self.np_random)
+        self.task, kind, value = reset_request(options)
+        if kind == "stored":
+            robot_obs, scene_obs = value
+        elif kind == "symbolic":
+            robot_obs, scene_obs = self.world.neutral_robot_obs, symbolic_scene_obs(self.scene, value, self.np_random)
         else:
             robot_obs, scene_obs = self.world.neutral_robot_obs, random_scene_obs(self.scene, self.np_random)
         if self._stepped:  # a used client does not step exactly like a new one (DeskWorld.renew)

@@ -111,6 +111,18 @@ def collect_layouts(runs: Path, segmenters, layouts) -> list[dict]:
     return rows
 
 
+def cell(r: dict | None, planned: int) -> str:
+    """A table cell: success %, robustness (``*``: significant after Holm), and how far a run still going is."""
+    if r is None or not r["episodes"]:
+        return "-"
+    c = f"{100 * r['rate']:.0f}"
+    if r.get("robustness") is not None:
+        c += f" (x{r['robustness']:.2f}{'*' if r['paired']['p_holm'] < 0.05 else ''})"
+    if r["episodes"] < planned:
+        c += f" [{r['episodes']} of {planned}]"
+    return c
+
+
 def layouts_markdown(rows: list[dict], segmenters, args) -> str:
     if not rows:
         return ""
@@ -122,15 +134,7 @@ def layouts_markdown(rows: list[dict], segmenters, args) -> str:
         cells = []
         for seg in segmenters:
             r = next((x for x in rows if x["segmenter"] == seg and x["layout"] == name), None)
-            if r is None or not r["episodes"]:
-                cells.append("-")
-                continue
-            c = f"{100 * r['rate']:.0f}"
-            if r.get("robustness") is not None:
-                c += f" (x{r['robustness']:.2f}{'*' if r['paired']['p_holm'] < 0.05 else ''})"
-            if r["episodes"] < args.neutral:
-                c += f" [{r['episodes']} of {args.neutral}]"
-            cells.append(c)
+            cells.append(cell(r, args.neutral))
         L.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(L) + "\n"
 
@@ -178,17 +182,8 @@ def markdown(rows: list[dict], segmenters, command: str, args, tasks_shifts) -> 
             cells = []
             for seg in segmenters:
                 r = next((x for x in prot if x["segmenter"] == seg and x["shift"] == shift), None)
-                if r is None or not r["episodes"]:
-                    cells.append("-")
-                    continue
-                c = f"{100 * r['rate']:.0f}"
-                if r.get("robustness") is not None:
-                    c += f" (x{r['robustness']:.2f}{'*' if r['paired']['p_holm'] < 0.05 else ''})"
                 ntasks = len(args.tasks.split(",")) if args.tasks else 34
-                planned = args.neutral if protocol == "neutral" else args.tasks_per * ntasks
-                if r["episodes"] < planned:
-                    c += f" [{r['episodes']} of {planned}]"
-                cells.append(c)
+                cells.append(cell(r, args.neutral if protocol == "neutral" else args.tasks_per * ntasks))
             L.append(f"| {shift} | " + " | ".join(cells) + " |")
         L.append("")
     return "\n".join(L)
