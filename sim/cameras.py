@@ -116,7 +116,7 @@ class _Mirror:
         w, c = self.world, self.p
         for j, st in zip(self._robot_joints, w.p.getJointStates(w.robot.uid, self._robot_joints)):
             c.resetJointState(self._robot, j, st[0])
-        for name in ("drawer", "slider", "button", "switch"):
+        for name in ("drawer", "slider", "button", "switch") if self._desk is not None else ():
             j = DESK_LINKS[name]
             c.resetJointState(self._desk, j, w.p.getJointState(w.desk, j)[0])
         for color, uid in w.blocks.items():
@@ -126,7 +126,7 @@ class _Mirror:
             pos, orn = w.p.getBasePositionAndOrientation(uid)
             c.resetBasePositionAndOrientation(mine, pos, orn)
         lights = (w.led_on, w.bulb_on)
-        if lights != self._lights:
+        if lights != self._lights and self._desk is not None:
             c.changeVisualShape(self._desk, DESK_LINKS["led"], rgbaColor=LED_ON_RGBA if w.led_on else OFF_RGBA)
             c.changeVisualShape(self._desk, DESK_LINKS["lightbulb"], rgbaColor=BULB_ON_RGBA if w.bulb_on else OFF_RGBA)
             self._lights = lights
@@ -140,9 +140,15 @@ class CompositeStaticCamera(_Mirror):
     only the robot, blocks, drawer, slider, button, switch and lights in a second private client
     that mirrors the physics state, and a per-pixel depth test merges the two. The result equals
     a direct render of the whole world (tests/test_sim_render.py checks this) at about half the cost.
+
+    With ``desk_layer`` (the default) the desk's moving parts (drawer, slider, button, switch and
+    the lights) get a client of their own, rendered and merged with the background only when one
+    of them has moved or changed colour, so that most frames render only the robot and the blocks.
+    The images are the same as the two-layer composite's (tests/test_sim_scenes.py checks this
+    on replayed demonstrations).
     """
 
-    def __init__(self, world) -> None:
+    def __init__(self, world, desk_layer: bool = True) -> None:
         from sim.bullet import new_client
 
         from sim.desk import ALL_PARTS, STATIC_PARTS, build_desk
@@ -158,8 +164,19 @@ class CompositeStaticCamera(_Mirror):
         self._bg = background.render(bg_view, segmentation=True)
         bg.disconnect()
 
+        self.desk_layer = desk_layer
+        moving = ALL_PARTS - STATIC_PARTS
+        self._mid = None
+        if desk_layer:
+            self._mid = mid = new_client()
+            mh = build_desk(mid, world.scene, visible=moving - {"blocks"})
+            self._mid_desk = mh.desk
+            self._mid_renderer = Renderer(mid, STATIC, {}, mh.desk, light)
+            self._mid_view = static_view(mid, shift)
+            self._mid_key: tuple | None = None
+            self._under: dict[str, np.ndarray] | None = None
         self.p = dyn = new_client()
-        handles = build_desk(dyn, world.scene, visible=ALL_PARTS - STATIC_PARTS)
+        handles = build_desk(dyn, world.scene, visible={"blocks"} if desk_layer else moving)
         self._desk, self._blocks = handles.desk, handles.blocks
         self._robot = dyn.loadURDF(str(low_poly_urdf()), BASE_POSITION, useFixedBase=True,
                                    flags=dyn.URDF_ENABLE_CACHED_GRAPHICS_SHAPES)
@@ -173,17 +190,58 @@ class CompositeStaticCamera(_Mirror):
         self._view = static_view(dyn, shift)
         self._robot_joints = list(range(dyn.getNumJoints(self._robot)))
         self._lights: tuple | None = None
+        if desk_layer:  # the desk's parts are the middle layer's: here its body would draw its collision shapes
+            dyn.removeBody(handles.desk)  # (last, so that no later body takes its id)
+            self._desk = None
+
+    def close(self) -> None:
+        super().close()
+        if self._mid is not None:
+            try:
+                self._mid.disconnect()
+            except Exception:
+                pass
+
+    def _desk_below(self, segmentation: bool) -> dict[str, np.ndarray]:
+        """The background with the desk's moving parts merged in, rendered again only when they changed."""
+        from sim.desk import BULB_ON_RGBA, LED_ON_RGBA, OFF_RGBA
+        from sim.parts import DESK_LINKS
+
+        w, c = self.world, self._mid
+        joints = [DESK_LINKS[n] for n in ("drawer", "slider", "button", "switch")]
+        key = (tuple(w.p.getJointState(w.desk, j)[0] for j in joints), w.led_on, w.bulb_on)
+        if key != self._mid_key or (segmentation and "seg" not in self._under):
+            for j, q in zip(joints, key[0]):
+                c.resetJointState(self._mid_desk, j, q)
+            if self._mid_key is None or key[1:] != self._mid_key[1:]:
+                c.changeVisualShape(self._mid_desk, DESK_LINKS["led"], rgbaColor=LED_ON_RGBA if w.led_on else OFF_RGBA)
+                c.changeVisualShape(self._mid_desk, DESK_LINKS["lightbulb"],
+                                    rgbaColor=BULB_ON_RGBA if w.bulb_on else OFF_RGBA)
+            mid = self._mid_renderer.render(self._mid_view, segmentation=segmentation)
+            front = mid["zbuf"] < self._bg["zbuf"]
+            under = {"rgb": np.where(front[..., None], mid["rgb"], self._bg["rgb"]),
+                     "zbuf": np.minimum(mid["zbuf"], self._bg["zbuf"]), "mid": front}
+            if segmentation:
+                under["seg"] = np.where(front, mid["seg"], self._bg["seg"])
+            self._under, self._mid_key = under, key
+        return self._under
 
     def render(self, *, segmentation: bool = False, depth: bool = False) -> dict[str, np.ndarray]:
         self._sync()
+        below = self._desk_below(segmentation) if self.desk_layer else self._bg
         fg = self._renderer.render(self._view, segmentation=segmentation)
-        front = (fg["zbuf"] < self._bg["zbuf"])[..., None]
-        out = {"rgb": np.where(front, fg["rgb"], self._bg["rgb"])}
-        zbuf = np.minimum(fg["zbuf"], self._bg["zbuf"])
+        front = fg["zbuf"] < below["zbuf"]
+        if self.desk_layer:
+            # in one pass the robot and blocks, drawn after the desk's parts, win a tie of depth with them
+            # (not with the background, which is merged as before)
+            front |= (fg["zbuf"] == below["zbuf"]) & below["mid"]
+        front = front[..., None]
+        out = {"rgb": np.where(front, fg["rgb"], below["rgb"])}
+        zbuf = np.minimum(fg["zbuf"], below["zbuf"])
         if depth:
             out["depth"] = self._renderer.metric_depth(zbuf)
         if segmentation:
-            out["seg"] = np.where(front[..., 0], fg["seg"], self._bg["seg"])
+            out["seg"] = np.where(front[..., 0], fg["seg"], below["seg"])
         return out
 
 

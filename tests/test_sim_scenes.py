@@ -63,6 +63,34 @@ def test_composite_static_render_equals_direct_render():
 
 
 @pytest.mark.parametrize("shift", [None, "distractors"])
+def test_the_desk_layer_gives_the_two_layer_composite_bit_for_bit(shift):
+    from sim.cameras import CompositeStaticCamera
+
+    w = DeskWorld("B", shift)
+    two = CompositeStaticCamera(w, desk_layer=False)
+    try:
+        assert w.static_composite.desk_layer
+        renders = 0
+        for k, (slider, drawer, switch, led) in enumerate([(0.0, 0.0, 0.0, 0.0), (0.2, 0.15, 0.088, 1.0),
+                                                           (0.1, 0.22, 0.0, 1.0)]):
+            obs = w.scene_obs()
+            obs[0], obs[1], obs[3], obs[5] = slider, drawer, switch, led
+            w.set_state(w.neutral_robot_obs, obs)
+            for i in range(6):
+                w.step(np.array([0.4, 0.3 - 0.1 * k, -0.5, 0, 0, 0.05 * i, 1.0]))
+                key = w.static_composite._mid_key
+                fast = w.render_static(segmentation=i % 2 == 0, depth=True)
+                renders += w.static_composite._mid_key != key
+                slow = two.render(segmentation=i % 2 == 0, depth=True)
+                for name in slow:
+                    assert np.array_equal(fast[name], slow[name]), (k, i, name)
+        assert renders < 18 // 2  # the desk's parts are rendered again only when they have changed
+    finally:
+        two.close()
+        w.close()
+
+
+@pytest.mark.parametrize("shift", [None, "distractors"])
 def test_mirrored_gripper_render_equals_the_physics_clients(shift):
     w = DeskWorld("B", shift)
     try:
