@@ -240,9 +240,6 @@ def main(argv=None) -> int:
             if why:
                 raise ValueError(f"--env calvin: {why}")
             check_scene(args.scene)
-            if segmenter is not None and "seg" in segmenter.requirements.inputs:
-                raise ValueError(f"--env calvin: the {args.segmenter} segmenter needs ground-truth segmentation, which "
-                                 "the calvin env does not render (use it in the look-alike)")
             if args.shift != "clean":
                 raise ValueError("--env calvin: visual shifts apply to the look-alike only")
     except ValueError as e:

@@ -35,8 +35,8 @@ def make_env(scene: str = "D", segmenter=None, *, segmentation: bool | None = No
              env: str = "calvin-like"):
     """The environment in ``scene`` with mixed (absolute or relative) actions: our look-alike, or with
     ``env="calvin"`` CALVIN's own calvin_env (scenes A-D). Ground-truth segmentation is rendered only
-    when the segmenter needs it (the privileged oracle; the look-alike only); ``shift``: a visual
-    shift of the live cameras (sim.shift_spec; None: clean; the look-alike only)."""
+    when the segmenter needs it (the privileged oracle); ``shift``: a visual shift of the live cameras
+    (sim.shift_spec; None: clean; the look-alike only)."""
     check_env(env)
     if segmentation is None:
         segmentation = segmenter is not None and "seg" in segmenter.requirements.inputs
@@ -44,12 +44,9 @@ def make_env(scene: str = "D", segmenter=None, *, segmentation: bool | None = No
         from sim.calvin import CalvinEnv
         from sim.shift_spec import load_shift
 
-        if segmentation:
-            raise ValueError("the calvin env renders no ground-truth segmentation: the oracle segmenter runs in the "
-                             "look-alike only")
         if not load_shift(shift).clean:
             raise ValueError("visual shifts apply to the look-alike's cameras only, not to the calvin env")
-        return CalvinEnv(scene, action_mode="mixed")
+        return CalvinEnv(scene, action_mode="mixed", segmentation=segmentation)
     from sim.env import CalvinLikeEnv
 
     return CalvinLikeEnv(scene, action_mode="mixed", segmentation=segmentation, shift=shift)

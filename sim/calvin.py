@@ -18,6 +18,11 @@ and ``mixed`` ({"mode": "absolute" | "relative", "action": 7 numbers}) as our en
 judge is CALVIN's own task oracle (``calvin_env.envs.tasks.Tasks`` with its
 ``conf/tasks/new_playtable_tasks.yaml``).
 
+With ``segmentation=True`` the observation also holds ``seg_static`` and ``seg_gripper``: our part ids
+(sim.parts) of what calvin_env's own camera renders saw, from the same render calls (their
+segmentation mask, asked for with link indices). CALVIN's handles are part of their drawer and slide
+links, so ``drawer_handle`` and ``slider_handle`` are the whole drawer and sliding door there.
+
 reset(options=...) takes at most one of {"robot_obs", "scene_obs"} (a stored state), {"symbolic": 0..191
 or a name} (our 192 symbolic states placed in CALVIN's scene: its door and switch ranges read from the
 table's joints, table slots and shelf compartments from the scene config's surfaces; the robot at the
@@ -27,6 +32,8 @@ reset. start_task(name) begins a subtask from the current state, as ours does.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import os
 from pathlib import Path
 from typing import Any
@@ -40,6 +47,10 @@ MODES = ("absolute", "relative")
 ROBOT = ("robot/panda.yaml", "robot/panda_longer_finger.yaml")  # CALVIN's data-collection robot
 TASKS_CONFIG = "tasks/new_playtable_tasks.yaml"
 COLORS = ("red", "blue", "pink")  # scene_obs order of CALVIN's movable objects
+# CALVIN's table links and objects -> our part names (sim.parts)
+LINK_PARTS = {"base_link": "desk", "plank_link": "desk", "drawer_link": "drawer_handle", "slide_link": "slider_handle",
+              "button_link": "button", "switch_link": "switch", "led_link": "led", "light_link": "lightbulb"}
+OBJECT_PARTS = {"block_red": "red_block", "block_blue": "blue_block", "block_pink": "pink_block"}
 CALVIN_HELP = ("install CALVIN's simulator: pip install -e ../shared/third_party/calvin_env (or a clone of "
                "github.com/mees/calvin_env) plus its requirements (pip install -e '.[calvin]')")
 
@@ -90,8 +101,6 @@ def configs(scene: str):
 
 def _import_quietly():
     """calvin_env's env module, imported without gym's and hydra's notices on the terminal."""
-    import contextlib
-    import io
     import logging
     import warnings
 
@@ -102,10 +111,47 @@ def _import_quietly():
     return pte
 
 
+class _SegmentationKeeper:
+    """Stands in for the pybullet module in calvin_env's camera modules: the same calls, but each
+    getCameraImage also asks for link indices in its segmentation mask and keeps the mask, by image size."""
+
+    def __init__(self, module) -> None:
+        self._module = module
+        self.masks: dict[tuple[int, int], np.ndarray] = {}
+
+    def __getattr__(self, name):
+        return getattr(self._module, name)
+
+    def getCameraImage(self, *args, **kwargs):  # noqa: N802 - pybullet's name
+        kwargs.setdefault("flags", self._module.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX)
+        image = self._module.getCameraImage(*args, **kwargs)
+        w, h = int(image[0]), int(image[1])
+        self.masks[(w, h)] = np.asarray(image[4], dtype=np.int64).reshape(h, w)
+        return image
+
+
+_KEEPER: _SegmentationKeeper | None = None
+
+
+def _keep_segmentation() -> _SegmentationKeeper:
+    """Put the keeper into calvin_env's camera modules (once per process; it only records)."""
+    global _KEEPER
+    if _KEEPER is None:
+        import pybullet
+
+        import calvin_env.camera.gripper_camera as gc
+        import calvin_env.camera.static_camera as sc
+
+        _KEEPER = _SegmentationKeeper(pybullet)
+        sc.p = gc.p = _KEEPER
+    return _KEEPER
+
+
 class CalvinEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
 
-    def __init__(self, scene: str = "D", action_mode: str = "mixed", *, depth: bool = False, seed: int = 0) -> None:
+    def __init__(self, scene: str = "D", action_mode: str = "mixed", *, depth: bool = False, seed: int = 0,
+                 segmentation: bool = False) -> None:
         why = calvin_missing()
         if why:
             raise ValueError(f"the calvin env is not available: {why}")
@@ -119,7 +165,8 @@ class CalvinEnv(gym.Env):
         # the copy in ../shared is not a git checkout; calvin_env only logs its commit
         pte.get_git_commit_hash = lambda path: "unknown"
         robot, scene_cfg, cameras, tasks = configs(scene)
-        self.name, self.action_mode, self.depth = scene, action_mode, depth
+        self.name, self.action_mode, self.depth, self.segmentation = scene, action_mode, depth, segmentation
+        self._keeper = _keep_segmentation() if segmentation else None
         self.env = pte.PlayTableSimEnv(robot_cfg=robot, seed=seed, use_vr=False, bullet_time_step=240.0, cameras=cameras,
                                        show_gui=False, scene_cfg=scene_cfg, use_scene_info=True, use_egl=False,
                                        control_freq=30)
@@ -136,6 +183,7 @@ class CalvinEnv(gym.Env):
         self._start = None
         self._obs = None
         self._limits = self._joint_limits()
+        self._lut = self._part_lut() if segmentation else None
 
     # ------------------------------------------------------------------ geometry from calvin_env
     def _joint_limits(self) -> dict[str, tuple[float, float]]:
@@ -145,6 +193,32 @@ class CalvinEnv(gym.Env):
         for obj in (*s.doors, *s.buttons, *s.switches):
             info = p.getJointInfo(obj.uid, obj.joint_index, physicsClientId=self.env.cid)
             out[info[1].decode()] = (float(info[8]), float(info[9]))
+        return out
+
+    def _part_lut(self) -> dict[int, int]:
+        """pybullet segmentation value (uid + (link + 1) << 24) -> our part id."""
+        from sim.parts import PART_IDS
+
+        p, cid, lut = self.env.p, self.env.cid, {}
+        lut[self.env.robot.robot_uid] = PART_IDS["robot"]
+        for link in range(p.getNumJoints(self.env.robot.robot_uid, physicsClientId=cid)):
+            lut[self.env.robot.robot_uid + ((link + 1) << 24)] = PART_IDS["robot"]
+        for obj in self.env.scene.movable_objects:
+            if obj.name in OBJECT_PARTS:
+                lut[obj.uid] = PART_IDS[OBJECT_PARTS[obj.name]]
+                lut[obj.uid + (1 << 24)] = PART_IDS[OBJECT_PARTS[obj.name]]
+        for obj in self.env.scene.fixed_objects:
+            lut[obj.uid] = PART_IDS["desk"]  # its base link
+            for link in range(p.getNumJoints(obj.uid, physicsClientId=cid)):
+                name = p.getJointInfo(obj.uid, link, physicsClientId=cid)[12].decode()
+                lut[obj.uid + ((link + 1) << 24)] = PART_IDS[LINK_PARTS.get(name, "desk")]
+        return lut
+
+    def _parts(self, raw: np.ndarray) -> np.ndarray:
+        out = np.zeros(raw.shape, np.uint8)
+        for value in np.unique(raw):
+            if value >= 0:
+                out[raw == value] = self._lut.get(int(value), self._lut.get(int(value) & ((1 << 24) - 1), 0))
         return out
 
     def _surface(self, name: str) -> tuple[np.ndarray, np.ndarray]:
@@ -221,12 +295,12 @@ class CalvinEnv(gym.Env):
 
     def __del__(self) -> None:
         if hasattr(self, "env"):
-            self.close()
+            try:
+                self.close()
+            except Exception:  # noqa: BLE001 - at interpreter exit modules may be gone
+                pass
 
     def close(self) -> None:
-        import contextlib
-        import io
-
         if getattr(self, "_closed", False):
             return
         with contextlib.redirect_stdout(io.StringIO()):  # calvin_env prints "disconnecting id ..."
@@ -257,6 +331,10 @@ class CalvinEnv(gym.Env):
         if self.depth:
             obs["depth_static"] = np.asarray(raw["depth_obs"]["depth_static"], np.float32)
             obs["depth_gripper"] = np.asarray(raw["depth_obs"]["depth_gripper"], np.float32)
+        if self.segmentation:
+            for view in ("static", "gripper"):
+                h, w = obs[f"rgb_{view}"].shape[:2]
+                obs[f"seg_{view}"] = self._parts(self._keeper.masks[(w, h)])
         return obs
 
     def _info(self, done: list[str]) -> dict[str, Any]:

@@ -78,6 +78,26 @@ def test_calvins_oracle_judges_the_task(env):
     assert reward == 0.0
 
 
+def test_segmentation_gives_our_part_ids_from_calvins_own_renders():
+    from sim.calvin import CalvinEnv
+    from sim.parts import PART_IDS
+
+    e = CalvinEnv("D", segmentation=True)
+    try:
+        obs, _ = e.reset(seed=0, options={"symbolic": 5})
+        for view in ("static", "gripper"):
+            seg = obs[f"seg_{view}"]
+            assert seg.shape == obs[f"rgb_{view}"].shape[:2] and seg.dtype == np.uint8
+        present = set(np.unique(obs["seg_static"]).tolist())
+        for part in ("desk", "robot", "drawer_handle", "slider_handle", "button", "switch", "led", "lightbulb"):
+            assert PART_IDS[part] in present, part
+        assert present & {PART_IDS[f"{c}_block"] for c in ("red", "blue", "pink")}
+        obs, *_ = e.step({"mode": "relative", "action": np.array([0, 0, -1.0, 0, 0, 0, 1])})
+        assert PART_IDS["robot"] in np.unique(obs["seg_gripper"]) or PART_IDS["desk"] in np.unique(obs["seg_gripper"])
+    finally:
+        e.close()
+
+
 def test_bad_scenes_and_options_are_named():
     from sim.calvin import CalvinEnv, check_scene
 
@@ -110,4 +130,6 @@ def test_eval_runs_the_search_policy_in_calvins_scene_d(tiny, tmp_path, monkeypa
     assert exit_code(ev.main, argv) == 0
     (row,) = [json.loads(x) for x in (out / ev.RESULT_FILE).read_text().splitlines()]
     assert row["steps"] == [3] and json.loads((out / "config.json").read_text())["env"] == "calvin"
-    assert exit_code(ev.main, [*argv[:2], "--segmenter", "oracle", *argv[4:-1], str(tmp_path / "o")]) == 2
+    # the privileged oracle reads calvin_env's own segmentation
+    assert exit_code(ev.main, [*argv[:2], "--segmenter", "oracle", *argv[4:-1], str(tmp_path / "o")]) == 0
+    assert len((tmp_path / "o" / ev.RESULT_FILE).read_text().splitlines()) == 1
