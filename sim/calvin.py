@@ -313,16 +313,9 @@ class CalvinEnv(gym.Env):
 
     # ------------------------------------------------------------------ helpers
     def _split(self, action) -> tuple[Any, str]:
-        if self.action_mode != "mixed":
-            return action, self.action_mode
-        if not isinstance(action, dict) or set(action) != {"mode", "action"}:
-            raise ValueError(f'a mixed-mode action is a dict {{"mode": 0 or 1, "action": 7 numbers}}, got {action!r}')
-        mode = action["mode"]
-        if isinstance(mode, str) and mode in MODES:
-            return action["action"], mode
-        if mode not in (0, 1):
-            raise ValueError(f"mixed-mode action has mode {mode!r}; valid: 0 / 'absolute' or 1 / 'relative'")
-        return action["action"], MODES[int(mode)]
+        from sim.env import split_action
+
+        return split_action(action, self.action_mode)
 
     def _observe(self, raw: dict) -> dict[str, np.ndarray]:
         obs = {"rgb_static": np.asarray(raw["rgb_obs"]["rgb_static"], np.uint8),

@@ -61,6 +61,21 @@ def reset_request(options: dict[str, Any] | None) -> tuple[str | None, str, Any]
     return task, "random", None
 
 
+def split_action(action, action_mode: str) -> tuple[Any, str]:
+    """(7 numbers, "absolute" | "relative") of an env's action: as given in a fixed mode, or from a mixed
+    mode's {"mode": 0 / "absolute" or 1 / "relative", "action": 7 numbers} (both environments take these)."""
+    if action_mode != "mixed":
+        return action, action_mode
+    if not isinstance(action, dict) or set(action) != {"mode", "action"}:
+        raise ValueError(f'a mixed-mode action is a dict {{"mode": 0 or 1, "action": 7 numbers}}, got {action!r}')
+    mode = action["mode"]
+    if isinstance(mode, str) and mode in MIXED_MODES:
+        return action["action"], mode
+    if mode not in (0, 1):
+        raise ValueError(f"mixed-mode action has mode {mode!r}; valid: 0 / 'absolute' or 1 / 'relative'")
+    return action["action"], MIXED_MODES[int(mode)]
+
+
 class CalvinLikeEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
 
@@ -148,16 +163,7 @@ class CalvinLikeEnv(gym.Env):
         return self._info(self._start, [])
 
     def _split_action(self, action) -> tuple[Any, str]:
-        if self.action_mode != "mixed":
-            return action, self.action_mode
-        if not isinstance(action, dict) or set(action) != {"mode", "action"}:
-            raise ValueError(f'a mixed-mode action is a dict {{"mode": 0 or 1, "action": 7 numbers}}, got {action!r}')
-        mode = action["mode"]
-        if isinstance(mode, str) and mode in MIXED_MODES:
-            return action["action"], mode
-        if mode not in (0, 1):
-            raise ValueError(f"mixed-mode action has mode {mode!r}; valid: 0 / 'absolute' or 1 / 'relative'")
-        return action["action"], MIXED_MODES[int(mode)]
+        return split_action(action, self.action_mode)
 
     def render(self):
         if self.render_mode == "rgb_array":
