@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -212,8 +213,6 @@ class SearchPolicy(Policy):
         return gb, int(popcount(gb[None])[0]), sb, int(popcount(sb[None])[0])
 
     def search(self, live) -> Match:
-        import time
-
         gb, ga, sb, sa = live
         c = self.cands
         t0 = time.perf_counter()
