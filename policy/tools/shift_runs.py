@@ -85,9 +85,38 @@ def eval_args(seg, protocol, shift, args) -> list[str]:
     return out + (["--tasks", args.tasks] if args.tasks and protocol == "tasks" else [])
 
 
+def outcome_row(res: dict[int, bool], **labels) -> dict:
+    """A run's success (95 % Wilson interval) from its episodes' outcomes, with its labels."""
+    from policy.stats import wilson
+
+    n, k = len(res), sum(res.values())
+    return {**labels, "episodes": n, "successes": k, "rate": k / n if n else None, "ci95": list(wilson(k, n))}
+
+
+def pair_with_clean(row: dict, res: dict[int, bool], base: dict[int, bool]) -> bool:
+    """Add to ``row`` the exact McNemar test against clean and the robustness, on the episodes both
+    finished; False when they share none."""
+    from policy.stats import mcnemar
+
+    shared = sorted(set(res) & set(base))
+    if not shared:
+        return False
+    b = sum(base[i] for i in shared) / len(shared)
+    row.update(paired=mcnemar({i: base[i] for i in shared}, {i: res[i] for i in shared}),
+               robustness=(sum(res[i] for i in shared) / len(shared)) / b if b else None)
+    return True
+
+
+def holm(group: list[dict]) -> None:
+    """Holm-corrected p-values of a group of paired rows (the shifts of one segmenter and protocol)."""
+    from policy.stats import adjust
+
+    for row, p in zip(group, adjust([r["paired"]["p"] for r in group])):
+        row["paired"]["p_holm"] = p
+
+
 def collect_layouts(runs: Path, segmenters, layouts) -> list[dict]:
     """Per segmenter and layout: neutral success, paired with the segmenter's clean neutral run in D."""
-    from policy.stats import adjust, mcnemar, wilson
     from policy.validate import read_fold
 
     rows = []
@@ -96,18 +125,11 @@ def collect_layouts(runs: Path, segmenters, layouts) -> list[dict]:
         group = []
         for lay in layouts:
             res = {r["id"]: bool(r["success"]) for r in read_fold(layout_folder(runs, seg, lay))}
-            n, k = len(res), sum(res.values())
-            row = {"segmenter": seg, "protocol": "neutral", "layout": Path(lay).stem, "episodes": n, "successes": k,
-                   "rate": k / n if n else None, "ci95": list(wilson(k, n))}
-            shared = sorted(set(res) & set(base))
-            if shared:
-                b = sum(base[i] for i in shared) / len(shared)
-                row.update(paired=mcnemar({i: base[i] for i in shared}, {i: res[i] for i in shared}),
-                           robustness=(sum(res[i] for i in shared) / len(shared)) / b if b else None)
+            row = outcome_row(res, segmenter=seg, protocol="neutral", layout=Path(lay).stem)
+            if pair_with_clean(row, res, base):
                 group.append(row)
             rows.append(row)
-        for row, p in zip(group, adjust([r["paired"]["p"] for r in group])):
-            row["paired"]["p_holm"] = p
+        holm(group)
     return rows
 
 
@@ -140,7 +162,6 @@ def layouts_markdown(rows: list[dict], segmenters, args) -> str:
 
 
 def collect(runs: Path, segmenters, protocols: dict[str, list[str]]) -> list[dict]:
-    from policy.stats import adjust, mcnemar, wilson
     from policy.validate import read_fold
 
     rows = []
@@ -150,18 +171,11 @@ def collect(runs: Path, segmenters, protocols: dict[str, list[str]]) -> list[dic
             group = []
             for shift in ("clean", *shifts):
                 res = {r["id"]: bool(r["success"]) for r in read_fold(folder(runs, seg, protocol, shift))}
-                n, k = len(res), sum(res.values())
-                row = {"segmenter": seg, "protocol": protocol, "shift": shift, "episodes": n, "successes": k,
-                       "rate": k / n if n else None, "ci95": list(wilson(k, n))}
-                if shift != "clean" and n and base:
-                    shared = sorted(set(res) & set(base))
-                    t = mcnemar({i: base[i] for i in shared}, {i: res[i] for i in shared})
-                    b = sum(base[i] for i in shared) / len(shared)
-                    row.update(paired=t, robustness=(sum(res[i] for i in shared) / len(shared)) / b if b else None)
+                row = outcome_row(res, segmenter=seg, protocol=protocol, shift=shift)
+                if shift != "clean" and pair_with_clean(row, res, base):
                     group.append(row)
                 rows.append(row)
-            for row, p in zip(group, adjust([r["paired"]["p"] for r in group])):
-                row["paired"]["p_holm"] = p
+            holm(group)
     return rows
 
 
