@@ -47,6 +47,7 @@ class Waypoint:
     gripper: float
     speed: float = 1.0  # times the episode's base speed
     wait: int = 0  # control steps to hold once there
+    tilt: tuple[float, float] = (np.pi, 0.0)  # TCP roll and pitch: pointing down unless a far target needs a tilt
 
 
 @dataclass(frozen=True)
@@ -61,6 +62,11 @@ class Style:
     def sample(rng: np.random.Generator) -> "Style":
         return Style(speed=float(rng.uniform(0.009, 0.016)), yaw_speed=float(rng.uniform(0.035, 0.05)),
                      noise=float(rng.uniform(0.0, 0.0015)))
+
+
+def wrap_to(a: float) -> float:
+    """``a`` wrapped into [-pi, pi)."""
+    return float((a + np.pi) % (2 * np.pi) - np.pi)
 
 
 class StepLimit(RuntimeError):
@@ -81,12 +87,13 @@ class Executor:
         self.target = obs[S.TCP_POS].copy()
         self.yaw = float(obs[S.TCP_EULER][2])
         self.gripper = 1.0 if obs[S.GRIPPER_ACTION] > 0 else -1.0
+        self.tilt = (np.pi, 0.0)
 
     def act(self, pos: np.ndarray, yaw: float, gripper: float) -> None:
         if self.steps >= self.max_steps:
             raise StepLimit(f"expert used all {self.max_steps} steps")
         noisy = pos + self.rng.normal(0.0, self.style.noise, 3) if self.style.noise > 0 else pos
-        action = np.array([*noisy, np.pi, 0.0, yaw, gripper])
+        action = np.array([*noisy, self.tilt[0], self.tilt[1], yaw, gripper])
         if self.before_step is not None:
             self.before_step(action)
         self.world.step(action, "absolute")
@@ -104,10 +111,14 @@ class Executor:
                 d = goal - self.target
                 dist = float(np.linalg.norm(d))
                 dyaw = goal_yaw - self.yaw
-                if dist < 1e-9 and abs(dyaw) < 1e-9:
+                if dist < 1e-9 and abs(dyaw) < 1e-9 and self.tilt == wp.tilt:
                     break
                 self.target = goal.copy() if dist <= speed else self.target + d / dist * speed
                 self.yaw += float(np.clip(dyaw, -self.style.yaw_speed, self.style.yaw_speed))
+                if self.tilt != wp.tilt:  # turn toward the waypoint's tilt at the yaw speed
+                    self.tilt = tuple(b if abs(wrap_to(b - a)) <= self.style.yaw_speed
+                                      else float(a + np.sign(wrap_to(b - a)) * self.style.yaw_speed)
+                                      for a, b in zip(self.tilt, wp.tilt))
                 self.gripper = wp.gripper
                 self.act(self.target, self.yaw, wp.gripper)
             self.gripper = wp.gripper
@@ -464,6 +475,16 @@ def plan_switch(world, rng, want_on: bool) -> list[Waypoint] | None:
             Waypoint(end, g, CLOSE, speed=0.4),
             Waypoint(end, g, OPEN, wait=3),
             Waypoint(end + [0, -0.04, 0.04], g, OPEN)]
+
+
+def start_ok(focus: str, world, state) -> bool:
+    """Whether a start state leaves room for a holding task's end (checked before its lead-in)."""
+    if focus == "place_in_drawer" and (state.scene_obs[S.DRAWER] < 0.18
+                                       or any("drawer" in state.contacts[c] for c in COLORS)):
+        return False  # closed, or a block already takes the drawer's front half
+    if focus == "place_in_slider" and not any(_compartment_free(world, s, state) for s in ("left", "right")):
+        return False
+    return True
 
 
 _REACH = {}

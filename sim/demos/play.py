@@ -73,6 +73,16 @@ class Recorder:
         self.frames.append(f)
 
 
+def planner_of(world):
+    """The experts for this world: ours, or those a world brings (sim.demos.calvin_world.CalvinWorld)."""
+    return getattr(world, "planner", experts)
+
+
+def judge_of(world):
+    """The task oracle for this world: ours (sim.oracle), or the world's own (CALVIN's for CalvinWorld)."""
+    return getattr(world, "judge", oracle.is_success)
+
+
 def run_task(world: DeskWorld, task: str, rng: np.random.Generator, recorder: Recorder | None,
              style: experts.Style | None = None) -> tuple[bool | None, int | None, str]:
     """Run ``task``'s expert from the current state.
@@ -80,9 +90,10 @@ def run_task(world: DeskWorld, task: str, rng: np.random.Generator, recorder: Re
     Returns (success, index of the first frame where it is done, reason): success is None when the
     expert finds the task infeasible here (nothing was done).
     """
+    planner, judge = planner_of(world), judge_of(world)
     for _ in range(PLAN_DRAWS):  # plans are randomised (distances, yaws): a few draws before giving up
-        plan = experts.plan(task, world, rng)
-        if plan is not None and experts.plan_reachable(world, plan):
+        plan = planner.plan(task, world, rng)
+        if plan is not None and planner.plan_reachable(world, plan):
             break
     else:
         return None, None, "infeasible"
@@ -92,7 +103,7 @@ def run_task(world: DeskWorld, task: str, rng: np.random.Generator, recorder: Re
     done_at: list[int] = []
 
     def check() -> None:
-        if not done_at and oracle.is_success(task, start, world.snapshot()):
+        if not done_at and judge(task, start, world.snapshot()):
             done_at.append(first + ex.steps)  # the frame after this many actions
 
     ex = experts.Executor(world, style, rng, before_step=(lambda a: recorder.capture(a[6])) if recorder else None,
@@ -119,7 +130,10 @@ def random_start(world: DeskWorld, rng: np.random.Generator, surface_weights: di
     Blocks go on the table more often than in CALVIN's uniform reset, so that tasks needing two
     blocks on the table (stack) are reachable in play.
     """
-    world.set_state(world.neutral_robot_obs, random_scene_obs(world.scene, rng, surface_weights or PLAY_SURFACE_WEIGHTS))
+    weights = surface_weights or PLAY_SURFACE_WEIGHTS
+    scene_obs = (world.random_scene_obs(rng, weights) if hasattr(world, "random_scene_obs")
+                 else random_scene_obs(world.scene, rng, weights))
+    world.set_state(world.neutral_robot_obs, scene_obs)
     tcp = world.robot_obs()[S.TCP_POS]
     target = tcp + rng.uniform([-0.08, -0.06, -0.04], [0.08, 0.06, 0.06])
     yaw = float(rng.uniform(np.pi / 2 - 0.5, np.pi / 2 + 0.5))
@@ -139,8 +153,9 @@ START_TRIES = 200
 
 
 def _feasible(task: str, world: DeskWorld, rng: np.random.Generator) -> bool:
-    plan = experts.plan(task, world, np.random.default_rng(rng.integers(2**31)))
-    return plan is not None and experts.plan_reachable(world, plan)
+    planner = planner_of(world)
+    plan = planner.plan(task, world, np.random.default_rng(rng.integers(2**31)))
+    return plan is not None and planner.plan_reachable(world, plan)
 
 
 def _feasible_lifts(world: DeskWorld, rng: np.random.Generator) -> list[str]:
@@ -153,10 +168,7 @@ def _start_ok(focus: str, world: DeskWorld, rng: np.random.Generator) -> bool:
     if lead is None:
         return _feasible(focus, world, rng)
     state = world.snapshot()
-    if focus == "place_in_drawer" and (state.scene_obs[S.DRAWER] < 0.18
-                                       or any("drawer" in state.contacts[c] for c in ("red", "blue", "pink"))):
-        return False  # closed, or a block already takes the drawer's front half
-    if focus == "place_in_slider" and not any(experts._compartment_free(world, s, state) for s in ("left", "right")):
+    if not planner_of(world).start_ok(focus, world, state):
         return False
     if focus in ("stack_block", "unstack_block"):  # a block to lift and another on the table to stack on
         on_table = [c for c in ("red", "blue", "pink") if state.contacts[c] == {"table"}]
