@@ -12,7 +12,9 @@ made. The env is CALVIN's play-table env (``PlayTableSimEnv``) in scene A, B, C 
 static (200 x 200) and gripper (84 x 84) cameras, its robot (the Panda with longer fingers of
 CALVIN's data collection) and its scene config; the configs are read from calvin_env's own
 ``conf/`` folder. The observations are ours: rgb_static, rgb_gripper, robot_obs (15) and
-scene_obs (24), as CALVIN defines them (depth on request). Actions as CALVIN defines them:
+scene_obs (24), as CALVIN defines them (depth on request), except that the blocks' poses always come
+in our order (red, blue, pink: sim.state), where calvin_env follows its scene config's (scene A lists
+pink, blue, red; C blue, red, pink); stored states given to reset are read in our order too. Actions as CALVIN defines them:
 relative (scaled TCP deltas in [-1, 1], euler, gripper) or absolute (TCP xyz, euler xyz, gripper),
 and ``mixed`` ({"mode": "absolute" | "relative", "action": 7 numbers}) as our env takes them. The
 judge is CALVIN's own task oracle (``calvin_env.envs.tasks.Tasks`` with its
@@ -46,13 +48,34 @@ SCENES = {"A": "calvin_scene_A", "B": "calvin_scene_B", "C": "calvin_scene_C", "
 MODES = ("absolute", "relative")
 ROBOT = ("robot/panda.yaml", "robot/panda_longer_finger.yaml")  # CALVIN's data-collection robot
 TASKS_CONFIG = "tasks/new_playtable_tasks.yaml"
-COLORS = ("red", "blue", "pink")  # scene_obs order of CALVIN's movable objects
+COLORS = ("red", "blue", "pink")  # our scene_obs order of the blocks (sim.state), in every scene
 # CALVIN's table links and objects -> our part names (sim.parts)
 LINK_PARTS = {"base_link": "desk", "plank_link": "desk", "drawer_link": "drawer_handle", "slide_link": "slider_handle",
               "button_link": "button", "switch_link": "switch", "led_link": "led", "light_link": "lightbulb"}
 OBJECT_PARTS = {"block_red": "red_block", "block_blue": "blue_block", "block_pink": "pink_block"}
 CALVIN_HELP = ("install CALVIN's simulator: pip install -e ../shared/third_party/calvin_env (or a clone of "
                "github.com/mees/calvin_env) plus its requirements (pip install -e '.[calvin]')")
+
+
+def block_permutation(object_names) -> np.ndarray:
+    """Indices into calvin_env's scene_obs that give ours: calvin_env lists the blocks in its scene
+    config's order (A: pink, blue, red; C: blue, red, pink), ours is red, blue, pink everywhere."""
+    names = list(object_names)
+    idx = list(range(6))
+    for color in COLORS:
+        j = names.index(f"block_{color}")
+        idx += list(range(6 + 6 * j, 12 + 6 * j))
+    return np.asarray(idx)
+
+
+def to_ours(scene_obs, perm: np.ndarray) -> np.ndarray:
+    return np.asarray(scene_obs, np.float64)[perm]
+
+
+def to_calvin(scene_obs, perm: np.ndarray) -> np.ndarray:
+    out = np.empty(len(perm))
+    out[perm] = np.asarray(scene_obs, np.float64)
+    return out
 
 
 def calvin_missing() -> str | None:
@@ -172,6 +195,7 @@ class CalvinEnv(gym.Env):
                                        control_freq=30)
         self.tasks = hydra.utils.instantiate(tasks)
         self.scene_cfg = scene_cfg
+        self.perm = block_permutation(o.name for o in self.env.scene.movable_objects)
         self.observation_space = spaces.Dict({
             "rgb_static": spaces.Box(0, 255, (200, 200, 3), np.uint8),
             "rgb_gripper": spaces.Box(0, 255, (84, 84, 3), np.uint8),
@@ -256,9 +280,9 @@ class CalvinEnv(gym.Env):
 
         self.task, kind, value = reset_request(options)
         if kind == "stored":
-            self.env.reset(robot_obs=np.asarray(value[0], float), scene_obs=np.asarray(value[1], float))
+            self.env.reset(robot_obs=np.asarray(value[0], float), scene_obs=to_calvin(value[1], self.perm))
         elif kind == "symbolic":
-            self.env.reset(robot_obs=None, scene_obs=self.symbolic_scene_obs(value, self.np_random))
+            self.env.reset(robot_obs=None, scene_obs=to_calvin(self.symbolic_scene_obs(value, self.np_random), self.perm))
         else:
             self.env.reset()
         self._start = self.env.get_info()
@@ -320,7 +344,7 @@ class CalvinEnv(gym.Env):
     def _observe(self, raw: dict) -> dict[str, np.ndarray]:
         obs = {"rgb_static": np.asarray(raw["rgb_obs"]["rgb_static"], np.uint8),
                "rgb_gripper": np.asarray(raw["rgb_obs"]["rgb_gripper"], np.uint8),
-               "robot_obs": np.asarray(raw["robot_obs"], np.float64), "scene_obs": np.asarray(raw["scene_obs"], np.float64)}
+               "robot_obs": np.asarray(raw["robot_obs"], np.float64), "scene_obs": to_ours(raw["scene_obs"], self.perm)}
         if self.depth:
             obs["depth_static"] = np.asarray(raw["depth_obs"]["depth_static"], np.float32)
             obs["depth_gripper"] = np.asarray(raw["depth_obs"]["depth_gripper"], np.float32)

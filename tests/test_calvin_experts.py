@@ -104,3 +104,28 @@ def test_recorded_frames_carry_calvins_cameras(world_d):
     f = rec.frames[0]
     assert f.rgb_static.shape == (200, 200, 3) and f.rgb_gripper.shape == (84, 84, 3)
     assert not np.array_equal(rec.frames[0].rgb_gripper, rec.frames[len(rec.frames) // 2].rgb_gripper)
+
+
+def test_block_poses_come_in_our_order_in_every_scene():
+    """calvin_env's scene A lists its blocks pink, blue, red: our scene_obs is red, blue, pink there too."""
+    from sim import state as S
+    from sim.calvin import CalvinEnv
+    from sim.demos.calvin_world import CalvinWorld
+
+    w = CalvinWorld("A")
+    env = CalvinEnv("A")
+    try:
+        assert [o.name for o in w.e.scene.movable_objects][0] == "block_pink"
+        for color in ("red", "blue", "pink"):
+            pos = w.p.getBasePositionAndOrientation(w.block_uid(color), physicsClientId=w.cid)[0]
+            assert np.allclose(w.scene_obs()[S.block_slice(color)][:3], pos)
+        obs = w.scene_obs()
+        obs[S.block_slice("red")][:2] = [0.1, -0.1]
+        w.set_state(None, obs)
+        assert np.allclose(w.p.getBasePositionAndOrientation(w.block_uid("red"), physicsClientId=w.cid)[0][:2], [0.1, -0.1], atol=1e-3)
+        o, _ = env.reset(seed=0, options={"symbolic": 0})  # red and blue on the table, pink in the left compartment
+        box = env.scene_cfg.surfaces["slider_left"]
+        assert box[0][0] <= o["scene_obs"][S.block_slice("pink")][0] <= box[1][0]
+    finally:
+        w.close()
+        env.close()

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sim import state as S
-from sim.calvin import COLORS, CalvinEnv
+from sim.calvin import COLORS, CalvinEnv, to_calvin, to_ours
 from sim.world import PhysicsBlowUp
 
 # CALVIN's table links -> the surface names our experts and oracle use
@@ -349,11 +349,12 @@ class CalvinWorld:
         return np.asarray(self.e.robot.get_observation()[0], np.float64)
 
     def scene_obs(self) -> np.ndarray:
-        return np.asarray(self.e.scene.get_obs(), np.float64)
+        """In our order of the blocks (red, blue, pink), whatever the scene config's."""
+        return to_ours(self.e.scene.get_obs(), self.env.perm)
 
     def set_state(self, robot_obs, scene_obs) -> None:
         """Put the scene (and the robot, None for its initial pose) in a stored state."""
-        self.e.scene.reset(None if scene_obs is None else np.asarray(scene_obs, float))
+        self.e.scene.reset(None if scene_obs is None else to_calvin(scene_obs, self.env.perm))
         self.e.robot.reset(None if robot_obs is None else np.asarray(robot_obs, float))
         self.p.stepSimulation(physicsClientId=self.cid)
         self._steps += 1
