@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 DEFAULT_DATA = "data/calvin_like"
+CALVIN_DATA = "data/calvin_env"  # --env calvin's default: recorded in calvin_env (python -m sim.demos.collect --env calvin)
 RESULT_FILE = "episodes.jsonl"
 STALE_FILE = "episodes.rerouted.jsonl"  # rows set aside because the router now routes them otherwise
 SUMMARY_EVERY = 20  # episodes between partial summaries
@@ -171,7 +172,8 @@ def parser() -> argparse.ArgumentParser:
                     help="ablation only: allow searching the live scene's own windows (not zero-shot)")
     ap.add_argument("--instructions", default="test", choices=("test", "train"),
                     help="phrasings drawn for the episodes: test (held out, default) or train (validation runs)")
-    ap.add_argument("--data", default=DEFAULT_DATA, help=f"data-set folder (default {DEFAULT_DATA}, built if missing)")
+    ap.add_argument("--data", help=f"data-set folder (default {DEFAULT_DATA}, built if missing; with --env calvin "
+                    f"{CALVIN_DATA}, recorded by python -m sim.demos.collect --env calvin --out {CALVIN_DATA})")
     ap.add_argument("--build-data", action="store_true",
                     help="build the default data-set preset at --data when it does not exist")
     ap.add_argument("--out", help="run folder (default runs/eval/<segmenter>-<protocol>-<search>-seed<seed>)")
@@ -302,10 +304,22 @@ def main(argv=None) -> int:
         shift = load_shift(args.shift)
     except ValueError as e:
         return _fail(f"--shift: {e}")
+    if args.data is None:
+        args.data = CALVIN_DATA if args.env == "calvin" else DEFAULT_DATA
     data = Path(args.data)
+    if args.env == "calvin" and not (data / "training").is_dir():
+        return _fail(f"--data {args.data}: no data set recorded in calvin_env there. Record one with python -m "
+                     f"sim.demos.collect --env calvin --out {args.data} (real CALVIN data: give its task_ABC_D folder)")
     if not _is_default_data(data) and not args.build_data and not (data.is_dir() and any(data.iterdir())):
         return _fail(f"--data {args.data}: no data set there. Build one with python -m sim.demos.collect --out {args.data} "
                      f"(or pass --build-data to build the default preset there); the default data set is {DEFAULT_DATA}")
+    if (data / "training").is_dir():
+        from sim.dataset import dataset_env
+
+        recorded = dataset_env(data / "training")
+        if recorded != args.env:
+            return _fail(f"--data {args.data} was recorded in {recorded} but --env is {args.env}: the search would copy "
+                         f"another simulator's actions (record one with python -m sim.demos.collect --env {args.env})")
     if learned and scene in policy_identity["scenes"] and not args.search_live_scene:
         return _fail(f"--weights {args.weights} were trained on scene {scene} (scenes "
                      f"{', '.join(policy_identity['scenes'])}): running there is not zero-shot (pass --search-live-scene "

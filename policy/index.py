@@ -126,9 +126,39 @@ def _segment_window(split, segmenter, window, seg_world) -> dict[str, np.ndarray
     return out
 
 
+class _CalvinSegWorld:
+    """Ground-truth part ids of a stored state rendered in calvin_env (for a data set recorded there)."""
+
+    def __init__(self, scene: str) -> None:
+        from sim.calvin import CalvinEnv
+
+        self.env = CalvinEnv(scene, action_mode="mixed", segmentation=True)
+        self.obs = None
+
+    def set_state(self, robot_obs, scene_obs) -> None:
+        self.obs, _ = self.env.reset(options={"robot_obs": robot_obs, "scene_obs": scene_obs})
+
+    def render_static(self, segmentation: bool = True) -> dict:
+        return {"seg": self.obs["seg_static"]}
+
+    def render_gripper(self, segmentation: bool = True) -> dict:
+        return {"seg": self.obs["seg_gripper"]}
+
+    def close(self) -> None:
+        self.env.close()
+
+
+def _seg_world(env: str, scene: str):
+    if env == "calvin":
+        return _CalvinSegWorld(scene)
+    from sim.world import DeskWorld
+
+    return DeskWorld(scene)
+
+
 def _build_chunk(args) -> int:
     """Worker: segment the windows of one chunk and write them to ``path`` (atomically)."""
-    split_dir, spec, scene_of, windows, path = args
+    split_dir, spec, scene_of, windows, path, env = (*args, "calvin-like")[:6]
     import torch
 
     torch.set_num_threads(1)
@@ -142,10 +172,8 @@ def _build_chunk(args) -> int:
     for w in windows:
         seg_world = None
         if "seg" in segmenter.requirements.inputs:
-            from sim.world import DeskWorld
-
             scene = scene_of[w.start]
-            seg_world = worlds.get(scene) or worlds.setdefault(scene, DeskWorld(scene))
+            seg_world = worlds.get(scene) or worlds.setdefault(scene, _seg_world(env, scene))
         parts.append(_segment_window(split, segmenter, w, seg_world))
     for world in worlds.values():
         world.close()
@@ -218,11 +246,12 @@ def build_index(data_root: str | os.PathLike, segmenter_spec: str, *, tasks=None
     system every node sees)."""
     from segmenters.registry import from_spec
     from sim.cache import cache_dir
-    from sim.dataset import CalvinSplit
+    from sim.dataset import CalvinSplit, dataset_env
     from sim.scene_spec import load_scene
     from sim.tasks import TASKS
 
     split_dir = Path(data_root) / "training"
+    env = dataset_env(split_dir)
     split = CalvinSplit(split_dir)
     segmenter = from_spec(segmenter_spec)
     ident = segmenter_identity(segmenter)
@@ -251,7 +280,12 @@ def build_index(data_root: str | os.PathLike, segmenter_spec: str, *, tasks=None
     by_task = {t: [w for w in every if w.task == t] for t in chosen}
     windows = [w for t in chosen for w in by_task[t]]
     scenes = sorted({w.scene for w in every})
-    scene_sizes = {s: load_scene(s).block_sizes for s in scenes}
+    if env == "calvin":  # recorded in calvin_env: its scenes' blocks
+        from sim.calvin import block_sizes
+
+        scene_sizes = {s: block_sizes(s) for s in scenes}
+    else:
+        scene_sizes = {s: load_scene(s).block_sizes for s in scenes}
     partial = root / f"{key}.partial"
     partial.mkdir(parents=True, exist_ok=True)
     scene_of = {w.start: w.scene for w in windows}
@@ -261,7 +295,7 @@ def build_index(data_root: str | os.PathLike, segmenter_spec: str, *, tasks=None
             path = partial / f"{t}-{c:04d}.npz"
             chunks.append(path)
             if not path.is_file():
-                jobs.append((str(split_dir), segmenter_spec, scene_of, by_task[t][lo:lo + CHUNK_WINDOWS], path))
+                jobs.append((str(split_dir), segmenter_spec, scene_of, by_task[t][lo:lo + CHUNK_WINDOWS], path, env))
     from tqdm import tqdm
 
     bar = tqdm(total=len(windows), initial=len(windows) - sum(len(j[3]) for j in jobs), unit="window",

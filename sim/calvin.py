@@ -78,6 +78,18 @@ def to_calvin(scene_obs, perm: np.ndarray) -> np.ndarray:
     return out
 
 
+def block_sizes(scene: str) -> dict[str, str]:
+    """Each block's size class (small, middle, big) in calvin_env's ``scene``, from its scene config's URDF names."""
+    from omegaconf import OmegaConf
+
+    cfg = OmegaConf.load(conf_dir() / "scene" / f"{SCENES[check_scene(scene)]}.yaml")
+    out = {}
+    for name, obj in cfg.objects.movable_objects.items():
+        size = Path(str(obj.file)).stem.split("_")[-1]
+        out[name.split("_")[1]] = size
+    return out
+
+
 def calvin_missing() -> str | None:
     """Why calvin_env cannot be used here (None when it can)."""
     import importlib.util

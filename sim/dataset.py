@@ -175,6 +175,15 @@ def add_embeddings(split_dir: Path, encode) -> None:
 CALVIN_SCENE_PREFIX = "calvin_scene_"
 
 
+def dataset_env(split_dir: str | os.PathLike) -> str:
+    """Which simulator a split was recorded in: ``calvin-like`` (our look-alike) or ``calvin``
+    (calvin_env: our collector's --env calvin, or real CALVIN data, which has no manifest)."""
+    path = Path(split_dir) / MANIFEST
+    if not path.is_file():
+        return "calvin"
+    return str(json.loads(path.read_text())["settings"].get("env", "calvin-like"))
+
+
 def scene_label(name) -> str:
     """A scene name of a split's scene_info: real CALVIN's ``calvin_scene_A`` is ``A``; ours stay as they are."""
     name = str(name)

@@ -448,12 +448,24 @@ def plan_switch(world, rng, want_on: bool) -> list[Waypoint] | None:
 
 
 # ---------------------------------------------------------------- the planner interface
+SHELF_DEPTH = 0.07  # m: a block held across x must be no longer than this along y to stand in a compartment
+
+
+def lead_in_lifts(focus: str, lifts: list[str], world) -> list[str]:
+    """The lifts that may lead into ``focus``: a place in the shelf needs a block that fits it as the
+    hand holds it (8 cm blocks do not: held across their 4 cm side they stand 8 cm deep)."""
+    if focus != "place_in_slider":
+        return lifts
+    return [t for t in lifts if block_size(world, t.split("_")[1])[0] <= SHELF_DEPTH]
+
+
 def start_ok(focus: str, world, state) -> bool:
     """Whether a start state leaves room for a holding task's end (checked before its lead-in)."""
     if focus == "place_in_drawer":
         return state.scene_obs[S.DRAWER] >= 0.15 and not any("drawer" in state.contacts[c] for c in COLORS)
     if focus == "place_in_slider":
-        return bool(_free_compartments(world, state, ""))
+        return bool(_free_compartments(world, state, "")) and any(
+            block_size(world, c)[0] <= SHELF_DEPTH and state.contacts[c] == {"table"} for c in COLORS)
     return True
 
 

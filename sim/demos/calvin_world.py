@@ -321,7 +321,7 @@ class CalvinWorld:
         self.e = self.env.env
         self.p, self.cid = self.e.p, self.e.cid
         self.name = scene
-        self.scene = _SceneName(f"calvin_{scene}")
+        self.scene = _SceneName(f"calvin_scene_{scene}")  # CALVIN's own name (sim.dataset reads it as the letter)
         self._uid_name = {obj.uid: obj.name.split("_")[1] + "_block" for obj in self.e.scene.movable_objects}
         self._block_uid = {obj.name.split("_")[1]: obj.uid for obj in self.e.scene.movable_objects}
         t = self.e.scene.fixed_objects[0].uid

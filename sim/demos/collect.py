@@ -25,6 +25,7 @@ import numpy as np
 
 from sim.tasks import TASKS
 
+ENVS = ("calvin-like", "calvin")
 PRESETS = {
     # what the main job builds: about 15 minutes on a 2-core machine
     "default": dict(train_scenes=("A", "B", "C"), val_scenes=("D",), per_task=2, val_per_task=10, extra_tasks=1,
@@ -48,10 +49,13 @@ class Settings:
     seed: int
     depth: bool = False
     instructions: str = field(default="", compare=False)  # fingerprinted separately
+    env: str = "calvin-like"  # or "calvin": recorded in calvin_env's own scenes (sim.demos.calvin_world)
 
     def as_dict(self) -> dict:
         d = asdict(self)
         d["train_scenes"], d["val_scenes"], d["tasks"] = list(self.train_scenes), list(self.val_scenes), list(self.tasks)
+        if d["env"] == "calvin-like":  # the look-alike's data sets keep the identity they had before calvin_env came
+            del d["env"]
         return d
 
 
@@ -127,6 +131,26 @@ def _seed(settings: Settings, unit: Unit) -> np.random.SeedSequence:
                                    0 if unit.split == "training" else 1])
 
 
+def _world(env: str, scene: str):
+    """A fresh world for one recording (a used one does not step exactly like a new one)."""
+    if env == "calvin":
+        from sim.demos.calvin_world import CalvinWorld
+
+        old = _WORLDS.pop(("calvin", scene), None)
+        if old is not None:
+            old.close()
+        world = _WORLDS[("calvin", scene)] = CalvinWorld(scene)
+        return world
+    from sim.world import DeskWorld
+
+    world = _WORLDS.get(scene)
+    if world is None:
+        world = _WORLDS[scene] = DeskWorld(scene)
+    else:  # see DeskWorld.renew: a new client
+        world.renew()
+    return world
+
+
 def run_unit(args) -> dict:
     """Worker: record one unit into ``staging`` and return its metadata (no images cross processes);
     with ``staging=None`` (Ray workers, which may not share this disk) the frames come back too, as
@@ -135,13 +159,8 @@ def run_unit(args) -> dict:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     from sim.dataset import frame_arrays, frame_file_bytes, frames_digest, write_frame
     from sim.demos.play import record_session
-    from sim.world import DeskWorld
 
-    world = _WORLDS.get(unit.scene)
-    if world is None:
-        world = _WORLDS[unit.scene] = DeskWorld(unit.scene)
-    else:  # a used world does not step exactly like a new one (see DeskWorld.renew); a new client does
-        world.renew()
+    world = _world(settings.env, unit.scene)
     rng = np.random.default_rng(_seed(settings, unit))
     t0 = time.perf_counter()
     rec = record_session(world, rng, unit.focus, extra_tasks=settings.extra_tasks if unit.split == "training" else 0,
@@ -265,6 +284,8 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--address", help="Ray cluster address (with --executor ray; default: start a local Ray)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--depth", action="store_true", help="also store depth images")
+    ap.add_argument("--env", default="calvin-like", help="calvin-like (our look-alike, default) or calvin (calvin_env's "
+                    "own scenes A-D, optional: see sim.calvin; CALVIN's camera sizes and scene names)")
     ap.add_argument("--instructions", help="train instruction set (JSON task -> phrasings; default: lang/data/train.json)")
     ap.add_argument("--no-embed", action="store_true", help="do not compute language/emb")
     return ap
@@ -290,9 +311,21 @@ def parse_args(argv=None) -> tuple[argparse.Namespace, Settings]:
     for t in p["tasks"]:
         if t not in TASKS:
             ap.error(f"unknown task {t!r}; choose from: {', '.join(TASKS)}")
+    if args.env not in ENVS:
+        ap.error(f"--env {args.env!r}: choose one of {', '.join(ENVS)}")
+    if args.env == "calvin":
+        from sim.calvin import calvin_missing
+
+        if calvin_missing():
+            ap.error(f"--env calvin: {calvin_missing()}")
     for s in (*p["train_scenes"], *p["val_scenes"]):
         try:
-            load_scene(s)
+            if args.env == "calvin":
+                from sim.calvin import check_scene
+
+                check_scene(s)
+            else:
+                load_scene(s)
         except (ValueError, FileNotFoundError) as e:
             ap.error(str(e))
     if set(p["train_scenes"]) & set(p["val_scenes"]):
@@ -309,7 +342,7 @@ def parse_args(argv=None) -> tuple[argparse.Namespace, Settings]:
     path = Path(args.instructions) if args.instructions else default_instructions_path()
     if path is None:
         ap.error("no instruction set found (lang/data/train.json); give --instructions PATH")
-    settings = Settings(seed=args.seed, depth=args.depth, instructions=str(path), **p)
+    settings = Settings(seed=args.seed, depth=args.depth, instructions=str(path), env=args.env, **p)
     return args, settings
 
 

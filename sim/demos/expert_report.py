@@ -26,12 +26,25 @@ GOAL_SUCCESS = 0.95
 GOAL_REPLAY = 0.99
 
 
-def run_one(scene: str, focus: str, rep: int, seed: int, world=None) -> dict:
-    from sim.demos.play import record_session
-    from sim.demos.replay import replay_recording_window
+ENVS = ("calvin-like", "calvin")
+
+
+def make_world(scene: str, env: str = "calvin-like"):
+    """Our look-alike's world, or with ``env="calvin"`` calvin_env's (sim.demos.calvin_world)."""
+    if env == "calvin":
+        from sim.demos.calvin_world import CalvinWorld
+
+        return CalvinWorld(scene)
     from sim.world import DeskWorld
 
-    world = world or DeskWorld(scene)
+    return DeskWorld(scene)
+
+
+def run_one(scene: str, focus: str, rep: int, seed: int, world=None, env: str = "calvin-like") -> dict:
+    from sim.demos.play import record_session
+    from sim.demos.replay import replay_recording_window
+
+    world = world or make_world(scene, env)
     rng = np.random.default_rng(np.random.SeedSequence([seed, ord(scene[0]), TASKS.index(focus), rep, 7]))
     t0 = time.perf_counter()
     rec = record_session(world, rng, focus, extra_tasks=0, render=False)
@@ -47,11 +60,13 @@ def run_one(scene: str, focus: str, rep: int, seed: int, world=None) -> dict:
 
 def _worker(args):
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    from sim.world import DeskWorld
-
-    scene, jobs, seed = args
-    world = DeskWorld(scene)
-    return [run_one(scene, focus, rep, seed, world) for focus, rep in jobs]
+    scene, jobs, seed, env = (*args, "calvin-like")[:4]
+    world = make_world(scene, env)
+    try:
+        return [run_one(scene, focus, rep, seed, world) for focus, rep in jobs]
+    finally:
+        if env == "calvin":
+            world.close()
 
 
 def load_rows(path: Path) -> list[dict]:
@@ -91,9 +106,12 @@ def summarise(rows: list[dict], scenes: list[str]) -> dict:
             "dead_ends": dead_ends}
 
 
-def report(s: dict, command: str, dataset: Path | None, seconds: float, timed: Path | None = None) -> str:
+def report(s: dict, command: str, dataset: Path | None, seconds: float, timed: Path | None = None,
+           env: str = "calvin-like", figure_name: str = "experts_replay.png") -> str:
     scenes = s["scenes"]
-    lines = ["# Scripted experts", "", f"Command: `{command}`", "",
+    title = "# Scripted experts" if env == "calvin-like" else "# Scripted experts in calvin_env (CALVIN's own simulator)"
+    judge = "our oracle (sim.oracle)" if env == "calvin-like" else "CALVIN's own task oracle (calvin_env's Tasks)"
+    lines = [title, "", f"Command: `{command}`", "", f"Judge: {judge}.", "",
              "Each cell: successes / attempts of the task's expert (attempted as the focus of a recording or as a lead-in "
              "to one, e.g. a lift before a place), over seeded random start states. Goal: at least "
              f"{GOAL_SUCCESS:.0%} in every cell. Lengths are the annotated windows' frames (median / max).", "",
@@ -125,7 +143,7 @@ def report(s: dict, command: str, dataset: Path | None, seconds: float, timed: P
               "(`rel_actions` in relative mode, `actions` in absolute mode), judged by the oracle again "
               f"(30 extra steps of holding still allowed). Goal: at least {GOAL_REPLAY:.0%}.", "",
               f"- relative: {rel}/{n} ({rel / max(n, 1):.1%})", f"- absolute: {ab}/{n} ({ab / max(n, 1):.1%})", "",
-              "![replay consistency per task](experts_replay.png)", ""]
+              f"![replay consistency per task]({figure_name})", ""]
     if dataset is not None:
         summ = dataset / "summary.json"
         if summ.is_file():
@@ -168,7 +186,8 @@ def figure(s: dict, path: Path) -> None:
 NOTES = "<!-- notes below this line are kept when sim.demos.expert_report rewrites the file -->"
 
 
-def as_json(s: dict, command: str, dataset: Path | None, seconds: float, timed: Path | None = None) -> dict:
+def as_json(s: dict, command: str, dataset: Path | None, seconds: float, timed: Path | None = None,
+            env: str = "calvin-like") -> dict:
     """Everything the report prints, as plain JSON: per task and scene the successes, attempts and
     failure reasons, window lengths, replay counts, dead ends, the data set and the timed build."""
     cells = {}
@@ -178,7 +197,7 @@ def as_json(s: dict, command: str, dataset: Path | None, seconds: float, timed: 
     lengths = {}
     for (task, scene), ls in sorted(s["lengths"].items()):
         lengths.setdefault(task, {})[scene] = {"n": len(ls), "median": float(np.median(ls)), "max": int(max(ls))}
-    out = {"command": command, "scenes": list(s["scenes"]), "goal_success": GOAL_SUCCESS, "goal_replay": GOAL_REPLAY,
+    out = {"command": command, "env": env, "scenes": list(s["scenes"]), "goal_success": GOAL_SUCCESS, "goal_replay": GOAL_REPLAY,
            "cells": cells, "window_lengths": lengths,
            "replay": {t: {"relative": v[0], "absolute": v[1], "windows": v[2]} for t, v in sorted(s["replay"].items())},
            "dead_ends": [{"task": t, "scene": sc, "recordings": n} for (t, sc), n in sorted(s["dead_ends"].items())],
@@ -195,11 +214,13 @@ def main(argv=None) -> int:
 
     ap = argparse.ArgumentParser(prog="python -m sim.demos.expert_report", description=__doc__.splitlines()[0])
     ap.add_argument("--scenes", default="A,B,C,D")
+    ap.add_argument("--env", default="calvin-like", help="calvin-like (our look-alike, default) or calvin (calvin_env, "
+                    "optional: its scenes A-D; writes results/calvin_experts.md unless --out says otherwise)")
     ap.add_argument("--attempts", type=int, default=20, help="focus recordings per task and scene (default 20)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
-    ap.add_argument("--work", default="runs/expert_report", help="folder for the resumable JSONL of results")
-    ap.add_argument("--out", default="results/experts.md")
+    ap.add_argument("--work", help="folder for the resumable JSONL of results (default runs/expert_report[_calvin])")
+    ap.add_argument("--out", help="the report (default results/experts.md; with --env calvin results/calvin_experts.md)")
     ap.add_argument("--dataset", help="a data set made by sim.demos.collect, to report its size and generation time")
     ap.add_argument("--timed", help="summary.json of a build of the default preset timed on a quiet machine")
     args = ap.parse_args(argv)
@@ -211,12 +232,22 @@ def main(argv=None) -> int:
             ap.error(f"--timed {args.timed!r}: not a readable summary.json of sim.demos.collect ({e})")
         if missing:
             ap.error(f"--timed {args.timed!r}: a summary.json of sim.demos.collect has {', '.join(missing)}; this one has not")
+    if args.env not in ENVS:
+        ap.error(f"--env {args.env!r}: choose one of {', '.join(ENVS)}")
     scenes = [s.strip() for s in args.scenes.split(",") if s.strip()]
+    calvin = args.env == "calvin"
+    if calvin:
+        from sim.calvin import calvin_missing, check_scene
+
+        if calvin_missing():
+            ap.error(f"--env calvin: {calvin_missing()}")
     for sc in scenes:
         try:
-            load_scene(sc)
+            check_scene(sc) if calvin else load_scene(sc)
         except (ValueError, FileNotFoundError) as e:
             ap.error(str(e))
+    args.work = args.work or ("runs/expert_report_calvin" if calvin else "runs/expert_report")
+    args.out = args.out or ("results/calvin_experts.md" if calvin else "results/experts.md")
     if args.attempts < 1:
         ap.error(f"--attempts must be >= 1, got {args.attempts}")
     work = Path(args.work)
@@ -236,7 +267,7 @@ def main(argv=None) -> int:
         for sc in scenes:
             jobs = [(f, r) for s_, f, r in todo if s_ == sc and r == rep]
             for i in range(0, len(jobs), 17):
-                batches.append((sc, jobs[i:i + 17], args.seed))
+                batches.append((sc, jobs[i:i + 17], args.seed, args.env))
     bar = tqdm(total=len(todo), desc="expert recordings", unit="rec")
     with open(rows_path, "a") as fh:
         def write(batch_rows):
@@ -260,17 +291,18 @@ def main(argv=None) -> int:
     s = summarise(rows, scenes)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    figure(s, out.with_name("experts_replay.png"))
+    figure_name = f"{out.stem}_replay.png"
+    figure(s, out.with_name(figure_name))
     total_seconds = sum(r["seconds"] for r in rows)
     command = "python -m sim.demos.expert_report " + " ".join(argv if argv is not None else sys.argv[1:])
     from sim.cache import atomic_write_text
 
     text = report(s, command.strip(), Path(args.dataset) if args.dataset else None, total_seconds,
-                  Path(args.timed) if args.timed else None)
+                  Path(args.timed) if args.timed else None, env=args.env, figure_name=figure_name)
     if out.is_file() and NOTES in out.read_text():  # hand-written notes below the marker are kept
         text = text.rstrip() + "\n\n" + NOTES + out.read_text().split(NOTES, 1)[1]
     payload = as_json(s, command.strip(), Path(args.dataset) if args.dataset else None, total_seconds,
-                      Path(args.timed) if args.timed else None)
+                      Path(args.timed) if args.timed else None, env=args.env)
     atomic_write_text(out.with_suffix(".json"), json.dumps(payload, indent=1) + "\n")
     atomic_write_text(out, text)
     print(f"wrote {out} ({len(rows)} recordings; {time.perf_counter() - t0:.0f} s this run)")

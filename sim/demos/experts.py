@@ -487,6 +487,11 @@ def start_ok(focus: str, world, state) -> bool:
     return True
 
 
+def lead_in_lifts(focus: str, lifts: list[str], world) -> list[str]:
+    """The lifts that may lead into ``focus`` (here: every feasible one)."""
+    return lifts
+
+
 _REACH = {}
 
 

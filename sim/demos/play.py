@@ -173,7 +173,7 @@ def _start_ok(focus: str, world: DeskWorld, rng: np.random.Generator) -> bool:
     if focus in ("stack_block", "unstack_block"):  # a block to lift and another on the table to stack on
         on_table = [c for c in ("red", "blue", "pink") if state.contacts[c] == {"table"}]
         return len(on_table) >= 2 and any(_feasible(f"lift_{c}_block_table", world, rng) for c in on_table)
-    return bool(_feasible_lifts(world, rng))
+    return bool(planner_of(world).lead_in_lifts(focus, _feasible_lifts(world, rng), world))
 
 
 def _surface_weights(focus: str) -> dict[str, float]:
@@ -221,6 +221,7 @@ def record_session(world: DeskWorld, rng: np.random.Generator, focus: str, extra
                 lifts = _feasible_lifts(world, rng)
                 if focus in ("stack_block", "unstack_block"):
                     lifts = [t for t in lifts if t.endswith("_table")]
+                lifts = planner_of(world).lead_in_lifts(focus, lifts, world)
                 task = str(rng.choice(lifts)) if lifts else None
         elif extras < extra_tasks:
             task, extras = random_feasible_task(world, rng), extras + 1

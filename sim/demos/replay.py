@@ -22,6 +22,7 @@ def replay_actions(world: DeskWorld, task: str, robot_obs: np.ndarray, scene_obs
     """
     if mode not in ACTION_KEYS:
         raise ValueError(f"unknown replay mode {mode!r}; choose one of: {', '.join(ACTION_KEYS)}")
+    judge = getattr(world, "judge", oracle.is_success)  # a calvin_env world brings CALVIN's own oracle
     world.set_state(robot_obs, scene_obs)
     start = world.snapshot()
     actions = list(actions)
@@ -33,7 +34,7 @@ def replay_actions(world: DeskWorld, task: str, robot_obs: np.ndarray, scene_obs
             world.step(np.clip(a, -1, 1) if mode == "relative" else a, mode)
         except PhysicsBlowUp:
             return False, None
-        if oracle.is_success(task, start, world.snapshot()):
+        if judge(task, start, world.snapshot()):
             return True, t + 1
     return False, None
 

@@ -1,0 +1,64 @@
+"""Data sets recorded in calvin_env (python -m sim.demos.collect --env calvin) and the search over them.
+
+They need calvin_env (not on PyPI: pip install -e ../shared/third_party/calvin_env and its
+requirements); without it they are skipped, saying why."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from sim.calvin import calvin_missing
+
+pytestmark = pytest.mark.skipif(calvin_missing() is not None, reason=f"calvin_env unavailable: {calvin_missing()}")
+
+
+@pytest.fixture(scope="module")
+def calvin_data(tmp_path_factory):
+    from sim.demos.collect import main
+
+    out = tmp_path_factory.mktemp("calvin_data") / "data"
+    assert main(["--env", "calvin", "--out", str(out), "--preset", "tiny", "--tasks", "turn_on_led", "--workers", "1",
+                 "--no-embed"]) == 0
+    return out
+
+
+def test_the_collector_records_calvins_layout_cameras_and_scene_names(calvin_data):
+    from sim.dataset import CalvinSplit, dataset_env
+
+    man = json.loads((calvin_data / "training" / "manifest.json").read_text())
+    assert man["settings"]["env"] == "calvin" and dataset_env(calvin_data / "training") == "calvin"
+    info = np.load(calvin_data / "training" / "scene_info.npy", allow_pickle=True).item()
+    assert list(info) == ["calvin_scene_A"]  # CALVIN's own names in scene_info.npy
+    split = CalvinSplit(calvin_data / "training")
+    assert [(w.task, w.scene) for w in split.windows] == [("turn_on_led", "A")]
+    f = split.frame(split.windows[0].start, ("rgb_static", "rgb_gripper", "robot_obs", "scene_obs"))
+    assert f["rgb_static"].shape == (200, 200, 3) and f["rgb_gripper"].shape == (84, 84, 3)
+    assert CalvinSplit(calvin_data / "validation").windows[0].scene == "D"
+
+
+def test_a_look_alike_data_set_is_refused_in_calvin_env_and_the_other_way(calvin_data, tmp_path, capsys):
+    from policy.eval import main
+
+    with pytest.raises(SystemExit) as e:
+        main(["--env", "calvin-like", "--data", str(calvin_data), "--segmenter", "hsv", "--routing", "task",
+              "--tasks", "turn_on_led", "--episodes", "1", "--out", str(tmp_path / "a")])
+    assert e.value.code == 2 and "recorded in calvin but --env is calvin-like" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as e:
+        main(["--env", "calvin", "--data", str(tmp_path / "missing"), "--segmenter", "hsv", "--routing", "task",
+              "--episodes", "1", "--out", str(tmp_path / "b")])
+    assert e.value.code == 2 and "sim.demos.collect --env calvin" in capsys.readouterr().err
+    assert not (tmp_path / "missing").exists()
+
+
+def test_the_oracle_index_of_a_calvin_data_set_is_rendered_in_calvin_env(calvin_data, tmp_path):
+    from policy.index import build_index
+
+    index = build_index(calvin_data, "oracle", workers=1, cache=tmp_path / "index", quiet=True)
+    w = index.windows[0]
+    assert w.task == "turn_on_led" and w.scene == "A"
+    area = np.load(index.folder / "static_area.npy")
+    # the button is seen in (nearly) every frame of the window, at its size in CALVIN's 200 x 200 view
+    assert (area[w.row:w.row + w.length] > 20).mean() > 0.9
