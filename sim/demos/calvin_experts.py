@@ -24,6 +24,7 @@ import numpy as np
 
 from sim import state as S
 from sim.calvin import COLORS
+from sim.demos.calvin_world import _hand_band
 from sim.demos.experts import CLOSE, OPEN, Executor, StepLimit, Style, Waypoint  # noqa: F401 - re-exported
 from sim.tasks import check_task
 
@@ -190,7 +191,10 @@ def plan_place(world, rng, where: str) -> list[Waypoint] | None:
             return None
         for _ in range(12):
             x0, x1, y0, y1 = free[rng.integers(len(free))]
-            target = np.array([rng.uniform(x0 + 0.03, x1 - 0.03), rng.uniform(y0 + 0.01, y1 - 0.01), g.shelf_z + half])
+            lo, hi = _hand_band(g, state.scene_obs[S.SLIDER], x0 + 0.02, x1 - 0.02)
+            if lo > hi:
+                continue
+            target = np.array([rng.uniform(lo, hi), 0.5 * (y0 + y1), g.shelf_z + half])
             if _release_clear(world, color, target, yaw):
                 return _release(world, color, target, yaw)
         return None
@@ -304,7 +308,8 @@ def plan_push(world, rng, color: str, direction: str) -> list[Waypoint] | None:
     z = g.table_z + PUSH_HEIGHT
     start = np.array([pos[0] - s * (_half_extent(world, color, 0) + 0.025), pos[1], z])
     end = np.array([start[0] + s * (dist + 0.02), pos[1], z])
-    yaw = _across_x(world)
+    # the closed fingers' wide face (6 cm, along their closing axis) toward the block: they close along y
+    yaw = _nearest([0.0, np.pi], tcp_yaw(world))[0]
     if not all(world.hand_clear(p_, yaw, open_=False, ignore=(color,)) for p_ in (start, end)):
         return None
     return [_up(world, CLOSE), Waypoint(np.array([start[0], start[1], TRAVEL_Z]), yaw, CLOSE),

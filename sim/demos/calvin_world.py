@@ -32,7 +32,9 @@ LINK_SURFACE = {"base_link": "table", "plank_link": "slider_shelf", "drawer_link
 JOINTS = {"slider": "base__slide", "drawer": "base__drawer", "button": "base__button", "switch": "base__switch"}
 PROBE_STEP = 0.005  # m between probe rays
 FAR = np.array([0.0, 0.0, -5.0])
-SHELF_YAW = 0.1  # rad: how far a block on the shelf turns from square  # where blocks wait while the table is probed
+SHELF_YAW = 0.1  # rad: how far a block on the shelf turns from square
+DOOR_AT_END = 0.5  # how often a random start has the sliding door at one of its ends
+HAND_HALF_LENGTH = 0.11  # m: half the Panda hand's length along its fingers' closing axis, with a little room  # where blocks wait while the table is probed
 
 
 @dataclass(eq=False)
@@ -172,6 +174,8 @@ class CalvinGeometry:
         self.table_z = self._top("base_link", *tb.centre[:2])
         shelf = self.surfaces["slider_left"]
         self.shelf_z = self._top("plank_link", *shelf.centre[:2])
+        plank = self.aabb("plank_link")
+        self.shelf_span = (float(plank.lo[0]), float(plank.hi[0]))  # x between the cabinet's side walls
         self.drawer_floor_z = self._drawer_floor()
 
     def _drawer_floor(self) -> float:
@@ -223,6 +227,17 @@ class CalvinGeometry:
         return self._front_y
 
 
+def _hand_band(g: "CalvinGeometry", door_q: float, x0: float, x1: float) -> tuple[float, float]:
+    """The part of [x0, x1] on the shelf where a hand pointing down clears the side walls and the door."""
+    lo, hi = max(x0, g.shelf_span[0] + HAND_HALF_LENGTH), min(x1, g.shelf_span[1] - HAND_HALF_LENGTH)
+    d0, d1 = g.door_span(door_q)
+    if d1 + HAND_HALF_LENGTH > lo and d0 - HAND_HALF_LENGTH < hi:  # the door's reach overlaps: keep the larger side
+        left = (lo, min(hi, d0 - HAND_HALF_LENGTH))
+        right = (max(lo, d1 + HAND_HALF_LENGTH), hi)
+        lo, hi = max((left, right), key=lambda b: b[1] - b[0])
+    return lo, hi
+
+
 def random_scene_obs(world: "CalvinWorld", rng: np.random.Generator, surface_weights: dict[str, float] | None = None,
                      max_tries: int = 1000) -> np.ndarray:
     """A random CALVIN scene: door and drawer anywhere in their range, switch (with its bulb) and LED at
@@ -235,7 +250,11 @@ def random_scene_obs(world: "CalvinWorld", rng: np.random.Generator, surface_wei
     if bad:
         raise ValueError(f"unknown surface(s) {bad}; choose from: {', '.join(surfaces)}")
     obs = np.zeros(S.SCENE_OBS_DIM)
-    obs[S.SLIDER] = rng.uniform(*g.limits["slider"])
+    lo, hi = g.limits["slider"]
+    # the door is at one of its ends half the time (CALVIN starts it at one): only then is there room on
+    # the shelf beside it for a hand pointing down
+    end = rng.random() < DOOR_AT_END
+    obs[S.SLIDER] = (rng.choice([lo + rng.uniform(0, 0.01), hi - rng.uniform(0, 0.01)]) if end else rng.uniform(lo, hi))
     obs[S.DRAWER] = rng.uniform(*g.limits["drawer"])
     bulb = int(rng.integers(2))
     obs[S.SWITCH] = g.limits["switch"][1] if bulb else 0.0
@@ -266,6 +285,11 @@ def random_scene_obs(world: "CalvinWorld", rng: np.random.Generator, surface_wei
                 yaw = float(rng.choice(turns)) * np.pi / 2 + rng.uniform(-SHELF_YAW, SHELF_YAW)
                 r = 0.5 * float(size[0])
                 y0 = y1 = 0.5 * (b.lo[1] + b.hi[1])
+                # where the hand (21 cm along its fingers) can come down: between the cabinet's side walls and
+                # the door; a compartment with no such room (the door over it) keeps its block behind the door
+                lo, hi = _hand_band(g, obs[S.SLIDER], x0, x1)
+                if lo <= hi:
+                    x0, x1 = lo, hi
             else:
                 yaw = rng.uniform(-np.pi, np.pi)
             pose = [rng.uniform(x0, x1), rng.uniform(y0, y1), z[surface] + size[2] / 2 + 0.001, 0.0, 0.0,

@@ -24,6 +24,7 @@ from sim.tasks import TASKS
 
 GOAL_SUCCESS = 0.95
 GOAL_REPLAY = 0.99
+GOALS = {"calvin-like": GOAL_SUCCESS, "calvin": 0.90}  # calvin_env's experts: the goal its issue sets
 
 
 ENVS = ("calvin-like", "calvin")
@@ -111,18 +112,19 @@ def report(s: dict, command: str, dataset: Path | None, seconds: float, timed: P
     scenes = s["scenes"]
     title = "# Scripted experts" if env == "calvin-like" else "# Scripted experts in calvin_env (CALVIN's own simulator)"
     judge = "our oracle (sim.oracle)" if env == "calvin-like" else "CALVIN's own task oracle (calvin_env's Tasks)"
+    goal = GOALS[env]
     lines = [title, "", f"Command: `{command}`", "", f"Judge: {judge}.", "",
              "Each cell: successes / attempts of the task's expert (attempted as the focus of a recording or as a lead-in "
              "to one, e.g. a lift before a place), over seeded random start states. Goal: at least "
-             f"{GOAL_SUCCESS:.0%} in every cell. Lengths are the annotated windows' frames (median / max).", "",
+             f"{goal:.0%} in every cell. Lengths are the annotated windows' frames (median / max).", "",
              "| task | " + " | ".join(scenes) + " | length (median / max) |", "|---|" + "---|" * len(scenes) + "---|"]
     below = []
     for t in TASKS:
         cells = []
         for sc in scenes:
             ok, n = s["attempts"].get((t, sc), [0, 0])
-            cells.append(f"{ok}/{n}" + (" **" + f"{ok / n:.0%}" + "**" if n and ok / n < GOAL_SUCCESS else ""))
-            if n and ok / n < GOAL_SUCCESS:
+            cells.append(f"{ok}/{n}" + (" **" + f"{ok / n:.0%}" + "**" if n and ok / n < goal else ""))
+            if n and ok / n < goal:
                 why = ", ".join(f"{k} x{v}" for k, v in s["reasons"][(t, sc)].items())
                 below.append(f"- {t} in {sc}: {ok}/{n} ({why})")
         allens = [x for sc in scenes for x in s["lengths"].get((t, sc), [])]
@@ -197,7 +199,7 @@ def as_json(s: dict, command: str, dataset: Path | None, seconds: float, timed: 
     lengths = {}
     for (task, scene), ls in sorted(s["lengths"].items()):
         lengths.setdefault(task, {})[scene] = {"n": len(ls), "median": float(np.median(ls)), "max": int(max(ls))}
-    out = {"command": command, "env": env, "scenes": list(s["scenes"]), "goal_success": GOAL_SUCCESS, "goal_replay": GOAL_REPLAY,
+    out = {"command": command, "env": env, "scenes": list(s["scenes"]), "goal_success": GOALS[env], "goal_replay": GOAL_REPLAY,
            "cells": cells, "window_lengths": lengths,
            "replay": {t: {"relative": v[0], "absolute": v[1], "windows": v[2]} for t, v in sorted(s["replay"].items())},
            "dead_ends": [{"task": t, "scene": sc, "recordings": n} for (t, sc), n in sorted(s["dead_ends"].items())],
