@@ -62,3 +62,22 @@ def test_the_oracle_index_of_a_calvin_data_set_is_rendered_in_calvin_env(calvin_
     area = np.load(index.folder / "static_area.npy")
     # the button is seen in (nearly) every frame of the window, at its size in CALVIN's 200 x 200 view
     assert (area[w.row:w.row + w.length] > 20).mean() > 0.9
+
+
+def test_a_folder_in_calvins_exact_layout_runs_in_calvin_env_d(calvin_data, tmp_path):
+    """Real CALVIN data has no manifest: a copy of ours without one stands in for task_ABC_D."""
+    import shutil
+
+    from policy.eval import main
+
+    real = tmp_path / "task_ABC_D"
+    shutil.copytree(calvin_data, real)
+    for split in ("training", "validation"):
+        (real / split / "manifest.json").unlink()
+    out = tmp_path / "run"
+    assert main(["--env", "calvin", "--data", str(real), "--segmenter", "oracle", "--routing", "task", "--tasks",
+                 "turn_on_led", "--episodes", "1", "--workers", "1", "--out", str(out)]) == 0
+    rows = [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]
+    assert len(rows) == 1 and rows[0]["tasks"] == ["turn_on_led"]
+    config = json.loads((out / "config.json").read_text())
+    assert config["env"] == "calvin" and config["scene"] == "D"
