@@ -81,3 +81,19 @@ def test_a_folder_in_calvins_exact_layout_runs_in_calvin_env_d(calvin_data, tmp_
     assert len(rows) == 1 and rows[0]["tasks"] == ["turn_on_led"]
     config = json.loads((out / "config.json").read_text())
     assert config["env"] == "calvin" and config["scene"] == "D"
+
+
+def test_demonstration_frames_of_a_calvin_data_set_are_rerendered_in_calvin_env(calvin_data):
+    from segmenters.tools.renders import demo_states
+    from sim.dataset import CalvinSplit
+    from sim.parts import PART_IDS
+
+    rs = demo_states(calvin_data, "A", 4, seed=0)
+    assert rs.rgb_static.shape == (4, 200, 200, 3) and rs.seg_gripper.shape == (4, 84, 84)
+    assert all((s == PART_IDS["button"]).any() for s in rs.seg_static)  # CALVIN's button, in our part ids
+    split = CalvinSplit(calvin_data / "training")
+    stored = [split.frame(i, ("rgb_static",))["rgb_static"] for i in range(len(split))]
+    # (nearly) the pictures the collector stored: the state is re-rendered in the simulator that recorded it
+    # (the fingers and the lamps are set from the stored vectors, so a few pixels may differ)
+    diff = min(np.abs(rs.rgb_static[0].astype(int) - im).mean() for im in stored)
+    assert diff < 2.0, diff

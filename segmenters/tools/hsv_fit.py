@@ -247,6 +247,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=1, help="render seed (default: %(default)s; the benchmark uses 0)")
     ap.add_argument("--objects", default=",".join(OBJECTS), help="objects, comma-separated")
     ap.add_argument("--stats", action="store_true", help="also print tuning statistics per object and view")
+    ap.add_argument("--data", help="fit and score on this data set's demonstration frames (its training scenes, "
+                    "re-rendered with ground truth; a calvin_env data set in calvin_env) instead of aimed renders")
     ap.add_argument("--search", action="store_true", help="re-fit the filters by coordinate search (see above)")
     ap.add_argument("--write", help="with --search: write the fitted parameters to this file")
     args = ap.parse_args(argv)
@@ -259,9 +261,10 @@ def main(argv: list[str] | None = None) -> int:
         seg = HSVSegmenter(params=args.params)
     except ValueError as e:
         ap.error(str(e))
-    from segmenters.tools.renders import load_renders
+    from segmenters.tools.renders import load_demo_states, load_renders
 
-    renders = load_renders(scenes, args.n, args.seed)
+    renders = (load_demo_states(args.data, scenes, args.n, args.seed) if args.data
+               else load_renders(scenes, args.n, args.seed))
     if args.search:
         import json
 
@@ -269,7 +272,7 @@ def main(argv: list[str] | None = None) -> int:
         fitted = search(params, renders, objects)
         fitted.setdefault("provenance", {})["search"] = (
             f"python -m segmenters.tools.hsv_fit --search on scenes {','.join(scenes)}, {args.n} states each, "
-            f"seed {args.seed}")
+            f"seed {args.seed}" + (f", demonstration frames of {args.data}" if args.data else ""))
         HSVParams.from_dict(fitted, "<fitted>")  # validate before writing
         if args.write:
             out = Path(args.write)

@@ -283,14 +283,21 @@ def demo_states(data_root: str | Path, scene: str, n: int, seed: int, part: int 
                 randomize=None) -> RenderSet:
     """``demo_frames`` re-rendered with ground truth (``aim`` holds each frame's task); ``randomize``
     (sim.randomize): each frame under its own random shift, drawn with rng([seed, scene, frame, 0xD0])."""
-    from sim.dataset import CalvinSplit
+    from sim.dataset import CalvinSplit, dataset_env
     from sim.randomize import load_randomization
     from sim.world import DeskWorld
 
     rand = load_randomization(randomize)
     picks = demo_frames(data_root, scene, n, seed, part)
     splits = {sp: CalvinSplit(Path(data_root) / sp) for sp in {sp for _, sp, _ in picks}}
-    world = DeskWorld(scene)
+    if dataset_env(Path(data_root) / "training") == "calvin":  # recorded in calvin_env: re-rendered there
+        if rand is not None:
+            raise ValueError("randomisations apply to the look-alike's renders only, not to a calvin_env data set")
+        from sim.demos.calvin_world import CalvinWorld
+
+        world = CalvinWorld(scene, segmentation=True)
+    else:
+        world = DeskWorld(scene)
     try:
         rows = []
         for i, sp, _task in picks:

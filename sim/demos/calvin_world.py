@@ -340,8 +340,8 @@ class CalvinWorld:
     """A calvin_env scene (A-D) with DeskWorld's interface: state in and out, absolute and relative
     steps, contacts by our names, renders on request; its judge is CALVIN's task oracle."""
 
-    def __init__(self, scene: str = "D") -> None:
-        self.env = CalvinEnv(scene, action_mode="mixed")
+    def __init__(self, scene: str = "D", *, segmentation: bool = False) -> None:
+        self.env = CalvinEnv(scene, action_mode="mixed", segmentation=segmentation)
         self.e = self.env.env
         self.p, self.cid = self.e.p, self.e.cid
         self.name = scene
@@ -448,18 +448,22 @@ class CalvinWorld:
             self._frame = (self._steps, rgb, depth)
         return self._frame[1], self._frame[2]
 
-    def render_static(self, *, depth: bool = False, **_) -> dict[str, np.ndarray]:
-        rgb, dep = self._render()
-        out = {"rgb": np.asarray(rgb["rgb_static"], np.uint8)}
-        if depth:
-            out["depth"] = np.asarray(dep["depth_static"], np.float32)
-        return out
+    def render_static(self, *, depth: bool = False, segmentation: bool = False, **_) -> dict[str, np.ndarray]:
+        return self._view("static", depth, segmentation)
 
-    def render_gripper(self, *, depth: bool = False, **_) -> dict[str, np.ndarray]:
+    def render_gripper(self, *, depth: bool = False, segmentation: bool = False, **_) -> dict[str, np.ndarray]:
+        return self._view("gripper", depth, segmentation)
+
+    def _view(self, view: str, depth: bool, segmentation: bool) -> dict[str, np.ndarray]:
         rgb, dep = self._render()
-        out = {"rgb": np.asarray(rgb["rgb_gripper"], np.uint8)}
+        out = {"rgb": np.asarray(rgb[f"rgb_{view}"], np.uint8)}
         if depth:
-            out["depth"] = np.asarray(dep["depth_gripper"], np.float32)
+            out["depth"] = np.asarray(dep[f"depth_{view}"], np.float32)
+        if segmentation:  # our part ids, from the same render calls (sim.calvin's segmentation keeper)
+            if not self.env.segmentation:
+                raise ValueError("this CalvinWorld renders no segmentation: make it with segmentation=True")
+            h, w = out["rgb"].shape[:2]
+            out["seg"] = self.env._parts(self.env._keeper.masks[(w, h)])
         return out
 
     def close(self) -> None:
