@@ -20,13 +20,14 @@ How each kind of task is done:
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 
 from sim import state as S
 from sim.calvin import COLORS
-from sim.demos.calvin_world import _hand_band
-from sim.demos.experts import CLOSE, OPEN, Executor, StepLimit, Style, Waypoint  # noqa: F401 - re-exported
-from sim.tasks import check_task
+from sim.demos.calvin_world import hand_band
+from sim.demos.experts import CLOSE, OPEN, Executor, StepLimit, Style, Waypoint, corridor_free, dispatch  # noqa: F401 - re-exported
 
 TRAVEL_Z = 0.62  # above the table's parts the hand passes over (not the back wall, the lamp or the LED)
 NEUTRAL_YAW = np.pi / 2  # CALVIN's robot starts with the fingers closing along x
@@ -191,7 +192,7 @@ def plan_place(world, rng, where: str) -> list[Waypoint] | None:
             return None
         for _ in range(12):
             x0, x1, y0, y1 = free[rng.integers(len(free))]
-            lo, hi = _hand_band(g, state.scene_obs[S.SLIDER], x0 + 0.02, x1 - 0.02)
+            lo, hi = hand_band(g, state.scene_obs[S.SLIDER], x0 + 0.02, x1 - 0.02)
             if lo > hi:
                 continue
             target = np.array([rng.uniform(lo, hi), 0.5 * (y0 + y1), g.shelf_z + half])
@@ -271,16 +272,7 @@ def plan_rotate(world, rng, color: str, direction: str) -> list[Waypoint] | None
 
 
 def _corridor_free(world, state, color: str, start: np.ndarray, end: np.ndarray, width: float = 0.07) -> bool:
-    """No other block and not the button within ``width`` of the straight path of the block."""
-    a, b = start[:2], end[:2]
-    obstacles = [state.scene_obs[S.block_slice(c)][:2] for c in COLORS if c != color]
-    obstacles.append(world.geometry.button.centre[:2])
-    ab = b - a
-    for o in obstacles:
-        t = np.clip(np.dot(o - a, ab) / max(np.dot(ab, ab), 1e-9), 0, 1)
-        if np.linalg.norm(a + t * ab - o) < width:
-            return False
-    return True
+    return corridor_free(state, color, start, end, world.geometry.button.centre[:2], width)
 
 
 def _half_extent(world, color: str, axis: int) -> float:
@@ -482,26 +474,4 @@ def plan_reachable(world, plan: list[Waypoint]) -> bool:
 
 def plan(task: str, world, rng: np.random.Generator) -> list[Waypoint] | None:
     """The expert's waypoints for ``task`` from the world's current state, or None if infeasible."""
-    check_task(task)
-    parts = task.split("_")
-    if task.startswith("lift_"):
-        return plan_lift(world, rng, parts[1], parts[3])
-    if task.startswith("rotate_"):
-        return plan_rotate(world, rng, parts[1], parts[3])
-    if task == "push_into_drawer":
-        return plan_push_into_drawer(world, rng)
-    if task.startswith("push_"):
-        return plan_push(world, rng, parts[1], parts[3])
-    if task.startswith("move_slider_"):
-        return plan_slider(world, rng, parts[2])
-    if task in ("open_drawer", "close_drawer"):
-        return plan_drawer(world, rng, parts[0])
-    if task in ("place_in_slider", "place_in_drawer"):
-        return plan_place(world, rng, parts[2])
-    if task == "stack_block":
-        return plan_stack(world, rng)
-    if task == "unstack_block":
-        return plan_unstack(world, rng)
-    if task.endswith("_led"):
-        return plan_button(world, rng, parts[1] == "on")
-    return plan_switch(world, rng, parts[1] == "on")
+    return dispatch(task, world, rng, sys.modules[__name__])

@@ -227,7 +227,7 @@ class CalvinGeometry:
         return self._front_y
 
 
-def _hand_band(g: "CalvinGeometry", door_q: float, x0: float, x1: float) -> tuple[float, float]:
+def hand_band(g: "CalvinGeometry", door_q: float, x0: float, x1: float) -> tuple[float, float]:
     """The part of [x0, x1] on the shelf where a hand pointing down clears the side walls and the door."""
     lo, hi = max(x0, g.shelf_span[0] + HAND_HALF_LENGTH), min(x1, g.shelf_span[1] - HAND_HALF_LENGTH)
     d0, d1 = g.door_span(door_q)
@@ -287,7 +287,7 @@ def random_scene_obs(world: "CalvinWorld", rng: np.random.Generator, surface_wei
                 y0 = y1 = 0.5 * (b.lo[1] + b.hi[1])
                 # where the hand (21 cm along its fingers) can come down: between the cabinet's side walls and
                 # the door; a compartment with no such room (the door over it) keeps its block behind the door
-                lo, hi = _hand_band(g, obs[S.SLIDER], x0, x1)
+                lo, hi = hand_band(g, obs[S.SLIDER], x0, x1)
                 if lo <= hi:
                     x0, x1 = lo, hi
             else:

@@ -10,6 +10,7 @@ All plans keep the gripper pointing down and choose yaws whose hand footprint cl
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 from typing import Callable
 
@@ -321,17 +322,21 @@ def plan_rotate(world, rng, color: str, direction: str) -> list[Waypoint] | None
     return None
 
 
-def _corridor_free(world, state, color: str, start: np.ndarray, end: np.ndarray, width: float = 0.07) -> bool:
-    """No other block and not the button within ``width`` of the straight push path."""
+def corridor_free(state, color: str, start: np.ndarray, end: np.ndarray, button_xy, width: float = 0.07) -> bool:
+    """No other block and not the button (at ``button_xy``) within ``width`` of the straight push path."""
     a, b = start[:2], end[:2]
     obstacles = [state.scene_obs[S.block_slice(c)][:2] for c in COLORS if c != color]
-    obstacles.append(np.array([world.scene.button_x, -0.12]))
+    obstacles.append(np.asarray(button_xy))
     ab = b - a
     for o in obstacles:
         t = np.clip(np.dot(o - a, ab) / max(np.dot(ab, ab), 1e-9), 0, 1)
         if np.linalg.norm(a + t * ab - o) < width:
             return False
     return True
+
+
+def _corridor_free(world, state, color: str, start: np.ndarray, end: np.ndarray, width: float = 0.07) -> bool:
+    return corridor_free(state, color, start, end, np.array([world.scene.button_x, -0.12]), width)
 
 
 def plan_push(world, rng, color: str, direction: str) -> list[Waypoint] | None:
@@ -506,28 +511,33 @@ def plan_reachable(world, plan: list[Waypoint]) -> bool:
     return all(checker.reachable(wp.pos, wp.yaw, joints) for wp in plan)
 
 
-def plan(task: str, world, rng: np.random.Generator) -> list[Waypoint] | None:
-    """The expert's waypoints for ``task`` from the world's current state, or None if infeasible."""
+def dispatch(task: str, world, rng: np.random.Generator, kit) -> list[Waypoint] | None:
+    """Call the plan function of ``kit`` (a module of experts: this one, sim.demos.calvin_experts) for ``task``."""
     check_task(task)
     parts = task.split("_")
     if task.startswith("lift_"):
-        return plan_lift(world, rng, parts[1], parts[3])
+        return kit.plan_lift(world, rng, parts[1], parts[3])
     if task.startswith("rotate_"):
-        return plan_rotate(world, rng, parts[1], parts[3])
+        return kit.plan_rotate(world, rng, parts[1], parts[3])
     if task == "push_into_drawer":
-        return plan_push_into_drawer(world, rng)
+        return kit.plan_push_into_drawer(world, rng)
     if task.startswith("push_"):
-        return plan_push(world, rng, parts[1], parts[3])
+        return kit.plan_push(world, rng, parts[1], parts[3])
     if task.startswith("move_slider_"):
-        return plan_slider(world, rng, parts[2])
+        return kit.plan_slider(world, rng, parts[2])
     if task in ("open_drawer", "close_drawer"):
-        return plan_drawer(world, rng, parts[0])
+        return kit.plan_drawer(world, rng, parts[0])
     if task in ("place_in_slider", "place_in_drawer"):
-        return plan_place(world, rng, parts[2])
+        return kit.plan_place(world, rng, parts[2])
     if task == "stack_block":
-        return plan_stack(world, rng)
+        return kit.plan_stack(world, rng)
     if task == "unstack_block":
-        return plan_unstack(world, rng)
+        return kit.plan_unstack(world, rng)
     if task.endswith("_led"):
-        return plan_button(world, rng, parts[1] == "on")
-    return plan_switch(world, rng, parts[1] == "on")
+        return kit.plan_button(world, rng, parts[1] == "on")
+    return kit.plan_switch(world, rng, parts[1] == "on")
+
+
+def plan(task: str, world, rng: np.random.Generator) -> list[Waypoint] | None:
+    """The expert's waypoints for ``task`` from the world's current state, or None if infeasible."""
+    return dispatch(task, world, rng, sys.modules[__name__])
