@@ -56,6 +56,13 @@ def test_runs_that_disagree_or_are_not_runs_are_refused(tmp_path):
         compare([a, b], {"neutral": 5})
     with pytest.raises(ValueError, match="protocol 'neutral' is not in --subset"):
         compare([a], {"tasks": 3})
+    c = _run(tmp_path / "c", "oracle", "neutral", 10, [_row(0, True)])
+    cfg = json.loads((c / "config.json").read_text())
+    (c / "config.json").write_text(json.dumps({**cfg, "env": "calvin"}))
+    with pytest.raises(ValueError, match=r"disagree on env: .* has 'calvin-like', .* has 'calvin'.*not paired"):
+        compare([a, c], {"neutral": 5})
+    (c / "config.json").write_text(json.dumps({**cfg, "env": "calvin-like", "scene": "D"}))
+    assert len(compare([a, c], {"neutral": 5})) == 2  # a config without the keys means the look-alike's D
     with pytest.raises(ValueError, match="is not a policy.eval run folder"):
         compare([tmp_path], {"neutral": 3})
     with pytest.raises(ValueError, match="unknown protocol 'neutrl'; choose from tasks, neutral, chains"):

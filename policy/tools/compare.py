@@ -9,7 +9,7 @@ instruction for every N, and neutral and chains episodes of a smaller run are a 
 one (policy.protocols). So a full run of a cheap segmenter and a small run of a slow one can be
 compared exactly on the episodes they share: the first ``k`` rollouts per task (tasks) or the first
 ``k`` episodes (neutral, chains). Every run of a protocol must agree on the seed, the search, the
-step limit, the routing and the data set; a run that does not yet hold the whole subset is shown
+step limit, the routing, the data set, the simulator and the live scene; a run that does not yet hold the whole subset is shown
 as partial. Success rates come with 95 % Wilson intervals, the chains' average length with a 95 %
 normal interval (it is the mean number of tasks completed in a row).
 
@@ -34,7 +34,9 @@ from policy.stats import mean_ci, wilson
 
 PROTOCOLS = ("tasks", "neutral", "chains")
 DEFAULT_SUBSET = {"tasks": 3, "neutral": 100, "chains": 50}
-MUST_AGREE = ("seed", "search", "max_steps", "routing", "data")
+MUST_AGREE = ("seed", "search", "max_steps", "routing", "data", "env", "scene")
+# what a run's config means when it predates the key
+IMPLIED = {"env": "calvin-like", "scene": "D"}
 SEGMENTER_ORDER = ("hsv", "fastsam", "grounded", "oracle")
 BEGIN, END = "<!-- policy.tools.compare: begin -->", "<!-- policy.tools.compare: end -->"
 
@@ -245,9 +247,11 @@ def compare(folders: list[str | Path], subset: dict[str, int]) -> list[dict]:
                                          f"{searching[0].get(key)!r}, {cfg['_folder']} has {cfg.get(key)!r}; compare "
                                          "runs of one setting")
                     continue
-                if cfg.get(key) != ref.get(key):
-                    raise ValueError(f"{protocol} runs disagree on {key}: {ref['_folder']} has {ref.get(key)!r}, "
-                                     f"{cfg['_folder']} has {cfg.get(key)!r}; compare runs of one setting")
+                mine, theirs = cfg.get(key, IMPLIED.get(key)), ref.get(key, IMPLIED.get(key))
+                if mine != theirs:
+                    raise ValueError(f"{protocol} runs disagree on {key}: {ref['_folder']} has {theirs!r}, "
+                                     f"{cfg['_folder']} has {mine!r}; compare runs of one setting (runs in two "
+                                     "simulators or scenes are not paired)")
             if protocol == "tasks" and (cfg.get("tasks") or None) != (ref.get("tasks") or None):
                 raise ValueError(f"tasks runs disagree on --tasks: {ref['_folder']} and {cfg['_folder']}")
         for cfg, rows in runs:
