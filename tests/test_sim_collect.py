@@ -246,6 +246,7 @@ def test_refuses_a_foreign_or_differently_made_out_folder(tmp_path, instructions
     (["--scenes", "Q"], "unknown scene 'Q'; choose one of: A, B, C, D"),
     (["--scenes", "A,D"], r"in both training and validation"),
     (["--preset", "huge"], "unknown preset 'huge'; choose one of: default, tiny"),
+    (["--env", "mujoco"], "--env 'mujoco': choose one of calvin-like, calvin"),
 ])
 def test_cli_rejects_bad_input(tmp_path, capsys, argv, message):
     with pytest.raises(SystemExit) as e:

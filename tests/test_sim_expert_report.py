@@ -75,6 +75,9 @@ def test_bad_input_is_named_before_any_work(tmp_path, capsys):
         er.main([*base, "--scenes", "A,Q"])
     assert "Q" in capsys.readouterr().err
     with pytest.raises(SystemExit):
+        er.main([*base, "--env", "mujoco"])
+    assert "--env 'mujoco': choose one of calvin-like, calvin" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
         er.main([*base, "--attempts", "0"])
     assert "--attempts must be >= 1, got 0" in capsys.readouterr().err
     assert not (tmp_path / "w").exists() and not (tmp_path / "o.md").exists()
