@@ -261,6 +261,8 @@ def compare(folders: list[str | Path], subset: dict[str, int]) -> list[dict]:
             s["run"] = Path(cfg["_folder"]).name
             s["search"] = cfg.get("search")
             s["seed"] = cfg.get("seed")
+            s["env"] = cfg.get("env", IMPLIED["env"])
+            s["scene"] = cfg.get("scene", IMPLIED["scene"])
             out.append(s)
     order = {name: i for i, name in enumerate(SEGMENTER_ORDER)}
     out.sort(key=lambda s: (order.get(s["spec"].split(":")[0], len(order)), s["segmenter"],
@@ -377,7 +379,9 @@ def main(argv=None) -> int:
         text += ("\nPaired tests on the same episodes (b - a; success: exact McNemar test, p adjusted by Holm over "
                  "the pairs of each protocol):\n\n" + pairs_table(pairs))
     out.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(out, "# Segmenters compared on a shared subset (scene D)\n\n" + text)
+    where = (f"calvin_env's scene {summaries[0]['scene']}" if summaries[0]["env"] == "calvin"
+             else f"scene {summaries[0]['scene']}")
+    atomic_write_text(out, f"# Segmenters compared on a shared subset ({where})\n\n" + text)
     kept = [{k: v for k, v in x.items() if k != "_outcomes"} for x in summaries]
     atomic_write_text(out.with_suffix(".json"), json.dumps({"runs": kept, "pairs": pairs}, indent=1))
     chart(summaries, subset, png)
