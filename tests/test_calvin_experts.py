@@ -129,3 +129,19 @@ def test_block_poses_come_in_our_order_in_every_scene():
     finally:
         w.close()
         env.close()
+
+
+def test_the_geometry_picture_projects_features_onto_their_pixels():
+    from sim.demos.calvin_world import CalvinWorld
+    from sim.demos.expert_report import project
+    from sim.parts import PART_IDS
+
+    w = CalvinWorld("D", segmentation=True)
+    try:
+        w.set_state(None, w.geometry._probe_obs(None))
+        seg = w.render_static(segmentation=True)["seg"]
+        top = [*w.geometry.button.centre[:2], w.geometry.button_top]
+        x, y = project(w.e.cameras[0], [top])[0].astype(int)
+        assert seg[y, x] == PART_IDS["button"]
+    finally:
+        w.close()

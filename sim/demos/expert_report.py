@@ -146,6 +146,13 @@ def report(s: dict, command: str, dataset: Path | None, seconds: float, timed: P
               f"(30 extra steps of holding still allowed). Goal: at least {GOAL_REPLAY:.0%}.", "",
               f"- relative: {rel}/{n} ({rel / max(n, 1):.1%})", f"- absolute: {ab}/{n} ({ab / max(n, 1):.1%})", "",
               f"![replay consistency per task]({figure_name})", ""]
+    if env == "calvin":
+        lines += ["## What the experts read from calvin_env's meshes", "",
+                  "Each scene's static view (the door at its left end, the drawer half out) with the features "
+                  "sim.demos.calvin_world.CalvinGeometry probed in the loaded collision shapes: the drawer's bar, "
+                  "the door's knob, the button, the switch's bar, and in red the band of the shelf where a hand "
+                  "pointing down fits beside the door.", "",
+                  f"![the probed geometry]({figure_name.replace('_replay', '_geometry')})", ""]
     if dataset is not None:
         summ = dataset / "summary.json"
         if summ.is_file():
@@ -183,6 +190,61 @@ def figure(s: dict, path: Path) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def project(camera, points) -> np.ndarray:
+    """Pixel (x, y) of world points in a calvin_env static camera (its pybullet view and projection)."""
+    view = np.asarray(camera.viewMatrix, float).reshape(4, 4).T
+    proj = np.asarray(camera.projectionMatrix, float).reshape(4, 4).T
+    pts = np.c_[np.asarray(points, float), np.ones(len(points))]
+    clip = (proj @ view @ pts.T).T
+    ndc = clip[:, :3] / clip[:, 3:4]
+    return np.c_[(ndc[:, 0] + 1) / 2 * camera.width, (1 - ndc[:, 1]) / 2 * camera.height]
+
+
+def geometry_figure(scenes: list[str], path: Path, scale: int = 3) -> None:
+    """Each calvin_env scene's static view with what the experts read from its meshes drawn on it: the
+    drawer's bar, the door's knob, the button, the switch's bar and the shelf's band where a hand fits."""
+    import cv2
+
+    from sim.demos.calvin_world import CalvinWorld, hand_band
+
+    tiles = []
+    for scene in scenes:
+        world = CalvinWorld(scene)
+        try:
+            g = world.geometry
+            obs = g._probe_obs(None)
+            obs[0] = g.limits["slider"][1]  # the door at its left end, the drawer half out
+            obs[1] = 0.5 * g.limits["drawer"][1]
+            world.set_state(None, obs)
+            img = cv2.resize(world.render_static()["rgb"], None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)
+            cam = world.e.cameras[0]
+            marks = {"drawer bar": g.drawer_bar(obs[1]), "door knob": g.door_knob(obs[0]), "button": g.button,
+                     "switch bar": g.switch_bar}
+            colours = {"drawer bar": (255, 200, 0), "door knob": (0, 255, 255), "button": (255, 0, 255),
+                       "switch bar": (0, 255, 0)}
+            for name, box in marks.items():
+                corners = np.array([[x, y, z] for x in (box.lo[0], box.hi[0]) for y in (box.lo[1], box.hi[1])
+                                    for z in (box.lo[2], box.hi[2])])
+                px = project(cam, corners) * scale
+                (x0, y0), (x1, y1) = px.min(0).astype(int), px.max(0).astype(int)
+                cv2.rectangle(img, (x0, y0), (x1, y1), colours[name], 2)
+                cv2.putText(img, name, (x0, max(y0 - 4, 10)), cv2.FONT_HERSHEY_SIMPLEX, 0.45, colours[name], 1)
+            for side in ("slider_left", "slider_right"):
+                b = g.surfaces[side]
+                lo, hi = hand_band(g, obs[0], float(b.lo[0]), float(b.hi[0]))
+                if lo <= hi:
+                    y = float(b.centre[1])
+                    px = (project(cam, [[lo, y, g.shelf_z], [hi, y, g.shelf_z]]) * scale).astype(int)
+                    cv2.line(img, tuple(px[0]), tuple(px[1]), (255, 64, 64), 3)
+            cv2.putText(img, f"calvin_env {scene}", (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 2)
+            tiles.append(img)
+        finally:
+            world.close()
+    import imageio.v2 as imageio
+
+    imageio.imwrite(path, np.concatenate(tiles, axis=1))
 
 
 NOTES = "<!-- notes below this line are kept when sim.demos.expert_report rewrites the file -->"
@@ -295,6 +357,8 @@ def main(argv=None) -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     figure_name = f"{out.stem}_replay.png"
     figure(s, out.with_name(figure_name))
+    if calvin:
+        geometry_figure(scenes, out.with_name(f"{out.stem}_geometry.png"))
     total_seconds = sum(r["seconds"] for r in rows)
     command = "python -m sim.demos.expert_report " + " ".join(argv if argv is not None else sys.argv[1:])
     from sim.cache import atomic_write_text
