@@ -34,7 +34,7 @@ import numpy as np
 from policy.base import Policy
 from policy.config import SearchConfig
 from policy.index import MaskIndex
-from policy.similarity import best_match, pack, popcount, similarity, spans
+from policy.similarity import AreaOrder, best_match, pack, popcount, similarity, spans
 
 GRASP_WIDTH = 0.01  # gripper width (m) above which a closed gripper holds something
 WIDTH, LAST_GRIPPER = 6, 14  # robot_obs indices
@@ -53,6 +53,7 @@ class Candidates:
     gripper_area: np.ndarray
     static_spans: np.ndarray | None = None  # policy.similarity.spans of the masks: tighter search bounds
     gripper_spans: np.ndarray | None = None
+    order: AreaOrder | None = None  # the frames sorted by mask area: a search bounds only those near the live one
 
 
 @dataclass
@@ -167,8 +168,9 @@ class SearchPolicy(Policy):
             r = np.concatenate(rows)
             ix = self.index
             sb, gb = np.ascontiguousarray(ix.static_bits[r]), np.ascontiguousarray(ix.gripper_bits[r])
-            self._cands[key] = Candidates(r, np.concatenate(win), np.concatenate(off), sb, np.asarray(ix.static_area[r]),
-                                          gb, np.asarray(ix.gripper_area[r]), spans(sb), spans(gb))
+            sa, ga = np.asarray(ix.static_area[r]), np.asarray(ix.gripper_area[r])
+            self._cands[key] = Candidates(r, np.concatenate(win), np.concatenate(off), sb, sa, gb, ga, spans(sb), spans(gb),
+                                          AreaOrder(ga, sa))
         return self._cands[key]
 
     # --------------------------------------------------------------------- episode
@@ -218,7 +220,8 @@ class SearchPolicy(Policy):
         t0 = time.perf_counter()
         # per trajectory the best offset, then the best trajectory: one argmax (branch and bound, exact)
         best, score = best_match(gb, ga, sb, sa, c.gripper_bits, c.gripper_area, c.static_bits, c.static_area,
-                                 self.config.alpha, cand_gripper_spans=c.gripper_spans, cand_static_spans=c.static_spans)
+                                 self.config.alpha, cand_gripper_spans=c.gripper_spans, cand_static_spans=c.static_spans,
+                                 order=c.order)
         self.search_ms.append(round(1000 * (time.perf_counter() - t0), 4))
         return Match(int(c.window[best]), int(c.offset[best]), score)
 

@@ -129,45 +129,107 @@ def upper_bound(gripper_area: int, static_area: int, cand_gripper_areas: np.ndar
     return alpha * b_gripper + (1.0 - alpha) * b_static
 
 
+class AreaOrder:
+    """The candidates of one set sorted by mask area, per view (made once per set, as ``spans``): with it
+    ``best_match`` bounds only the candidates whose area could reach a score found first, not all."""
+
+    def __init__(self, gripper_areas: np.ndarray, static_areas: np.ndarray) -> None:
+        self.views = {}
+        for name, areas in (("gripper", gripper_areas), ("static", static_areas)):
+            areas = np.asarray(areas, np.int64)
+            order = np.argsort(areas, kind="stable")
+            self.views[name] = (order, areas[order], np.unique(areas))
+
+
+def _area_slice(order: "AreaOrder", view: str, live_area: int, weight: float, rest: float, floor: float) -> np.ndarray:
+    """Indices (ascending) of the candidates whose ``view`` area bound could reach ``floor``: those with
+    ``weight * bound + rest >= floor`` (the other view's score is at most 1, weighted ``rest``). The bound
+    is unimodal in the area, so they lie between the smallest and the largest such area."""
+    idx, sorted_areas, uniq = order.views[view]
+    ok = weight * _bound(live_area, uniq) + rest >= floor
+    lo, hi = uniq[ok].min(), uniq[ok].max()
+    return np.sort(idx[np.searchsorted(sorted_areas, lo, "left"):np.searchsorted(sorted_areas, hi, "right")])
+
+
 PRUNE_CHUNK = 256  # candidates scored exactly first, by their bound (then 4x as many, and so on)
 PRUNE_MIN = 2048  # below this many candidates the exhaustive search is as fast (results/performance.md)
+
+
+def _scores_rows(live: np.ndarray, live_area: int, candidates: np.ndarray, areas: np.ndarray,
+                 rows: np.ndarray | None) -> np.ndarray:
+    """``scores`` of the candidates ``rows`` (None: all), reading only their words in the live mask's range
+    (no copy of the rest of their rows); the same expressions, so the same numbers."""
+    if rows is None:
+        return scores(live, live_area, candidates, areas)
+    if live_area == 0:
+        return np.zeros(len(rows))
+    nz = np.flatnonzero(live)
+    lo, hi = int(nz[0]), int(nz[-1]) + 1
+    inter = popcount(candidates[rows, lo:hi] & live[lo:hi]).astype(np.float64)
+    areas = areas[rows].astype(np.float64)
+    total = areas + live_area
+    with np.errstate(divide="ignore", invalid="ignore"):
+        dice = np.where(total > 0, 2.0 * inter / total, 0.0)
+        size = np.where(areas > 0, np.minimum(areas, live_area) / np.maximum(areas, live_area), 0.0)
+    return dice * size
+
+
+def _sims(gripper, gripper_area, static, static_area, cg, cga, cs, csa, alpha, rows) -> np.ndarray:
+    """``similarity`` of the candidates ``rows`` (None: all)."""
+    s_static = _scores_rows(static, static_area, cs, csa, rows)
+    if gripper_area == 0:
+        return s_static
+    return alpha * _scores_rows(gripper, gripper_area, cg, cga, rows) + (1.0 - alpha) * s_static
 
 
 def best_match(gripper: np.ndarray, gripper_area: int, static: np.ndarray, static_area: int,
                cand_gripper: np.ndarray, cand_gripper_areas: np.ndarray, cand_static: np.ndarray,
                cand_static_areas: np.ndarray, alpha: float, chunk: int = PRUNE_CHUNK,
                min_candidates: int = PRUNE_MIN, cand_gripper_spans: np.ndarray | None = None,
-               cand_static_spans: np.ndarray | None = None) -> tuple[int, float]:
+               cand_static_spans: np.ndarray | None = None, order: AreaOrder | None = None) -> tuple[int, float]:
     """(index, sim) of the best candidate: exactly ``argmax(similarity(...))`` (the first of equal best
     ones). Branch and bound: the ``chunk`` candidates with the highest area bound are scored first; when
     the best score found beats every bound left, the search stops, else the next 4x as many are scored
     (at the end, every candidate whose bound could reach or tie the best). Fewer than
     ``min_candidates``: every candidate is scored. With the candidates' ``spans`` the bounds use them
-    too (tighter; the same answer)."""
+    too (tighter; the same answer). With ``order`` (``AreaOrder`` of the candidates) the ``chunk``
+    candidates nearest the live mask's area (the gripper's, or the static one's without a gripper mask)
+    are scored first, and only the candidates whose area bound could reach that score are searched
+    further: no per-candidate work for the others (the same answer)."""
     n = len(cand_static_areas)
-    if n <= max(min_candidates, 2 * chunk):
-        sims = similarity(gripper, gripper_area, static, static_area, cand_gripper, cand_gripper_areas,
-                          cand_static, cand_static_areas, alpha)
+    live = (gripper, gripper_area, static, static_area, cand_gripper, cand_gripper_areas, cand_static,
+            cand_static_areas, alpha)
+    rows = None
+    if order is not None and n > max(min_candidates, 2 * chunk):
+        view, live_area, weight = ("gripper", gripper_area, alpha) if gripper_area else ("static", static_area, 1.0)
+        idx, sorted_areas, _ = order.views[view]
+        pos = int(np.searchsorted(sorted_areas, live_area))
+        lo = max(0, min(pos - chunk // 2, n - chunk))
+        found = float(_sims(*live, rows=idx[lo:lo + chunk]).max())
+        rows = _area_slice(order, view, live_area, weight, (1.0 - alpha) if gripper_area else 0.0, found)
+    m = n if rows is None else len(rows)
+    if m <= max(min_candidates, 2 * chunk):
+        sims = _sims(*live, rows=rows)
         best = int(np.argmax(sims))
-        return best, float(sims[best])
-    ub = upper_bound(gripper_area, static_area, cand_gripper_areas, cand_static_areas, alpha, gripper, static,
-                     cand_gripper_spans, cand_static_spans)
+        return (best if rows is None else int(rows[best])), float(sims[best])
+    pick = (lambda a: a) if rows is None else (lambda a: None if a is None else a[rows])
+    ub = upper_bound(gripper_area, static_area, pick(cand_gripper_areas), pick(cand_static_areas), alpha, gripper,
+                     static, pick(cand_gripper_spans), pick(cand_static_spans))
+    at = (lambda k: k) if rows is None else (lambda k: rows[k])  # positions in ``ub`` -> candidate indices
     best_score, k = -1.0, chunk
     while True:
-        if 4 * k >= n:  # the last round: everything that could reach or tie the best so far
+        if 4 * k >= m:  # the last round: everything that could reach or tie the best so far
             keep = np.flatnonzero(ub >= best_score)
-            sims = similarity(gripper, gripper_area, static, static_area, cand_gripper[keep],
-                              cand_gripper_areas[keep], cand_static[keep], cand_static_areas[keep], alpha)
+            sims = _sims(*live, rows=at(keep))
             j = int(np.argmax(sims))
-            return int(keep[j]), float(sims[j])
-        top = np.sort(np.argpartition(ub, n - k)[n - k:])  # the k highest bounds, in index order
+            return int(at(keep)[j]), float(sims[j])
+        top = np.sort(np.argpartition(ub, m - k)[m - k:])  # the k highest bounds, in index order
         floor = float(ub[top].min())  # no candidate outside ``top`` is bounded above this
-        sims = similarity(gripper, gripper_area, static, static_area, cand_gripper[top], cand_gripper_areas[top],
-                          cand_static[top], cand_static_areas[top], alpha)
+        sims = _sims(*live, rows=at(top))
         i = int(np.argmax(sims))
         best_score = float(sims[i])
         if best_score > floor:  # nothing outside can reach it, nor tie it
-            return int(top[i]), best_score
+            return int(at(top)[i]), best_score
         k *= 4
 
 

@@ -84,7 +84,7 @@ def test_the_word_range_cut_and_the_full_width_search_find_the_naive_best_match(
 
 
 def test_best_match_is_the_exhaustive_argmax_ties_included():
-    from policy.similarity import best_match, pack, popcount, similarity, spans, upper_bound
+    from policy.similarity import AreaOrder, best_match, pack, popcount, similarity, spans, upper_bound
 
     rng = np.random.default_rng(0)
     n = 3000
@@ -102,6 +102,7 @@ def test_best_match_is_the_exhaustive_argmax_ties_included():
     cg, cs = pack(g), pack(s)
     cga, csa = popcount(cg), popcount(cs)
     gsp, ssp = spans(cg), spans(cs)
+    areas_order = AreaOrder(cga, csa)
     assert (ssp[csa == 0] == 0).all() and all(cs[k, ssp[k, 0]] and cs[k, ssp[k, 1] - 1] for k in np.flatnonzero(csa)[:50])
     tighter = []
     for q in list(range(0, 3000, 97)) + [150, 2100]:
@@ -116,7 +117,8 @@ def test_best_match_is_the_exhaustive_argmax_ties_included():
                 tighter.append((band < area).mean())
             for chunk in (8, 64, 256):
                 for spans_ in ((None, None), (gsp, ssp)):
-                    i, score = best_match(gb, ga, sb, sa, cg, cga, cs, csa, 0.8, chunk=chunk, min_candidates=0,
-                                          cand_gripper_spans=spans_[0], cand_static_spans=spans_[1])
-                    assert i == int(np.argmax(sims)) and score == sims.max(), (q, chunk)
+                    for order in (None, areas_order):
+                        i, score = best_match(gb, ga, sb, sa, cg, cga, cs, csa, 0.8, chunk=chunk, min_candidates=0,
+                                              cand_gripper_spans=spans_[0], cand_static_spans=spans_[1], order=order)
+                        assert i == int(np.argmax(sims)) and score == sims.max(), (q, chunk, order is None)
     assert np.mean(tighter) > 0.3  # the spans tighten most bounds

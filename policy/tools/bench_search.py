@@ -14,9 +14,11 @@ files at every search, which none of these do):
 - ``packed``: ``similarity``: the same, over the live mask's word range only, every candidate;
 - ``pruned-area``: ``best_match`` with bounds from the mask areas alone: ``packed`` on the
   candidates whose bound could reach the best score (branch and bound);
-- ``pruned``: the policy's ``best_match``: the same, with bounds from the areas and the masks' word
-  spans (an object in other rows cannot overlap); both pruned searches give the same best match as
-  ``packed`` on every query.
+- ``pruned-spans``: the same, with bounds from the areas and the masks' word spans (an object in
+  other rows cannot overlap);
+- ``pruned``: the policy's ``best_match``: the same, after first scoring the candidates nearest the
+  live mask's area and bounding only those whose area could reach that score (``AreaOrder``); every
+  pruned search gives the same best match as ``packed`` on every query.
 
 Queries are stored frames of the task's windows (real masks of the task's object); every implementation answers the same queries, and their best matches are
 checked to agree. Growth with data size: the ``all`` candidates tiled 1x, 2x, 5x, 10x. Runs on
@@ -36,11 +38,11 @@ from pathlib import Path
 
 import numpy as np
 
-from policy.similarity import best_match, similarity, similarity_naive, spans
+from policy.similarity import AreaOrder, best_match, similarity, similarity_naive, spans
 from sim.cameras import GRIPPER, STATIC
 
 BEGIN, END = "<!-- policy.tools.bench_search: begin -->", "<!-- policy.tools.bench_search: end -->"
-IMPLS = ("naive", "packed-full", "packed", "pruned-area", "pruned")
+IMPLS = ("naive", "packed-full", "packed", "pruned-area", "pruned-spans", "pruned")
 SHAPES = ((STATIC.height, STATIC.width), (GRIPPER.height, GRIPPER.width))  # (H, W) of the masks
 TITLE = "# Performance\n\nSpeed figures, each section written by the command it names.\n"
 
@@ -79,6 +81,7 @@ class CandidateSet:
         self.gb = np.ascontiguousarray(index.gripper_bits[rows])
         self.ga = np.asarray(index.gripper_area[rows])
         self.ssp, self.gsp = spans(self.sb), spans(self.gb)  # computed once per candidate set, as the policy does
+        self.order = AreaOrder(self.ga, self.sa)
 
     def bool_masks(self) -> tuple[np.ndarray, np.ndarray]:
         """Boolean (static, gripper) masks of one copy of the candidates."""
@@ -102,11 +105,12 @@ def search_once(impl: str, cands: CandidateSet, q: dict, alpha: float, masks=Non
                 if s > best_s:
                     best, best_s = k * n + i, s
         return best, time.perf_counter() - t0
-    if impl in ("pruned", "pruned-area"):
-        sp = (cands.gsp, cands.ssp) if impl == "pruned" else (None, None)
+    if impl.startswith("pruned"):
+        sp = (None, None) if impl == "pruned-area" else (cands.gsp, cands.ssp)
         t0 = time.perf_counter()
         best, _ = best_match(q["gb"], q["ga"], q["sb"], q["sa"], cands.gb, cands.ga, cands.sb, cands.sa, alpha,
-                             cand_gripper_spans=sp[0], cand_static_spans=sp[1])
+                             cand_gripper_spans=sp[0], cand_static_spans=sp[1],
+                             order=cands.order if impl == "pruned" else None)
         return best, time.perf_counter() - t0
     fn = similarity if impl == "packed" else similarity_full_width
     t0 = time.perf_counter()
@@ -196,7 +200,7 @@ def main(argv: list[str] | None = None) -> int:
                     bests[impl][qi], times[impl][qi] = search_once(impl, c, queries[qi], a.alpha, masks)
                     sizes[qi] = len(c)
             for qi in qids:  # the packed searches find a match as good as the naive one; pruned, packed's own
-                ok &= bests["pruned"][qi] == bests["packed"][qi] == bests["pruned-area"][qi]
+                ok &= bests["pruned"][qi] == bests["packed"][qi] == bests["pruned-area"][qi] == bests["pruned-spans"][qi]
                 if qi in naive_ids:
                     ok &= all(_same_score(c, queries[qi], bests["naive"][qi], bests[impl][qi], a.alpha)
                               for impl in ("packed", "packed-full"))
@@ -253,18 +257,19 @@ def markdown(p: dict, json_path: Path) -> str:
          f"{p['index_frames']} frames of {p['tasks']} tasks (hsv masks, scenes A-C). One search = one live frame "
          "(both views) against every candidate frame of the task, best match taken.", "",
          "| candidates | frames per search (mean) | naive p50 / p95 ms | packed, all words p50 / p95 ms | "
-         "packed, every candidate p50 / p95 ms | pruned by areas p50 / p95 ms | pruned by areas and spans (policy) "
-         "p50 / p95 ms | speed-up of the policy's search vs naive |",
-         "|---|---|---|---|---|---|---|---|"]
+         "packed, every candidate p50 / p95 ms | pruned by areas p50 / p95 ms | pruned by areas and spans p50 / p95 ms | "
+         "pruned, nearest areas first (policy) p50 / p95 ms | speed-up of the policy's search vs naive |",
+         "|---|---|---|---|---|---|---|---|---|"]
     keys = [("paper", 1)] + sorted({(s, k) for s, k, _ in rows if s == "all"}, key=lambda x: x[1])
     for s, k in keys:
         n, f, pk = rows[(s, k, "naive")], rows[(s, k, "packed-full")], rows[(s, k, "packed")]
         pr = rows.get((s, k, "pruned"), pk)
         pa = rows.get((s, k, "pruned-area"), pk)
+        ps = rows.get((s, k, "pruned-spans"), pk)
         name = "paper (20 %, stride 4)" if s == "paper" else f"all frames x{k}"
         L.append(f"| {name} | {pk['candidates_mean']:.0f} | {n['p50_ms']:.2f} / {n['p95_ms']:.2f} | "
                  f"{f['p50_ms']:.3f} / {f['p95_ms']:.3f} | {pk['p50_ms']:.3f} / {pk['p95_ms']:.3f} | "
-                 f"{pa['p50_ms']:.3f} / {pa['p95_ms']:.3f} | "
+                 f"{pa['p50_ms']:.3f} / {pa['p95_ms']:.3f} | {ps['p50_ms']:.3f} / {ps['p95_ms']:.3f} | "
                  f"{pr['p50_ms']:.3f} / {pr['p95_ms']:.3f} | {pr['speedup_vs_naive_median']:.0f}x |")
     one = rows.get(("all", 1, "pruned"), rows[("all", 1, "packed")])
     ok = all(p["best_match_agrees"].values())
