@@ -36,3 +36,18 @@ def tiny(tmp_path_factory, instructions):
     settings = collect.Settings(seed=0, instructions="test", **collect.PRESETS["tiny"])
     summary = collect.collect(out, settings, workers=1, instructions=instructions, embed=True)
     return out, summary
+
+
+@pytest.fixture(scope="session")
+def calvin_tiny(tmp_path_factory):
+    """The tiny preset recorded in calvin_env (open_drawer and turn_on_led, once each in A and in D), made
+    once per test run; skipped, saying why, without calvin_env."""
+    from sim.calvin import calvin_missing
+
+    if calvin_missing():
+        pytest.skip(f"calvin_env unavailable: {calvin_missing()}")
+    from sim.demos.collect import main
+
+    out = tmp_path_factory.mktemp("calvin_tiny") / "data"
+    assert main(["--env", "calvin", "--out", str(out), "--preset", "tiny", "--workers", "1", "--no-embed"]) == 0
+    return out

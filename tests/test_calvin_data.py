@@ -15,14 +15,9 @@ from sim.calvin import calvin_missing
 pytestmark = pytest.mark.skipif(calvin_missing() is not None, reason=f"calvin_env unavailable: {calvin_missing()}")
 
 
-@pytest.fixture(scope="module")
-def calvin_data(tmp_path_factory):
-    from sim.demos.collect import main
-
-    out = tmp_path_factory.mktemp("calvin_data") / "data"
-    assert main(["--env", "calvin", "--out", str(out), "--preset", "tiny", "--tasks", "turn_on_led", "--workers", "1",
-                 "--no-embed"]) == 0
-    return out
+@pytest.fixture
+def calvin_data(calvin_tiny):
+    return calvin_tiny
 
 
 def test_the_collector_records_calvins_layout_cameras_and_scene_names(calvin_data):
@@ -33,7 +28,7 @@ def test_the_collector_records_calvins_layout_cameras_and_scene_names(calvin_dat
     info = np.load(calvin_data / "training" / "scene_info.npy", allow_pickle=True).item()
     assert list(info) == ["calvin_scene_A"]  # CALVIN's own names in scene_info.npy
     split = CalvinSplit(calvin_data / "training")
-    assert [(w.task, w.scene) for w in split.windows] == [("turn_on_led", "A")]
+    assert [(w.task, w.scene) for w in split.windows] == [("open_drawer", "A"), ("turn_on_led", "A")]
     f = split.frame(split.windows[0].start, ("rgb_static", "rgb_gripper", "robot_obs", "scene_obs"))
     assert f["rgb_static"].shape == (200, 200, 3) and f["rgb_gripper"].shape == (84, 84, 3)
     assert CalvinSplit(calvin_data / "validation").windows[0].scene == "D"
@@ -57,8 +52,8 @@ def test_the_oracle_index_of_a_calvin_data_set_is_rendered_in_calvin_env(calvin_
     from policy.index import build_index
 
     index = build_index(calvin_data, "oracle", workers=1, cache=tmp_path / "index", quiet=True)
-    w = index.windows[0]
-    assert w.task == "turn_on_led" and w.scene == "A"
+    (w,) = [w for w in index.windows if w.task == "turn_on_led"]
+    assert w.scene == "A"
     area = np.load(index.folder / "static_area.npy")
     # the button is seen in (nearly) every frame of the window, at its size in CALVIN's 200 x 200 view
     assert (area[w.row:w.row + w.length] > 20).mean() > 0.9
@@ -90,7 +85,7 @@ def test_demonstration_frames_of_a_calvin_data_set_are_rerendered_in_calvin_env(
 
     rs = demo_states(calvin_data, "A", 4, seed=0)
     assert rs.rgb_static.shape == (4, 200, 200, 3) and rs.seg_gripper.shape == (4, 84, 84)
-    assert all((s == PART_IDS["button"]).any() for s in rs.seg_static)  # CALVIN's button, in our part ids
+    assert sum((s == PART_IDS["button"]).any() for s in rs.seg_static) >= 3  # CALVIN's button, in our part ids
     split = CalvinSplit(calvin_data / "training")
     stored = [split.frame(i, ("rgb_static",))["rgb_static"] for i in range(len(split))]
     # (nearly) the pictures the collector stored: the state is re-rendered in the simulator that recorded it

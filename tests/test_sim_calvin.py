@@ -114,17 +114,6 @@ def test_reset_options_are_checked(env):
         env.reset(options={"symbolic": 1, "robot_obs": np.zeros(15), "scene_obs": np.zeros(24)})
 
 
-@pytest.fixture(scope="module")
-def calvin_tiny(tmp_path_factory):
-    """A data set recorded in calvin_env: open_drawer once in A (training) and once in D (validation)."""
-    from sim.demos.collect import main
-
-    out = tmp_path_factory.mktemp("calvin_tiny") / "data"
-    assert main(["--env", "calvin", "--out", str(out), "--preset", "tiny", "--tasks", "open_drawer", "--workers", "1",
-                 "--no-embed"]) == 0
-    return out
-
-
 @pytest.mark.slow
 def test_eval_runs_the_search_policy_in_calvins_scene_d(calvin_tiny, tmp_path, monkeypatch):
     import json
