@@ -126,31 +126,12 @@ def _segment_window(split, segmenter, window, seg_world) -> dict[str, np.ndarray
     return out
 
 
-class _CalvinSegWorld:
-    """Ground-truth part ids of a stored state rendered in calvin_env (for a data set recorded there)."""
-
-    def __init__(self, scene: str) -> None:
-        from sim.calvin import CalvinEnv
-
-        self.env = CalvinEnv(scene, action_mode="mixed", segmentation=True)
-        self.obs = None
-
-    def set_state(self, robot_obs, scene_obs) -> None:
-        self.obs, _ = self.env.reset(options={"robot_obs": robot_obs, "scene_obs": scene_obs})
-
-    def render_static(self, segmentation: bool = True) -> dict:
-        return {"seg": self.obs["seg_static"]}
-
-    def render_gripper(self, segmentation: bool = True) -> dict:
-        return {"seg": self.obs["seg_gripper"]}
-
-    def close(self) -> None:
-        self.env.close()
-
-
 def _seg_world(env: str, scene: str):
+    """A world that renders ground-truth part ids of stored states, in the simulator that recorded them."""
     if env == "calvin":
-        return _CalvinSegWorld(scene)
+        from sim.demos.calvin_world import CalvinWorld
+
+        return CalvinWorld(scene, segmentation=True)
     from sim.world import DeskWorld
 
     return DeskWorld(scene)
@@ -158,7 +139,7 @@ def _seg_world(env: str, scene: str):
 
 def _build_chunk(args) -> int:
     """Worker: segment the windows of one chunk and write them to ``path`` (atomically)."""
-    split_dir, spec, scene_of, windows, path, env = (*args, "calvin-like")[:6]
+    split_dir, spec, scene_of, windows, path, env = args
     import torch
 
     torch.set_num_threads(1)

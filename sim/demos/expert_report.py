@@ -61,7 +61,7 @@ def run_one(scene: str, focus: str, rep: int, seed: int, world=None, env: str = 
 
 def _worker(args):
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    scene, jobs, seed, env = (*args, "calvin-like")[:4]
+    scene, jobs, seed, env = args
     world = make_world(scene, env)
     try:
         return [run_one(scene, focus, rep, seed, world) for focus, rep in jobs]
