@@ -26,7 +26,7 @@ class SearchConfig:
                    gripper width and last command in robot_obs), until the new trajectory closes it
     seed           picks the searched subset of windows
 
-    Beyond the paper (off in ``paper`` and ``full``, on in ``ours``; each measured):
+    Beyond the paper (off in ``paper`` and ``full``, on in ``ours`` and ``ours_dev``; each measured):
     switch_margin  switch only when the best match beats the tracking score by this much (0: the paper)
     lost_search    also search while the last two tracking scores are both 0 (the trajectory is lost;
                    the paper's std rule never fires then, and the policy replays blindly)
@@ -87,14 +87,20 @@ PRESETS: dict[str, SearchConfig] = {
     # all windows, every frame
     "full": SearchConfig(fraction=1.0, stride=1, max_offset=10_000),
     # full, with a switch margin, a search when tracking is lost, no matches at a window's very end and
-    # giving up when stuck (sticky_relative measured worse in a pilot)
-    "ours": SearchConfig(fraction=1.0, stride=1, max_offset=10_000, switch_margin=0.05, lost_search=True,
-                         min_remaining=8, give_up=3),
+    # giving up when stuck: the values first picked by looking at scene D rollouts (development; the seed-0
+    # D rows of results/README.md ran with them, as `ours`). Kept as the base of the validation sweep.
+    "ours_dev": SearchConfig(fraction=1.0, stride=1, max_offset=10_000, switch_margin=0.05, lost_search=True,
+                             min_remaining=8, give_up=3),
+    # ours_dev with every field re-chosen on A-C alone (leave one scene out, seed 0; results/validation.md):
+    # switch_margin 0.05 -> 0.1, min_remaining 8 -> 16, give_up 3 -> 0, relative_score 0.3 -> 0.2,
+    # low_score 0.2 -> 0.1; lost_search, alpha, threshold, threshold_low, block_match, sticky_relative kept
+    "ours": SearchConfig(fraction=1.0, stride=1, max_offset=10_000, switch_margin=0.1, lost_search=True,
+                         min_remaining=16, give_up=0, relative_score=0.2, low_score=0.1),
 }
 
 
 def parse_search(spec: str) -> SearchConfig:
-    """``paper``, ``full``, ``ours``, or one of them with options: ``full:alpha=0.99,block_match=colour``."""
+    """``paper``, ``full``, ``ours``, ``ours_dev``, or one of them with options: ``full:alpha=0.99,block_match=colour``."""
     name, _, rest = spec.partition(":")
     if name not in PRESETS:
         raise ValueError(f"unknown search preset {name!r}; choose one of: {', '.join(PRESETS)}")
@@ -118,3 +124,27 @@ def parse_search(spec: str) -> SearchConfig:
         else:
             options[key] = value
     return base.with_options(**options)
+
+
+def search_label(spec: str | None, recorded: dict[str, Any] | None) -> str | None:
+    """The name of the search a run had, from the spec it was given and the values it recorded: the
+    spec while its preset still holds those values, else the same options on the preset that does
+    (a run of ``ours`` made before the validated values is ``ours_dev``), else the spec marked
+    ``(earlier values)``. Fields a run predates take their defaults."""
+    if not spec or not recorded:
+        return spec
+    name, sep, rest = spec.partition(":")
+
+    def holds(candidate: str) -> bool:
+        try:
+            cfg = parse_search(candidate).as_dict()
+        except ValueError:
+            return False
+        return all(cfg.get(k) == v for k, v in recorded.items())
+
+    if holds(spec):
+        return spec
+    for other in PRESETS:
+        if other != name and holds(other + sep + rest):
+            return other + sep + rest
+    return f"{spec} (earlier values)"

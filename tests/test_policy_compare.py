@@ -154,3 +154,27 @@ def test_a_learned_policy_sits_beside_the_search_policy_whose_runs_still_agree_o
     (b / "config.json").write_text(json.dumps({**cfg, "search": "paper"}))
     with pytest.raises(ValueError, match="neutral runs disagree on search"):
         compare([a, lcbc, b], {"neutral": 2})
+
+
+def test_a_run_is_named_by_the_search_values_it_recorded():
+    from policy.config import PRESETS, search_label
+
+    dev = PRESETS["ours_dev"].as_dict()
+    assert search_label("ours", PRESETS["ours"].as_dict()) == "ours"
+    assert search_label("ours", dev) == "ours_dev"  # a run of `ours` before the validated values
+    assert search_label("ours:alpha=0.8", {**dev, "alpha": 0.8}) == "ours_dev:alpha=0.8"
+    assert search_label("ours", {**dev, "alpha": 0.5}) == "ours (earlier values)"
+    older = {k: v for k, v in PRESETS["paper"].as_dict().items() if k != "give_up"}  # predates a field
+    assert search_label("paper", older) == "paper" and search_label("paper", None) == "paper"
+
+
+def test_runs_of_one_preset_name_with_other_values_are_not_paired(tmp_path):
+    from policy.config import PRESETS
+
+    a = _run(tmp_path / "a", "hsv", "neutral", 2, [_row(0, True), _row(1, False)])
+    b = _run(tmp_path / "b", "oracle", "neutral", 2, [_row(0, True), _row(1, True)])
+    for folder, preset in ((a, "ours_dev"), (b, "ours")):
+        cfg = json.loads((folder / "config.json").read_text())
+        (folder / "config.json").write_text(json.dumps({**cfg, "search_config": PRESETS[preset].as_dict()}))
+    with pytest.raises(ValueError, match="disagree on search.*'ours_dev'.*'ours'"):
+        compare([a, b], {"neutral": 2})

@@ -449,7 +449,7 @@ def test_sweep_runs_each_value_pairs_it_with_the_base_and_chooses(two_scenes, tw
     assert sweep.main(args) == 0
     p = json.loads(md.with_suffix(".json").read_text())
     names = [r["spec"] for r in p["settings"]]
-    assert names[:2] == ["ours", "ours:give_up=0"]
+    assert names[:2] == ["ours_dev", "ours_dev:give_up=0"]
     base, var = p["settings"][0], p["settings"][1]
     assert base["pooled"]["tasks"]["episodes"] == var["pooled"]["tasks"]["episodes"] == 4
     v = var["vs_base"]
@@ -457,13 +457,13 @@ def test_sweep_runs_each_value_pairs_it_with_the_base_and_chooses(two_scenes, tw
     assert v["diff"] == pytest.approx((var["pooled"]["both"]["successes"] - base["pooled"]["both"]["successes"]) / 4)
     assert p["chosen"]["give_up"] in (0, 3)
     if p["chosen"]["give_up"] == 0:  # a changed choice: the validated preset ran too
-        assert p["validated_spec"] == "ours:give_up=0"
+        assert p["validated_spec"] == "ours_dev:give_up=0"
     assert p["smoke"] and "SMOKE RUN" in md.read_text() and md.with_suffix(".png").is_file()
-    rows_before = (tmp_path / "runs" / "hsv-ours-seed0" / "A-tasks" / ev.RESULT_FILE).read_text()
+    rows_before = (tmp_path / "runs" / "hsv-ours_dev-seed0" / "A-tasks" / ev.RESULT_FILE).read_text()
     assert sweep.main([*args, "--report-only"]) == 0  # the report of what has run, nothing run again
     again = json.loads(md.with_suffix(".json").read_text())
     assert [r["pooled"] for r in again["settings"]] == [r["pooled"] for r in p["settings"]]
-    assert (tmp_path / "runs" / "hsv-ours-seed0" / "A-tasks" / ev.RESULT_FILE).read_text() == rows_before
+    assert (tmp_path / "runs" / "hsv-ours_dev-seed0" / "A-tasks" / ev.RESULT_FILE).read_text() == rows_before
     assert exit_code(sweep.main, ["--fields", "nope", "--report-only"]) == 2
     # on another machine the run folders are gone: the report's kept outcomes stand, nothing runs again
     import shutil
@@ -475,6 +475,9 @@ def test_sweep_runs_each_value_pairs_it_with_the_base_and_chooses(two_scenes, tw
     assert [r["pooled"] for r in kept["settings"]] == [r["pooled"] for r in p["settings"]]
     assert kept["settings"][1]["vs_base"] == p["settings"][1]["vs_base"]
     assert len(kept["settings"][0]["outcomes"]) == 4
+    # a base preset whose values changed since gives every spec another meaning: nothing is kept
+    assert sweep.kept_rows(md.with_suffix(".json"), kept["protocol"], kept["base_config"])
+    assert sweep.kept_rows(md.with_suffix(".json"), kept["protocol"], {**kept["base_config"], "give_up": 9}) == {}
 
 
 def test_sweep_specs_and_mcnemar():
@@ -482,8 +485,10 @@ def test_sweep_specs_and_mcnemar():
 
     assert sweep.spec_of("ours", {"alpha": 0.8}) == "ours:alpha=0.8"
     assert sweep.spec_of("ours:alpha=0.8", {"alpha": 0.99, "lost_search": False}) == "ours:alpha=0.99,lost_search=false"
-    sets = sweep.settings("ours", ["give_up", "lost_search"], ["paper"])
-    assert [s["spec"] for s in sets] == ["ours", "ours:give_up=0", "ours:give_up=6", "ours:lost_search=false", "paper"]
+    sets = sweep.settings("ours_dev", ["give_up", "lost_search"], ["paper"])
+    assert [s["spec"] for s in sets] == ["ours_dev", "ours_dev:give_up=0", "ours_dev:give_up=6",
+                                         "ours_dev:lost_search=false", "paper"]
+    assert [s["spec"] for s in sweep.settings("ours", ["give_up"], [])] == ["ours", "ours:give_up=6"]  # ours: 0
     a = {f"k{i}": i < 10 for i in range(20)}
     b = {f"k{i}": i < 18 for i in range(20)}
     m = sweep.mcnemar(a, b)

@@ -30,6 +30,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from policy.config import search_label
 from policy.stats import mean_ci, wilson
 
 PROTOCOLS = ("tasks", "neutral", "chains")
@@ -204,6 +205,10 @@ def pairs_table(pairs: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _searched(cfg: dict) -> str | None:
+    return search_label(cfg.get("search"), cfg.get("search_config"))
+
+
 def split_label(arg: str | Path) -> tuple[str | None, str | Path]:
     """``LABEL=FOLDER`` -> (LABEL, FOLDER); a plain folder (or one whose name holds ``=`` and exists)
     -> (None, folder)."""
@@ -242,9 +247,10 @@ def compare(folders: list[str | Path], subset: dict[str, int]) -> list[dict]:
         for cfg, _ in runs[1:]:
             for key in MUST_AGREE:
                 if key == "search":  # a learned policy has no search preset: the search policy's runs agree on it
-                    if searching and cfg in searching and cfg.get(key) != searching[0].get(key):
-                        raise ValueError(f"{protocol} runs disagree on search: {searching[0]['_folder']} has "
-                                         f"{searching[0].get(key)!r}, {cfg['_folder']} has {cfg.get(key)!r}; compare "
+                    first = searching[0] if searching else None
+                    if first and cfg in searching and _searched(cfg) != _searched(first):
+                        raise ValueError(f"{protocol} runs disagree on search: {first['_folder']} has "
+                                         f"{_searched(first)!r}, {cfg['_folder']} has {_searched(cfg)!r}; compare "
                                          "runs of one setting")
                     continue
                 mine, theirs = cfg.get(key, IMPLIED.get(key)), ref.get(key, IMPLIED.get(key))
@@ -259,7 +265,7 @@ def compare(folders: list[str | Path], subset: dict[str, int]) -> list[dict]:
             s["segmenter"] = cfg["_label"]
             s["spec"] = cfg["segmenter"] if cfg.get("policy", "search") == "search" else cfg["policy"]
             s["run"] = Path(cfg["_folder"]).name
-            s["search"] = cfg.get("search")
+            s["search"] = _searched(cfg)
             s["seed"] = cfg.get("seed")
             s["env"] = cfg.get("env", IMPLIED["env"])
             s["scene"] = cfg.get("scene", IMPLIED["scene"])

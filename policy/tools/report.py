@@ -60,6 +60,13 @@ def _seed(s: dict) -> str:
     return f"{s['seed']} (development)" if s.get("seed") == 0 else str(s.get("seed", "-"))
 
 
+def _search(s: dict) -> str:
+    """The run's search by the values it recorded (``policy.config.search_label``)."""
+    from policy.config import search_label
+
+    return search_label(s.get("search"), s.get("search_config"))
+
+
 NOT_COMPARABLE = ("These are other systems' figures on CALVIN itself. They are **not comparable** with ours: CALVIN "
                   "is another simulator (its own scenes, renderer and robot model), its demonstrations are "
                   "teleoperated play, not scripted experts, and its ABC split holds about 17.9 k annotated windows, "
@@ -89,14 +96,14 @@ def table(summaries: list[dict]) -> str:
         sps = f"{s['steps_per_second']:.0f}" if s.get("steps_per_second") else "-"
         eps = str(s["episodes"]) if s.get("complete", True) else f"{s['episodes']} of {s['planned_episodes']} (partial)"
         lines.append(f"| {s['protocol']} | {s.get('scene', 'D')} | {_seed(s)} | {s.get('segmenter_label', s['segmenter'])} "
-                     f"| {s['search']} | {eps} | {_pct(s['success_rate'])} ({_pct(lo)}-{_pct(hi)}) | {avg} | {sps} | "
+                     f"| {_search(s)} | {eps} | {_pct(s['success_rate'])} ({_pct(lo)}-{_pct(hi)}) | {avg} | {sps} | "
                      f"`{s.get('command', '')}` |")
     chains = [s for s in summaries if "rates" in s]
     if chains:
         lines += ["", "Long-horizon chains (share of chains with at least k tasks done in a row):", "",
                   "| run | 1 | 2 | 3 | 4 | 5 | avg len |", "|---|---|---|---|---|---|---|"]
         for s in chains:
-            lines.append(f"| {s.get('segmenter_label', s['segmenter'])}, search {s['search']}, scene {s.get('scene', 'D')}, "
+            lines.append(f"| {s.get('segmenter_label', s['segmenter'])}, search {_search(s)}, scene {s.get('scene', 'D')}, "
                          f"seed {_seed(s)} ({s['episodes']} chains) | "
                          + " | ".join(_pct(r) for r in s["rates"]) + f" | {s['avg_len']:.2f} |")
     lines += published({s["protocol"] for s in summaries})
@@ -122,7 +129,7 @@ def chart(summaries: list[dict], protocol: str, path: Path) -> None:
     x = np.arange(len(tasks))
     for k, s in enumerate(runs):
         ax.bar(x + k * width - 0.4 + width / 2, [100 * s["per_task"].get(t, np.nan) for t in tasks], width,
-               label=f"{s.get('segmenter_label', s['segmenter'])}, search {s['search']}, scene {s.get('scene', 'D')}, "
+               label=f"{s.get('segmenter_label', s['segmenter'])}, search {_search(s)}, scene {s.get('scene', 'D')}, "
                      f"seed {s.get('seed', '-')}: {_pct(s['success_rate'])} %")
     ax.set_xticks(x, tasks, rotation=70, ha="right", fontsize=7)
     ax.set_ylabel("success %")

@@ -1,11 +1,12 @@
 """python -m policy.tools.sweep: re-make the search preset's choices on the validation protocol (A-C only).
 
-    python -m policy.tools.sweep --segmenter hsv                 # every field of `ours`, one at a time
+    python -m policy.tools.sweep --segmenter hsv                 # every field of `ours_dev`, one at a time
     python -m policy.tools.sweep --fields switch_margin,give_up  # a few fields
     python -m policy.tools.sweep --report-only                   # the report of what has run so far
 
-Each setting is the base preset (``--base``, default ``ours``) with one field changed
-(``ours:switch_margin=0``); each runs the validation protocol (``policy.validate``: leave one of
+Each setting is the base preset (``--base``, default ``ours_dev``: the values first picked by looking
+at scene D, which this sweep re-made; ``ours`` holds its result) with one field changed
+(``ours_dev:switch_margin=0``); each runs the validation protocol (``policy.validate``: leave one of
 A, B, C out, tasks and neutral, train phrasings, the development seed), in its own folder under
 ``--runs``, resumable. Every setting runs the same episodes, so each is compared with the base
 on them with a paired test (McNemar's exact test on the episodes one setting solves and the
@@ -31,7 +32,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-# field -> values tried beside the base's own; the fields the `ours` preset chose by looking at D first
+# field -> values tried beside the base's own; the fields the `ours_dev` preset chose by looking at D first
 GRID: dict[str, tuple] = {
     "switch_margin": (0.0, 0.1, 0.2),  # 0.2 added after 0.1 beat the base (the grid's edge)
     "lost_search": (False,),
@@ -121,11 +122,15 @@ def collect_results(runs: Path, sets: list[dict], segmenter: str, seed: int, kep
 LEGACY_INSTRUCTIONS = "4dbaa069d6ae694e46a07c603d4dbabdec9b20911458ffd6410a03cdef2f3b3e"
 
 
-def kept_rows(json_path: Path, protocol: dict) -> dict[str, dict]:
-    """spec -> row of the report at ``json_path`` when it was made with the same ``protocol``."""
+def kept_rows(json_path: Path, protocol: dict, base_config: dict | None = None) -> dict[str, dict]:
+    """spec -> row of the report at ``json_path`` when it was made with the same ``protocol`` (and, given
+    ``base_config``, the same base preset's values: a spec names its changes to the base, so a preset
+    whose values changed since gives every spec another meaning)."""
     if not json_path.is_file():
         return {}
     old = json.loads(json_path.read_text())
+    if base_config is not None and old.get("base_config") not in (None, base_config):
+        return {}
     theirs, ours = dict(old.get("protocol") or {}), dict(protocol)
     # reports from before the train phrasings were fingerprinted were all made with this train.json
     theirs.setdefault("instructions", LEGACY_INSTRUCTIONS)
@@ -268,7 +273,7 @@ def _chart(rows: list[dict], path: Path) -> None:
 def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m policy.tools.sweep", description=__doc__.splitlines()[0])
     ap.add_argument("--segmenter", default="hsv")
-    ap.add_argument("--base", default="ours", help="the preset whose fields are swept (default ours)")
+    ap.add_argument("--base", default="ours_dev", help="the preset whose fields are swept (default ours_dev)")
     ap.add_argument("--fields", help=f"comma-separated fields (default all: {', '.join(GRID)})")
     ap.add_argument("--references", default=",".join(REFERENCES), help="presets run beside, for orientation")
     ap.add_argument("--runs", default="runs/validate", help="folder of the settings' validation folders")
@@ -338,7 +343,7 @@ def main(argv=None) -> int:
                 "folds": args.folds, "protocols": args.protocols, "tasks": args.tasks, "max_steps": args.max_steps,
                 "data_identity": split_identity(training) if training.is_dir() else None,
                 "instructions": args.train_fingerprint or fingerprint(load_train())}  # episodes draw train phrasings
-    kept = kept_rows(md.with_suffix(".json"), protocol)
+    kept = kept_rows(md.with_suffix(".json"), protocol, base_cfg.as_dict())
 
     def write() -> tuple[dict, dict | None]:
         results = collect_results(runs, sets, args.segmenter, args.seed, kept)
