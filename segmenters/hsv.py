@@ -15,6 +15,13 @@ when off, with shape and context filters). A rule has:
   in these [low, high] ranges (the paper's "area and orientation of the object");
 - ``dilate``: grow the kept mask by this many pixels (the paper's 3 x 3 blur is 1).
 
+``preprocess`` (optional; none in the shipped files) makes a light-invariant variant: before the
+thresholds, ``median`` (an odd aperture, 0: none) smooths sensor noise and compression blocks, and
+``white_balance`` corrects the camera's colour and gain towards ``reference`` (per view, the mean
+R, G, B of clean A-C renders): ``gray_world`` scales each channel so its mean matches the
+reference's, ``brightness`` scales all three by one factor (the mean's), ``none`` leaves them.
+``segmenters.tools.hsv_robust`` chooses these on A-C and writes such a file.
+
 ``task_filters`` narrow the rectangle for a task (the paper keeps the top half of the static
 view for push_into_drawer and unstack_block); they apply to block queries with that task.
 The whole filtered mask is kept, not only the largest blob, as in the paper. Input images are
@@ -37,7 +44,8 @@ from sim.tasks import BLOCKS, OBJECTS, TASKS
 DEFAULT_PARAMS = Path(__file__).with_name("hsv_params.json")
 _RULE_KEYS = ("hsv", "rows", "cols", "area", "aspect", "elongation", "context", "dilate")
 _HSV_MAX = (179, 255, 255)
-_TOP_KEYS = ("notes", "provenance", "search", "objects", "task_filters")
+_TOP_KEYS = ("notes", "provenance", "search", "objects", "task_filters", "preprocess")
+WHITE_BALANCES = ("none", "gray_world", "brightness")
 
 
 @dataclass(frozen=True)
@@ -120,6 +128,55 @@ def _rule(d: Any, where: str) -> Rule:
 
 
 @dataclass(frozen=True)
+class Preprocess:
+    """What is done to an RGB image before the thresholds (nothing by default)."""
+
+    white_balance: str = "none"
+    reference: tuple[tuple[str, tuple[float, float, float]], ...] = ()
+    median: int = 0
+
+    @staticmethod
+    def from_dict(d: Any, where: str) -> "Preprocess":
+        if d is None:
+            return Preprocess()
+        keys = ("white_balance", "reference", "median")
+        if not isinstance(d, dict) or set(d) - set(keys):
+            raise ValueError(f"{where}: expected an object with keys {', '.join(keys)}, got {d!r}")
+        wb, median = d.get("white_balance", "none"), d.get("median", 0)
+        if wb not in WHITE_BALANCES:
+            raise ValueError(f"{where}.white_balance: unknown {wb!r}; choose one of: {', '.join(WHITE_BALANCES)}")
+        if not (isinstance(median, int) and not isinstance(median, bool) and (median == 0 or (median >= 3 and median % 2))):
+            raise ValueError(f"{where}.median: {median!r} must be 0 or an odd aperture >= 3")
+        ref = d.get("reference") or {}
+        if wb != "none" and set(ref) != set(VIEWS):
+            raise ValueError(f"{where}.reference: white_balance {wb!r} needs the mean R, G, B of each view "
+                             f"({', '.join(VIEWS)}), got {ref!r}")
+        for view, rgb in ref.items():
+            if view not in VIEWS or not (isinstance(rgb, list) and len(rgb) == 3 and all(
+                    isinstance(c, (int, float)) and 0 < c <= 255 for c in rgb)):
+                raise ValueError(f"{where}.reference.{view}: expected three channel means in (0, 255], got {rgb!r}")
+        return Preprocess(wb, tuple((v, tuple(float(c) for c in ref[v])) for v in VIEWS if v in ref), median)
+
+    @property
+    def active(self) -> bool:
+        return self.white_balance != "none" or self.median > 0
+
+    def apply(self, image: np.ndarray, view: str) -> np.ndarray:
+        """The RGB uint8 image the thresholds see."""
+        import cv2
+
+        out = np.ascontiguousarray(image)
+        if self.median:
+            out = cv2.medianBlur(out, self.median)
+        if self.white_balance != "none":
+            ref = np.array(dict(self.reference)[view], np.float32)
+            mean = np.maximum(out.reshape(-1, 3).mean(axis=0, dtype=np.float64), 1.0).astype(np.float32)
+            gain = ref / mean if self.white_balance == "gray_world" else np.full(3, ref.mean() / mean.mean(), np.float32)
+            out = np.clip(out.astype(np.float32) * gain, 0, 255).astype(np.uint8)
+        return out
+
+
+@dataclass(frozen=True)
 class HSVParams:
     """All rules: (object, view) -> Rules (their masks are unioned), and (task, view) -> rectangle
     for block queries."""
@@ -128,6 +185,7 @@ class HSVParams:
     task_filters: dict[tuple[str, str], tuple[tuple[float, float], tuple[float, float]]]
     source: str
     digest: str
+    preprocess: Preprocess = Preprocess()
 
     @staticmethod
     def load(path: str | Path = DEFAULT_PARAMS) -> "HSVParams":
@@ -179,7 +237,8 @@ class HSVParams:
                                          _fractions(rect.get("cols", [0, 1]), where + ".cols"))
         if not digest:
             digest = hashlib.sha1(json.dumps(data, sort_keys=True).encode()).hexdigest()[:12]
-        return HSVParams(rules, filters, source, digest)
+        return HSVParams(rules, filters, source, digest, Preprocess.from_dict(data.get("preprocess"),
+                                                                              f"{source}: preprocess"))
 
 
 def in_ranges(hsv: np.ndarray, ranges) -> np.ndarray:
@@ -314,7 +373,8 @@ class HSVSegmenter(Segmenter):
         rect = None
         if self.settings["task_filters"] and query.task is not None and query.object in BLOCKS:
             rect = self.params.task_filters.get((query.task, view))
-        hsv = cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2HSV)
+        pre = self.params.preprocess
+        hsv = cv2.cvtColor(pre.apply(image, view) if pre.active else np.ascontiguousarray(image), cv2.COLOR_RGB2HSV)
         mask = np.zeros(image.shape[:2], dtype=bool)
         for rule in self.params.rules[(query.object, view)]:
             mask |= apply_rule(hsv, rule, positional=self.settings["positional"], extra_rect=rect,

@@ -132,3 +132,72 @@ def test_positional_filters_separate_the_grey_handles(frames):
     with_pos = score_masks(get_segmenter("hsv").segment_batch(f.rgb_static, "static", q), gt)[0]
     colour_only = score_masks(get_segmenter("hsv", positional=False).segment_batch(f.rgb_static, "static", q), gt)[0]
     assert with_pos.iou > 0.9 and colour_only.iou < with_pos.iou - 0.2
+
+
+def _with_preprocess(pre: dict, tmp_path, name="robust.json"):
+    data = json.loads(DEFAULT_PARAMS.read_text())
+    data["preprocess"] = pre
+    path = tmp_path / name
+    path.write_text(json.dumps(data))
+    return path
+
+
+def test_preprocess_errors_name_the_key(tmp_path):
+    ref = {"static": [120.0, 110.0, 100.0], "gripper": [90.0, 80.0, 70.0]}
+    for pre, match in [({"white_balance": "retinex"}, "white_balance: unknown 'retinex'; choose one of: none"),
+                       ({"median": 4}, "median: 4 must be 0 or an odd aperture"),
+                       ({"white_balance": "gray_world"}, "reference: white_balance 'gray_world' needs the mean"),
+                       ({"white_balance": "gray_world", "reference": {**ref, "static": [1, 2]}}, "reference.static"),
+                       ({"gamma": 2}, "expected an object with keys white_balance, reference, median")]:
+        with pytest.raises(ValueError, match=match):
+            HSVParams.load(_with_preprocess(pre, tmp_path))
+
+
+def test_preprocess_undoes_a_colour_cast_and_sensor_noise(frames, tmp_path):
+    """On A-C renders under a channel gain and salt noise, gray_world + a median filter win back much of the
+    clean IoU; with no preprocessing the default is unchanged (the shipped file has none)."""
+    from segmenters.hsv import Preprocess
+
+    assert not HSVParams.load().preprocess.active
+    sel = np.isin(frames.scene, ["A", "B", "C"])
+    rgb, ids = frames.rgb("static")[sel], frames.seg("static")[sel]
+    ref = {v: [float(c) for c in frames.rgb(v)[sel].reshape(-1, 3).mean(axis=0)] for v in ("static", "gripper")}
+    rng = np.random.default_rng(0)
+    cast = np.clip(rgb.astype(np.float32) * np.array([1.25, 1.0, 0.8], np.float32), 0, 255).astype(np.uint8)
+    salt = rng.random(cast.shape[:3]) < 0.03
+    cast[salt] = 255
+    pre = Preprocess.from_dict({"white_balance": "gray_world", "reference": ref, "median": 3}, "test")
+    back = np.stack([pre.apply(im, "static") for im in cast])
+    assert np.abs(back.reshape(-1, 3).mean(0) - np.array(ref["static"])).max() < 8.0
+    robust_file = _with_preprocess({"white_balance": "gray_world", "reference": ref, "median": 3}, tmp_path)
+    plain, robust = get_segmenter("hsv"), get_segmenter("hsv", params=str(robust_file))
+    assert robust.identity()["params_digest"] != plain.identity()["params_digest"]
+
+    def macro(seg, images):
+        return _macro({o: score_masks(seg.segment_batch(images, "static", Query(o)), ids == SIM_PART_IDS[o])[0]
+                       for o in OBJECTS})
+
+    clean, broken, fixed = macro(plain, rgb), macro(plain, cast), macro(robust, cast)
+    assert broken < clean - 0.2  # the cast and the noise break the thresholds...
+    assert fixed > broken + 0.25  # ...and the preprocessing wins much of it back (measured 0.29 -> 0.68; clean 0.97)
+
+
+@pytest.mark.slow
+def test_hsv_robust_chooses_on_training_scenes_and_writes_a_params_file(tiny, tmp_path, monkeypatch):
+    from segmenters.tools import hsv_robust
+
+    root, _ = tiny
+    monkeypatch.setenv("SEARCH_POLICY_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setattr(hsv_robust, "MEDIANS", (0, 3))
+    out, params = tmp_path / "rand.md", tmp_path / "robust.json"
+    assert hsv_robust.main(["--scenes", "A", "--n", "2", "--data", str(root), "--write", str(params),
+                            "--out", str(out)]) == 0
+    text = out.read_text()
+    assert sum(line.startswith("|") and "median=" in line for line in text.splitlines()) == 6 and "(chosen)" in text and "segmenters.tools.hsv_robust" in text
+    chosen = HSVParams.load(params)
+    report = json.loads((tmp_path / "randomization_hsv.json").read_text())
+    assert report["chosen"] == f"white_balance={chosen.preprocess.white_balance}, median={chosen.preprocess.median}"
+    assert max(r["scores"]["mean"] for r in report["rows"]) == next(
+        r["scores"]["mean"] for r in report["rows"] if r["name"] == report["chosen"])
+    with pytest.raises(SystemExit):
+        hsv_robust.main(["--scenes", "A,D", "--out", str(out)])

@@ -39,6 +39,8 @@ RECIPES = {  # the shipped weights' recipes (segmenters/weights/*.json), options
 }
 OPTIONS = {"fastsam": ("demo_share", "randomize"), "grounded": ("randomize",)}
 SETS = ("aimed", "demos", "randomized")
+TITLE = ("# Training recipes and variants of the segmenters, chosen on A-C\n\nEach section is written by the "
+         "command it names (segmenters.tools.randomize_select, segmenters.tools.hsv_robust). Scene D is never used.\n")
 
 
 def parse_candidates(kind: str, text: str) -> list[dict[str, str]]:
@@ -164,9 +166,7 @@ def main(argv=None) -> int:
     md = markdown(args.segmenter, rows, chosen, command, args)
     insert_between_markers(out, md, f"<!-- randomize_select {args.segmenter}: begin -->",
                            f"<!-- randomize_select {args.segmenter}: end -->",
-                           title="# Training recipes of the learned segmenters, chosen on A-C\n\nEach section is "
-                                 "written by the command it names (segmenters.tools.randomize_select). Scene D is never "
-                                 "used.\n")
+                           title=TITLE)
     print(md)
     return 0
 
