@@ -194,9 +194,12 @@ def test_hsv_robust_chooses_on_training_scenes_and_writes_a_params_file(tiny, tm
                             "--out", str(out)]) == 0
     text = out.read_text()
     assert sum(line.startswith("|") and "median=" in line for line in text.splitlines()) == 6 and "(chosen)" in text and "segmenters.tools.hsv_robust" in text
-    chosen = HSVParams.load(params)
     report = json.loads((tmp_path / "randomization_hsv.json").read_text())
-    assert report["chosen"] == f"white_balance={chosen.preprocess.white_balance}, median={chosen.preprocess.median}"
+    if report["chosen"] == "white_balance=none, median=0":  # the plain thresholds: no variant is written
+        assert not params.exists() and "no light-invariant variant is written" in text
+    else:
+        chosen = HSVParams.load(params)
+        assert report["chosen"] == f"white_balance={chosen.preprocess.white_balance}, median={chosen.preprocess.median}"
     assert max(r["scores"]["mean"] for r in report["rows"]) == next(
         r["scores"]["mean"] for r in report["rows"] if r["name"] == report["chosen"])
     with pytest.raises(SystemExit):

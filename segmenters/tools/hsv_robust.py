@@ -77,6 +77,10 @@ def markdown(rows: list[dict], chosen: str, command: str, args, reference: dict)
         cells = " | ".join(f"{s[x]['static']:.3f} / {s[x]['gripper']:.3f}" for x in SETS)
         label = f"**{r['name']}** (chosen)" if r["name"] == chosen else r["name"]
         L.append(f"| {label} | {cells} | {s['mean']:.3f} |")
+    if chosen == name(candidates()[0]):
+        L += ["", "No preprocessing beats the plain thresholds here, so no light-invariant variant is written: "
+                  "the white balances follow the image's content (a block filling the gripper view moves its "
+                  "channel means), and the median filter thins the handles and the switch."]
     return "\n".join(L) + "\n"
 
 
@@ -123,7 +127,9 @@ def main(argv=None) -> int:
     command = "python -m segmenters.tools.hsv_robust " + shlex.join(argv if argv is not None else sys.argv[1:])
     from sim.cache import atomic_write_text, insert_between_markers
 
-    if args.write:
+    if args.write and best["name"] == name(candidates()[0]):
+        print(f"--write {args.write}: not written, the plain thresholds are chosen (no preprocessing)", file=sys.stderr)
+    elif args.write:
         data = json.loads(base.read_text())
         data["preprocess"] = best["preprocess"]
         data.setdefault("provenance", {})
