@@ -27,10 +27,9 @@ from pathlib import Path
 import numpy as np
 
 from segmenters.hsv import WHITE_BALANCES
-from segmenters.tools.randomize_select import TITLE
+from segmenters.tools.randomize_select import TITLE, score_cells, set_scores, validation_sets
 
 MEDIANS = (0, 3, 5)
-SETS = ("aimed", "demos", "randomized")
 BEGIN, END = "<!-- segmenters.tools.hsv_robust: begin -->", "<!-- segmenters.tools.hsv_robust: end -->"
 
 
@@ -50,18 +49,10 @@ def name(c: dict) -> str:
 
 def score(base_path: Path, pre: dict, sets: dict) -> dict:
     from segmenters.hsv import HSVSegmenter, Preprocess
-    from segmenters.tools.bench import evaluate
 
     seg = HSVSegmenter(params=str(base_path))
     seg.params = replace(seg.params, preprocess=Preprocess.from_dict(pre, "candidate"))
-    out = {}
-    for set_name, renders in sets.items():
-        scores, _, _ = evaluate(seg, renders)
-        group = "A-C" if "A-C" in scores else sorted(scores)[0]
-        out[set_name] = {v: float(np.mean([s["iou"] for s in scores[group][v].values() if s["iou"] is not None]))
-                         for v in scores[group]}
-    out["mean"] = float(np.mean([out[s][v] for s in SETS for v in out[s]]))
-    return out
+    return set_scores(seg, sets)
 
 
 def markdown(rows: list[dict], chosen: str, command: str, args, reference: dict) -> str:
@@ -73,10 +64,8 @@ def markdown(rows: list[dict], chosen: str, command: str, args, reference: dict)
          f"gripper {reference['gripper']}.", "",
          "| preprocessing | aimed | demos | randomized | mean |", "|---|---|---|---|---|"]
     for r in rows:
-        s = r["scores"]
-        cells = " | ".join(f"{s[x]['static']:.3f} / {s[x]['gripper']:.3f}" for x in SETS)
         label = f"**{r['name']}** (chosen)" if r["name"] == chosen else r["name"]
-        L.append(f"| {label} | {cells} | {s['mean']:.3f} |")
+        L.append(f"| {label} | {score_cells(r['scores'])} |")
     if chosen == name(candidates()[0]):
         L += ["", "No preprocessing beats the plain thresholds here, so no light-invariant variant is written: "
                   "the white balances follow the image's content (a block filling the gripper view moves its "
@@ -111,12 +100,8 @@ def main(argv=None) -> int:
         ap.error(f"--base {args.base}: no such params file")
     if args.n < 1:
         ap.error(f"--n {args.n} must be at least 1")
-    from segmenters.tools.renders import load_demo_states, load_renders
-
-    aimed = load_renders(names, args.n, 0)
-    sets = {"aimed": aimed, "demos": load_demo_states(args.data, names, args.n, 0),
-            "randomized": load_renders(names, args.n, args.val_seed, randomize=args.val_randomize)}
-    reference = reference_means(aimed)
+    sets = validation_sets(names, args.n, args.data, args.val_randomize, args.val_seed)
+    reference = reference_means(sets["aimed"])
     from tqdm import tqdm
 
     rows = []

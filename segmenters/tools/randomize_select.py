@@ -80,22 +80,38 @@ def train(kind: str, opts: dict[str, str], scenes: str, hours: float, runs: Path
     return weights
 
 
-def score(kind: str, weights: Path, scene: str, n: int, data: str, val_randomize: str, seed: int) -> dict:
-    from segmenters.registry import from_spec
-    from segmenters.tools.bench import evaluate
+def validation_sets(scenes: list[str], n: int, data: str, val_randomize: str, seed: int) -> dict:
+    """The three scoring sets of ``scenes``: aimed (clean, seed 0), demos (clean), randomized."""
     from segmenters.tools.renders import load_demo_states, load_renders
 
-    seg = from_spec(f"{kind}:weights={weights}")
-    sets = {"aimed": load_renders([scene], n, 0),
-            "demos": load_demo_states(data, [scene], n, 0),
-            "randomized": load_renders([scene], n, seed, randomize=val_randomize)}
+    return {"aimed": load_renders(scenes, n, 0), "demos": load_demo_states(data, scenes, n, 0),
+            "randomized": load_renders(scenes, n, seed, randomize=val_randomize)}
+
+
+def set_scores(seg, sets: dict) -> dict:
+    """Per set and view the macro IoU over all of its renders, and their mean over sets and views."""
+    from segmenters.tools.bench import evaluate
+
     out = {}
     for name, renders in sets.items():
-        scores, ms, _ = evaluate(seg, renders)
-        out[name] = {v: float(np.mean([s["iou"] for s in scores[scene][v].values() if s["iou"] is not None]))
-                     for v in scores[scene]}
+        scores, _, _ = evaluate(seg, renders)
+        scenes = sorted(set(renders.scene))
+        group = scenes[0] if len(scenes) == 1 else "A-C"
+        out[name] = {v: float(np.mean([s["iou"] for s in scores[group][v].values() if s["iou"] is not None]))
+                     for v in scores[group]}
     out["mean"] = float(np.mean([out[s][v] for s in SETS for v in out[s]]))
     return out
+
+
+def score_cells(s: dict) -> str:
+    """One table row's cells: static / gripper per set, then the mean."""
+    return " | ".join(f"{s[x]['static']:.3f} / {s[x]['gripper']:.3f}" for x in SETS) + f" | {s['mean']:.3f}"
+
+
+def score(kind: str, weights: Path, scene: str, n: int, data: str, val_randomize: str, seed: int) -> dict:
+    from segmenters.registry import from_spec
+
+    return set_scores(from_spec(f"{kind}:weights={weights}"), validation_sets([scene], n, data, val_randomize, seed))
 
 
 def markdown(kind: str, rows: list[dict], chosen: str | None, command: str, args) -> str:
@@ -104,10 +120,8 @@ def markdown(kind: str, rows: list[dict], chosen: str | None, command: str, args
          f"{args.val_seed}. Macro IoU (static / gripper).", "",
          "| recipe | aimed | demos | randomized | mean |", "|---|---|---|---|---|"]
     for r in rows:
-        s = r["scores"]
-        cells = " | ".join(f"{s[x]['static']:.3f} / {s[x]['gripper']:.3f}" for x in SETS)
         name = f"**{r['recipe']}** (chosen)" if r["recipe"] == chosen else r["recipe"]
-        L.append(f"| {name} | {cells} | {s['mean']:.3f} |")
+        L.append(f"| {name} | {score_cells(r['scores'])} |")
     return "\n".join(L) + "\n"
 
 
