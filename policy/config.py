@@ -93,9 +93,10 @@ PRESETS: dict[str, SearchConfig] = {
                              min_remaining=8, give_up=3),
     # ours_dev with every field re-chosen on A-C alone (leave one scene out, seed 0; results/validation.md):
     # switch_margin 0.05 -> 0.1, min_remaining 8 -> 16, give_up 3 -> 0, relative_score 0.3 -> 0.2,
-    # low_score 0.2 -> 0.1; lost_search, alpha, threshold, threshold_low, block_match, sticky_relative kept
+    # low_score 0.2 -> 0.1, threshold_low 0.003 -> 0.01; lost_search, alpha, threshold, block_match and
+    # sticky_relative kept
     "ours": SearchConfig(fraction=1.0, stride=1, max_offset=10_000, switch_margin=0.1, lost_search=True,
-                         min_remaining=16, give_up=0, relative_score=0.2, low_score=0.1),
+                         min_remaining=16, give_up=0, relative_score=0.2, low_score=0.1, threshold_low=0.01),
 }
 
 
