@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -478,6 +479,15 @@ def test_sweep_runs_each_value_pairs_it_with_the_base_and_chooses(two_scenes, tw
     # a base preset whose values changed since gives every spec another meaning: nothing is kept
     assert sweep.kept_rows(md.with_suffix(".json"), kept["protocol"], kept["base_config"])
     assert sweep.kept_rows(md.with_suffix(".json"), kept["protocol"], {**kept["base_config"], "give_up": 9}) == {}
+
+
+def test_the_ours_preset_holds_the_values_the_committed_sweep_validated():
+    from policy.config import PRESETS, parse_search
+
+    report = json.loads((Path(__file__).parents[1] / "results" / "validation.json").read_text())
+    assert report["base"] == "ours_dev" and parse_search("ours_dev").as_dict() == report["base_config"]
+    assert report["validated_spec"].startswith("ours_dev:")
+    assert parse_search(report["validated_spec"]) == PRESETS["ours"]
 
 
 def test_sweep_specs_and_mcnemar():
