@@ -381,8 +381,9 @@ def main(argv=None) -> int:
         if learned:
             index, searched = None, policy_identity["scenes"]
         else:
+            # searching some of the training scenes: only their windows are segmented
             index = build_index(data, args.segmenter, tasks=needed, workers=args.workers, executor=args.executor,
-                                address=args.address)
+                                address=args.address, scenes=search_scenes or None)
             searched = searched_scenes(index, scene, search_scenes, search_live=args.search_live_scene)
     except ValueError as e:
         return _fail(str(e))

@@ -213,7 +213,7 @@ def with_block_variants(tasks) -> list[str]:
     return [t for t in TASKS if t in out] + sorted(out - set(TASKS))
 
 
-def build_index(data_root: str | os.PathLike, segmenter_spec: str, *, tasks=None, workers: int = 1,
+def build_index(data_root: str | os.PathLike, segmenter_spec: str, *, tasks=None, scenes=None, workers: int = 1,
                 cache: Path | None = None, quiet: bool = False, executor: str = "local",
                 address: str | None = None) -> "MaskIndex":
     """Load the index of ``data_root``'s training split for ``segmenter_spec``, building it if needed.
@@ -221,7 +221,9 @@ def build_index(data_root: str | os.PathLike, segmenter_spec: str, *, tasks=None
     ``tasks``: index only these tasks' windows (a run that evaluates a few tasks waits only for
     theirs); None: every window. Windows are segmented in chunks of one task each, kept under
     ``<key>.partial/`` until the full index is assembled, so a killed build resumes and an index of
-    other tasks later reuses what was built. A task subset whose full index exists gets the full one.
+    other tasks later reuses what was built. ``scenes``: index only these scenes' windows (a run that
+    searches two of the training scenes waits only for theirs; their chunks are kept apart from the
+    every-scene ones). A subset whose full index exists gets the full one.
     Rows are ordered by task (sim.tasks order), then by data order. Chunks are built by
     ``sim.executor`` (local processes, or Ray: then the data set and the cache must be on a file
     system every node sees)."""
@@ -252,12 +254,25 @@ def build_index(data_root: str | os.PathLike, segmenter_spec: str, *, tasks=None
             raise ValueError(f"task(s) {', '.join(unknown)} have no annotated window in {split_dir}; "
                              f"its tasks: {', '.join(order)}")
         chosen = [t for t in order if t in set(asked)]
+    all_scenes = sorted({w.scene for w in every})
+    only = None
+    if scenes is not None:
+        only = sorted(set(scenes))
+        missing = [s for s in only if s not in all_scenes]
+        if missing:
+            raise ValueError(f"scene(s) {', '.join(missing)} have no annotated window in {split_dir}; "
+                             f"its scenes: {', '.join(all_scenes)}")
+        if only == all_scenes:
+            only = None
     if (full_folder / "meta.json").is_file():
         return MaskIndex(full_folder)
-    full = chosen == order
-    folder = full_folder if full else root / f"{key}-{hashlib.sha256(','.join(chosen).encode()).hexdigest()[:8]}"
+    full = chosen == order and only is None
+    subset = ",".join(chosen) + ("" if only is None else "|" + ",".join(only))
+    folder = full_folder if full else root / f"{key}-{hashlib.sha256(subset.encode()).hexdigest()[:8]}"
     if (folder / "meta.json").is_file():
         return MaskIndex(folder)
+    if only is not None:
+        every = [w for w in every if w.scene in only]
     by_task = {t: [w for w in every if w.task == t] for t in chosen}
     windows = [w for t in chosen for w in by_task[t]]
     scenes = sorted({w.scene for w in every})
@@ -273,14 +288,15 @@ def build_index(data_root: str | os.PathLike, segmenter_spec: str, *, tasks=None
     jobs, chunks = [], []
     for t in chosen:
         for c, lo in enumerate(range(0, len(by_task[t]), CHUNK_WINDOWS)):
-            path = partial / f"{t}-{c:04d}.npz"
+            path = partial / (f"{t}-{c:04d}.npz" if only is None else f"{t}-{''.join(only)}-{c:04d}.npz")
             chunks.append(path)
             if not path.is_file():
                 jobs.append((str(split_dir), segmenter_spec, scene_of, by_task[t][lo:lo + CHUNK_WINDOWS], path, env))
     from tqdm import tqdm
 
     bar = tqdm(total=len(windows), initial=len(windows) - sum(len(j[3]) for j in jobs), unit="window",
-               desc=f"mask index ({segmenter.label()}{'' if full else f', {len(chosen)} tasks'})", disable=quiet)
+               desc=f"mask index ({segmenter.label()}{'' if chosen == order else f', {len(chosen)} tasks'}"
+                    f"{'' if only is None else ', scenes ' + ','.join(only)})", disable=quiet)
     import time
 
     from sim.executor import parallel_map
@@ -290,7 +306,7 @@ def build_index(data_root: str | os.PathLike, segmenter_spec: str, *, tasks=None
         bar.update(n)
     bar.close()
     meta = {"version": FORMAT_VERSION, "key": key, "data": str(Path(data_root).resolve()), "segmenter": ident,
-            "spec": segmenter_spec, "windows": len(windows), "scenes": scenes, "tasks": None if full else chosen,
+            "spec": segmenter_spec, "windows": len(windows), "scenes": scenes, "tasks": None if chosen == order else chosen,
             # the wall time of the call that finished the build, and the windows it segmented (a resumed
             # build counts only its last part)
             "build": {"seconds": round(time.perf_counter() - t0, 2), "workers": workers,

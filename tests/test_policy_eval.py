@@ -369,6 +369,36 @@ def test_a_held_out_training_scene_is_live_and_its_windows_are_not_searched(two_
     assert ev.default_out("hsv", "tasks", "ours", 0, "A", ["B", "C"]) == "runs/eval/hsv-tasks-ours-seed0-sceneA-searchBC"
 
 
+def test_an_index_of_some_scenes_segments_only_theirs_and_a_run_searching_them_uses_it(two_scenes, tmp_path,
+                                                                                       monkeypatch):
+    import policy.index as pi
+
+    real, calls = pi._build_chunk, []
+    monkeypatch.setattr(pi, "_build_chunk", lambda job: calls.append(job) or real(job))
+    some = build_index(two_scenes, "hsv", scenes=["B"], cache=tmp_path, quiet=True)
+    assert {w.scene for w in some.windows} == {"B"} and some.meta["scenes"] == ["B"] and len(some) == 2
+    assert {w.scene for job in calls for w in job[3]} == {"B"}
+    assert build_index(two_scenes, "hsv", scenes=["B"], cache=tmp_path, quiet=True).folder == some.folder  # cached
+    before = len(calls)
+    full = build_index(two_scenes, "hsv", cache=tmp_path, quiet=True)  # its chunks are not the subset's
+    assert {w.scene for w in full.windows} == {"A", "B"} and full.folder != some.folder
+    assert {w.scene for job in calls[before:] for w in job[3]} == {"A", "B"}
+    b = full.windows[[k for k, w in enumerate(full.windows) if w.scene == "B"][0]]
+    same = [w for w in some.windows if w.start == b.start][0]
+    assert np.array_equal(full.static_bits[b.row:b.row + b.length], some.static_bits[same.row:same.row + same.length])
+    assert build_index(two_scenes, "hsv", scenes=["A", "B"], cache=tmp_path, quiet=True).folder == full.folder
+    with pytest.raises(ValueError, match=r"scene\(s\) C have no annotated window .* its scenes: A, B"):
+        build_index(two_scenes, "hsv", scenes=["C"], cache=tmp_path, quiet=True)
+    # a run that searches B alone builds the B-only index
+    monkeypatch.setenv("SEARCH_POLICY_CACHE", str(tmp_path / "run_cache"))
+    out = tmp_path / "foldA"
+    assert ev.main(["--data", str(two_scenes), "--tasks", "open_drawer", "--episodes", "1", "--max-steps", "3",
+                    "--routing", "task", "--workers", "1", "--instructions", "train", "--scene", "A",
+                    "--search-scenes", "B", "--out", str(out)]) == 0
+    built = [json.loads(m.read_text()) for m in (tmp_path / "run_cache" / "index").glob("*/meta.json")]
+    assert [m["scenes"] for m in built] == [["B"]]
+
+
 def test_searching_the_live_scene_is_refused_unless_asked_for(two_scenes, two_cache, tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("SEARCH_POLICY_CACHE", str(two_cache))
     common = ["--data", str(two_scenes), "--tasks", "open_drawer", "--episodes", "1", "--max-steps", "3",
