@@ -22,8 +22,10 @@ judge is CALVIN's own task oracle (``calvin_env.envs.tasks.Tasks`` with its
 
 With ``segmentation=True`` the observation also holds ``seg_static`` and ``seg_gripper``: our part ids
 (sim.parts) of what calvin_env's own camera renders saw, from the same render calls (their
-segmentation mask, asked for with link indices). CALVIN's handles are part of their drawer and slide
-links, so ``drawer_handle`` and ``slider_handle`` are the whole drawer and sliding door there.
+segmentation mask, asked for with link indices). CALVIN's handle bars are part of their drawer and
+slide links; they are those links' flat grey pixels (saturation below ``HANDLE_MAX_SATURATION``; the
+links' wood is above 60, measured on the A-C demonstration frames), so ``drawer_handle`` and
+``slider_handle`` are the bars, as in our simulator, and the rest of the links is ``drawer`` and ``slider``.
 
 reset(options=...) takes at most one of {"robot_obs", "scene_obs"} (a stored state), {"symbolic": 0..191
 or a name} (our 192 symbolic states placed in CALVIN's scene: its door and switch ranges read from the
@@ -50,6 +52,7 @@ ROBOT = ("robot/panda.yaml", "robot/panda_longer_finger.yaml")  # CALVIN's data-
 TASKS_CONFIG = "tasks/new_playtable_tasks.yaml"
 COLORS = ("red", "blue", "pink")  # our scene_obs order of the blocks (sim.state), in every scene
 # CALVIN's table links and objects -> our part names (sim.parts)
+HANDLE_MAX_SATURATION = 40  # OpenCV HSV: the handle bars' grey is below 10, the links' wood above 60
 LINK_PARTS = {"base_link": "desk", "plank_link": "desk", "drawer_link": "drawer_handle", "slide_link": "slider_handle",
               "button_link": "button", "switch_link": "switch", "led_link": "led", "light_link": "lightbulb"}
 OBJECT_PARTS = {"block_red": "red_block", "block_blue": "blue_block", "block_pink": "pink_block"}
@@ -250,11 +253,20 @@ class CalvinEnv(gym.Env):
                 lut[obj.uid + ((link + 1) << 24)] = PART_IDS[LINK_PARTS.get(name, "desk")]
         return lut
 
-    def _parts(self, raw: np.ndarray) -> np.ndarray:
+    def _parts(self, raw: np.ndarray, rgb: np.ndarray) -> np.ndarray:
+        """Our part ids of a render's link segmentation ``raw``; ``rgb`` (the same render) tells the
+        handle bars from the rest of their links."""
+        import cv2
+
+        from sim.parts import PART_IDS
+
         out = np.zeros(raw.shape, np.uint8)
         for value in np.unique(raw):
             if value >= 0:
                 out[raw == value] = self._lut.get(int(value), self._lut.get(int(value) & ((1 << 24) - 1), 0))
+        wood = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2HSV)[..., 1] >= HANDLE_MAX_SATURATION
+        for bar, link in (("drawer_handle", "drawer"), ("slider_handle", "slider")):
+            out[(out == PART_IDS[bar]) & wood] = PART_IDS[link]
         return out
 
     def _surface(self, name: str) -> tuple[np.ndarray, np.ndarray]:
@@ -363,7 +375,7 @@ class CalvinEnv(gym.Env):
         if self.segmentation:
             for view in ("static", "gripper"):
                 h, w = obs[f"rgb_{view}"].shape[:2]
-                obs[f"seg_{view}"] = self._parts(self._keeper.masks[(w, h)])
+                obs[f"seg_{view}"] = self._parts(self._keeper.masks[(w, h)], obs[f"rgb_{view}"])
         return obs
 
     def _info(self, done: list[str]) -> dict[str, Any]:

@@ -92,6 +92,14 @@ def test_segmentation_gives_our_part_ids_from_calvins_own_renders():
         for part in ("desk", "robot", "drawer_handle", "slider_handle", "button", "switch", "led", "lightbulb"):
             assert PART_IDS[part] in present, part
         assert present & {PART_IDS[f"{c}_block"] for c in ("red", "blue", "pink")}
+        import cv2
+
+        for view in ("static", "gripper"):  # the handle bars are their links' grey pixels, the rest drawer / slider
+            sat = cv2.cvtColor(obs[f"rgb_{view}"], cv2.COLOR_RGB2HSV)[..., 1]
+            seg = obs[f"seg_{view}"]
+            for bar, link in (("drawer_handle", "drawer"), ("slider_handle", "slider")):
+                assert (sat[seg == PART_IDS[bar]] < 40).all() and (sat[seg == PART_IDS[link]] >= 40).all()
+        assert PART_IDS["drawer"] in present and PART_IDS["slider"] in present
         obs, *_ = e.step({"mode": "relative", "action": np.array([0, 0, -1.0, 0, 0, 0, 1])})
         assert PART_IDS["robot"] in np.unique(obs["seg_gripper"]) or PART_IDS["desk"] in np.unique(obs["seg_gripper"])
     finally:

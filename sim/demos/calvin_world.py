@@ -463,7 +463,7 @@ class CalvinWorld:
             if not self.env.segmentation:
                 raise ValueError("this CalvinWorld renders no segmentation: make it with segmentation=True")
             h, w = out["rgb"].shape[:2]
-            out["seg"] = self.env._parts(self.env._keeper.masks[(w, h)])
+            out["seg"] = self.env._parts(self.env._keeper.masks[(w, h)], out["rgb"])
         return out
 
     def close(self) -> None:
