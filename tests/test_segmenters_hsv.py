@@ -204,3 +204,9 @@ def test_hsv_robust_chooses_on_training_scenes_and_writes_a_params_file(tiny, tm
         r["scores"]["mean"] for r in report["rows"] if r["name"] == report["chosen"])
     with pytest.raises(SystemExit):
         hsv_robust.main(["--scenes", "A,D", "--out", str(out)])
+
+
+@pytest.mark.parametrize("name", ["hsv_params.json", "hsv_params_paper.json", "hsv_params_calvin.json"])
+def test_every_shipped_params_file_loads(name):
+    params = HSVParams.load(DEFAULT_PARAMS.with_name(name))
+    assert set(o for o, _ in params.rules) == set(OBJECTS) and not params.preprocess.active
