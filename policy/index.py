@@ -266,7 +266,8 @@ def build_index(data_root: str | os.PathLike, segmenter_spec: str, *, tasks=None
             only = None
     if (full_folder / "meta.json").is_file():
         return MaskIndex(full_folder)
-    full = chosen == order and only is None
+    all_tasks = chosen == order
+    full = all_tasks and only is None
     subset = ",".join(chosen) + ("" if only is None else "|" + ",".join(only))
     folder = full_folder if full else root / f"{key}-{hashlib.sha256(subset.encode()).hexdigest()[:8]}"
     if (folder / "meta.json").is_file():
@@ -275,13 +276,13 @@ def build_index(data_root: str | os.PathLike, segmenter_spec: str, *, tasks=None
         every = [w for w in every if w.scene in only]
     by_task = {t: [w for w in every if w.task == t] for t in chosen}
     windows = [w for t in chosen for w in by_task[t]]
-    scenes = sorted({w.scene for w in every})
+    indexed = sorted({w.scene for w in every})  # the scenes this index holds
     if env == "calvin":  # recorded in calvin_env: its scenes' blocks
         from sim.calvin import block_sizes
 
-        scene_sizes = {s: block_sizes(s) for s in scenes}
+        scene_sizes = {s: block_sizes(s) for s in indexed}
     else:
-        scene_sizes = {s: load_scene(s).block_sizes for s in scenes}
+        scene_sizes = {s: load_scene(s).block_sizes for s in indexed}
     partial = root / f"{key}.partial"
     partial.mkdir(parents=True, exist_ok=True)
     scene_of = {w.start: w.scene for w in windows}
@@ -295,7 +296,7 @@ def build_index(data_root: str | os.PathLike, segmenter_spec: str, *, tasks=None
     from tqdm import tqdm
 
     bar = tqdm(total=len(windows), initial=len(windows) - sum(len(j[3]) for j in jobs), unit="window",
-               desc=f"mask index ({segmenter.label()}{'' if chosen == order else f', {len(chosen)} tasks'}"
+               desc=f"mask index ({segmenter.label()}{'' if all_tasks else f', {len(chosen)} tasks'}"
                     f"{'' if only is None else ', scenes ' + ','.join(only)})", disable=quiet)
     import time
 
@@ -306,7 +307,7 @@ def build_index(data_root: str | os.PathLike, segmenter_spec: str, *, tasks=None
         bar.update(n)
     bar.close()
     meta = {"version": FORMAT_VERSION, "key": key, "data": str(Path(data_root).resolve()), "segmenter": ident,
-            "spec": segmenter_spec, "windows": len(windows), "scenes": scenes, "tasks": None if chosen == order else chosen,
+            "spec": segmenter_spec, "windows": len(windows), "scenes": indexed, "tasks": None if all_tasks else chosen,
             # the wall time of the call that finished the build, and the windows it segmented (a resumed
             # build counts only its last part)
             "build": {"seconds": round(time.perf_counter() - t0, 2), "workers": workers,

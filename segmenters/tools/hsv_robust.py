@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from segmenters.hsv import WHITE_BALANCES
-from segmenters.tools.randomize_select import TITLE, score_cells, set_scores, validation_sets
+from segmenters.tools.randomize_select import TITLE, score_table, set_scores, validation_sets
 
 MEDIANS = (0, 3, 5)
 BEGIN, END = "<!-- segmenters.tools.hsv_robust: begin -->", "<!-- segmenters.tools.hsv_robust: end -->"
@@ -62,10 +62,7 @@ def markdown(rows: list[dict], chosen: str, command: str, args, reference: dict)
          f"`{args.val_randomize}` drawn with seed {args.val_seed}. Macro IoU (static / gripper). The white "
          f"balance's reference (mean R, G, B of the clean aimed renders): static {reference['static']}, "
          f"gripper {reference['gripper']}.", "",
-         "| preprocessing | aimed | demos | randomized | mean |", "|---|---|---|---|---|"]
-    for r in rows:
-        label = f"**{r['name']}** (chosen)" if r["name"] == chosen else r["name"]
-        L.append(f"| {label} | {score_cells(r['scores'])} |")
+         *score_table("preprocessing", [(r["name"], r["scores"]) for r in rows], chosen)]
     if chosen == name(candidates()[0]):
         L += ["", "No preprocessing beats the plain thresholds here, so no light-invariant variant is written: "
                   "the white balances follow the image's content (a block filling the gripper view moves its "

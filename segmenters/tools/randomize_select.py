@@ -103,9 +103,13 @@ def set_scores(seg, sets: dict) -> dict:
     return out
 
 
-def score_cells(s: dict) -> str:
-    """One table row's cells: static / gripper per set, then the mean."""
-    return " | ".join(f"{s[x]['static']:.3f} / {s[x]['gripper']:.3f}" for x in SETS) + f" | {s['mean']:.3f}"
+def score_table(first: str, rows: list[tuple[str, dict]], chosen: str | None) -> list[str]:
+    """The scores' table: a row per (name, scores), static / gripper per set, then the mean; the chosen one bold."""
+    L = [f"| {first} | aimed | demos | randomized | mean |", "|---|---|---|---|---|"]
+    for name, s in rows:
+        cells = " | ".join(f"{s[x]['static']:.3f} / {s[x]['gripper']:.3f}" for x in SETS) + f" | {s['mean']:.3f}"
+        L.append(f"| {f'**{name}** (chosen)' if name == chosen else name} | {cells} |")
+    return L
 
 
 def score(kind: str, weights: Path, scene: str, n: int, data: str, val_randomize: str, seed: int) -> dict:
@@ -118,10 +122,7 @@ def markdown(kind: str, rows: list[dict], chosen: str | None, command: str, args
     L = [f"### {kind}", "", f"Made by `{command}`. Trained on {args.train_scenes}, scored on scene {args.val_scene} "
          f"({args.n} states per set); `randomized`: the aimed states under `{args.val_randomize}` drawn with seed "
          f"{args.val_seed}. Macro IoU (static / gripper).", "",
-         "| recipe | aimed | demos | randomized | mean |", "|---|---|---|---|---|"]
-    for r in rows:
-        name = f"**{r['recipe']}** (chosen)" if r["recipe"] == chosen else r["recipe"]
-        L.append(f"| {name} | {score_cells(r['scores'])} |")
+         *score_table("recipe", [(r["recipe"], r["scores"]) for r in rows], chosen)]
     return "\n".join(L) + "\n"
 
 
