@@ -65,8 +65,7 @@ def markdown(rows: list[dict], chosen: str, command: str, args, reference: dict)
          *score_table("preprocessing", [(r["name"], r["scores"]) for r in rows], chosen)]
     if chosen == name(candidates()[0]):
         L += ["", "No preprocessing beats the plain thresholds here, so no light-invariant variant is written: "
-                  "the white balances follow the image's content (a block filling the gripper view moves its "
-                  "channel means), and the median filter thins the handles and the switch."]
+                  "what each one costs on some sets outweighs what it wins on the others."]
     return "\n".join(L) + "\n"
 
 
