@@ -158,6 +158,9 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--episodes", type=int, help="rollouts per task (tasks) or episodes (neutral, chains); default: "
                     + ", ".join(f"{k} {v}" for k, v in DEFAULT_EPISODES.items()))
     ap.add_argument("--tasks", help="tasks protocol only: comma-separated subset of tasks")
+    ap.add_argument("--limit", type=int, help="stop once the run holds its first K episodes in run order (the tasks "
+                    "protocol runs rollout by rollout: K = 34 x R holds R rollouts of every task); the folder keeps "
+                    "the full --episodes and a later run without --limit goes on to all of them")
     ap.add_argument("--max-steps", type=int, default=360, help="steps per subtask (default 360)")
     ap.add_argument("--search", default="paper", help="search preset paper|full, with options: full:alpha=0.99")
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
@@ -267,6 +270,8 @@ def main(argv=None) -> int:
         return _fail(f"--episodes must be >= 1, got {args.episodes}")
     if args.videos < 0:
         return _fail(f"--videos must be >= 0, got {args.videos}")
+    if args.limit is not None and args.limit < 1:
+        return _fail(f"--limit must be >= 1, got {args.limit}")
     tasks = None
     if args.tasks:
         from sim.tasks import TASKS
@@ -399,12 +404,19 @@ def main(argv=None) -> int:
               f"{STALE_FILE}", file=sys.stderr)
         drop_rows(results, out / STALE_FILE, {r["id"] for r in stale})
         done = {r["id"]: r for r in read_rows(results)}
-    todo = [e for e in eps if e.id not in done]
+    from policy.protocols import run_order
+
+    ordered = sorted(eps, key=run_order(args.protocol, n))
+    if args.limit is not None:
+        ordered = ordered[:args.limit]
+    todo = [e for e in ordered if e.id not in done]
     label = f"lcbc ({args.execution})" if learned else segmenter.label()
     what = (f"policy lcbc, weights {args.weights} (trained on scenes {', '.join(searched)})" if learned else
             f"segmenter {label}, index {index.folder.name} ({len(index)} windows, {index.rows} frames), "
             f"searching scenes {', '.join(searched)}")
-    print(f"{args.protocol} in scene {scene}: {len(eps)} episodes, {len(done)} already done; {what}", file=sys.stderr)
+    limit = f" (this time up to the first {len(ordered)})" if args.limit is not None else ""
+    print(f"{args.protocol} in scene {scene}: {len(eps)} episodes{limit}, {len(done)} already done; {what}",
+          file=sys.stderr)
     from tqdm import tqdm
 
     video_dir = str(out / "videos") if args.videos else None
@@ -420,7 +432,7 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     summarise = lambda: write_summary(out, config, done.values(), wall_before + time.perf_counter() - t0,  # noqa: E731
                                       args.workers, label, argv, planned=len(eps))
-    bar = tqdm(total=len(eps), initial=len(done), unit="ep", desc=f"{args.protocol} ({label})")
+    bar = tqdm(total=len(done) + len(todo), initial=len(done), unit="ep", desc=f"{args.protocol} ({label})")
     wins = sum(bool(r["success"]) for r in done.values())
     with open(results, "a") as f:
         def handle(row):

@@ -92,6 +92,15 @@ def live_windows(data_root, scene: str, task: str | None = None) -> list[tuple[s
     return out
 
 
+def run_order(protocol: str, n: int):
+    """The order a run plays its episodes in, as a sort key on them: the tasks protocol (ids task-major,
+    ``task * n + rollout``) goes rollout by rollout, so that a run stopped early holds as many rollouts of
+    every task; the other protocols go by id. The order changes no episode, only which are done first."""
+    if protocol == "tasks":
+        return lambda e: (e.id % n, e.id // n)
+    return lambda e: e.id
+
+
 def episodes(protocol: str, n: int, seed: int, data_root, test_instructions: dict[str, list[str]],
              tasks: tuple[str, ...] | None = None, scene: str = LIVE_SCENE) -> list[Episode]:
     """The episodes of a run, deterministic in (protocol, n, seed, scene); ``tasks`` filters the task

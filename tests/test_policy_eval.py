@@ -178,11 +178,37 @@ def test_eval_cli_streams_resumes_and_summarises(tiny, tmp_path, monkeypatch):
         assert a == b
 
 
+def test_run_order_goes_rollout_by_rollout_in_the_tasks_protocol():
+    from policy.protocols import Episode, run_order
+
+    eps = [Episode(i, ("t",), ("x",), {}, 0, "") for i in range(6)]  # 3 tasks x 2 rollouts, ids task-major
+    assert [e.id for e in sorted(eps, key=run_order("tasks", 2))] == [0, 2, 4, 1, 3, 5]
+    assert [e.id for e in sorted(eps[::-1], key=run_order("neutral", 6))] == list(range(6))
+
+
+def test_a_limited_run_holds_the_first_rollout_of_every_task_and_goes_on_later(tiny, tmp_path, monkeypatch, capsys):
+    root, _ = tiny
+    monkeypatch.setenv("SEARCH_POLICY_CACHE", str(tmp_path / "cache"))
+    out = tmp_path / "run"
+    assert _run(root, out, "--episodes", "2", "--limit", "2", "--workers", "1") == 0
+    first = [json.loads(x) for x in (out / ev.RESULT_FILE).read_text().splitlines()]
+    assert sorted(r["id"] for r in first) == [0, 2]  # rollout 0 of both tasks
+    s = json.loads((out / "summary.json").read_text())
+    assert not s["complete"] and s["planned_episodes"] == 4
+    assert "this time up to the first 2" in capsys.readouterr().err
+    # the same folder without --limit: the run goes on to its full size, keeping what it held
+    assert _run(root, out, "--episodes", "2", "--workers", "1") == 0
+    rows = [json.loads(x) for x in (out / ev.RESULT_FILE).read_text().splitlines()]
+    assert rows[:2] == first and sorted(r["id"] for r in rows) == [0, 1, 2, 3]
+    assert json.loads((out / "summary.json").read_text())["complete"]
+
+
 @pytest.mark.parametrize("args, message", [
     (["--segmenter", "nope"], "unknown segmenter"),
     (["--protocol", "long"], "unknown protocol"),
     (["--tasks", "fly"], "unknown task"),
     (["--episodes", "0"], "--episodes must be >= 1"),
+    (["--limit", "0"], "--limit must be >= 1"),
     (["--search", "fast"], "unknown search preset"),
     (["--protocol", "chains", "--tasks", "open_drawer"], "--tasks applies"),
     (["--shift", "fog"], "--shift: unknown shift 'fog'; choose one of: "),
