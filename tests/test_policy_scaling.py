@@ -19,6 +19,15 @@ def test_size_k_is_collect_with_2k_recordings_per_task(tmp_path, monkeypatch):
     assert cmd[1:4] == ["-m", "sim.demos.collect", "--out"] and cmd[4] == str(tmp_path / "data_x4")
     assert cmd[cmd.index("--per-task") + 1] == "8" and "--seed" not in cmd  # seed 0: nested recordings
     assert scaling.data_folder(1, "d") == scaling.Path("d")
+    assert "--reuse" not in cmd  # no smaller size is complete
+    # a complete smaller size lends its recordings: the largest of them
+    monkeypatch.setattr(scaling, "data_folder", lambda k, base: scaling.Path(f"{base}_x{k}"))
+    from sim.demos import collect
+
+    monkeypatch.setattr(collect, "is_complete", lambda out: str(out).endswith(("_x1", "_x2")))
+    calls.clear()
+    scaling.build(4, "d", 2, smaller=(1, 2, 4))
+    assert calls[0][calls[0].index("--reuse") + 1] == "d_x2"
 
 
 @pytest.mark.slow

@@ -127,6 +127,29 @@ def test_generation_is_deterministic_and_resumable(tmp_path, instructions):
         np.testing.assert_array_equal(a.frame(i)["rgb_static"], b.frame(i)["rgb_static"])
 
 
+def test_a_larger_data_set_reusing_a_smaller_one_equals_one_built_from_scratch(tmp_path, instructions):
+    small = _settings(tasks=("turn_on_led",), per_task=1, val_per_task=1)
+    large = _settings(tasks=("turn_on_led",), per_task=2, val_per_task=1)
+    collect.collect(tmp_path / "x1", small, workers=1, instructions=instructions, embed=False)
+    collect.collect(tmp_path / "scratch", large, workers=1, instructions=instructions, embed=False)
+    s = collect.collect(tmp_path / "x2", large, workers=1, instructions=instructions, embed=False, reuse=tmp_path / "x1")
+    assert s["reused_recordings"] == 2 and s["new_recordings"] == 1  # A's rep 0 and D's; A's rep 1 is recorded
+    for split in ("training", "validation"):
+        a, b = tmp_path / "scratch" / split, tmp_path / "x2" / split
+        assert json.loads((a / "manifest.json").read_text()) == json.loads((b / "manifest.json").read_text())
+        ra, rb = CalvinSplit(a), CalvinSplit(b)
+        assert len(ra) == len(rb) > 0
+        for i in range(len(ra)):
+            for key in ("rgb_static", "rgb_gripper", "robot_obs", "rel_actions"):
+                np.testing.assert_array_equal(ra.frame(i)[key], rb.frame(i)[key])
+    # the source's frames are shared, not moved
+    assert CalvinSplit(tmp_path / "x1" / "training").frame(0)["robot_obs"] is not None
+    # a data set made with other settings than the sizes is refused, naming them
+    with pytest.raises(ValueError, match=r"--reuse .*\(seed differ\)"):
+        collect.collect(tmp_path / "y", collect.Settings(**{**large.__dict__, "seed": 3}), workers=1,
+                        instructions=instructions, embed=False, reuse=tmp_path / "x1")
+
+
 def test_a_recording_does_not_depend_on_what_the_worker_ran_before(tmp_path, monkeypatch, instructions):
     """A worker keeps one world per scene (collect._WORLDS) and the units it is handed depend on scheduling,
     so a unit recorded in a used world must come out exactly as in a new one. Recorded after itself, this

@@ -8,7 +8,9 @@ Data sets: size k is ``sim.demos.collect --per-task 2k`` (the default is 2 recor
 scene: 1x). Seed 0 throughout, so the recordings are nested (each unit's seed is its scene, task and
 repetition: 2x holds 1x's recordings and as many new ones) and the validation split, scene D's
 start states, is the same in every size: every size runs the same episodes. 1x is the default
-data set; size k lives in ``data/calvin_like_x<k>``.
+data set; size k lives in ``data/calvin_like_x<k>``. A size is built with ``collect --reuse`` of the
+largest complete smaller one, so only its new recordings are rendered (the frames equal a build
+from scratch; tests/test_sim_collect.py).
 
 Runs, in D on ``--seed`` (default 1): the tasks protocol (``--tasks-per`` rollouts per task) and
 neutral (``--neutral`` episodes) for each segmenter and preset, and with ``--lcbc`` the learned
@@ -40,7 +42,8 @@ def data_folder(k: int, base: str = DEFAULT_DATA) -> Path:
     return Path(base) if k == 1 else Path(f"{base}_x{k}")
 
 
-def build(k: int, base: str, workers: int) -> None:
+def build(k: int, base: str, workers: int, smaller: tuple[int, ...] = ()) -> None:
+    """Build size k; the largest complete size of ``smaller`` lends it its recordings (collect --reuse)."""
     from sim.demos import collect
 
     out = data_folder(k, base)
@@ -48,6 +51,10 @@ def build(k: int, base: str, workers: int) -> None:
         return
     cmd = [sys.executable, "-m", "sim.demos.collect", "--out", str(out), "--per-task", str(PER_TASK_1X * k),
            "--workers", str(workers)]
+    lender = next((data_folder(j, base) for j in sorted(smaller, reverse=True)
+                   if j < k and collect.is_complete(data_folder(j, base))), None)
+    if lender is not None:
+        cmd += ["--reuse", str(lender)]
     print("$ " + shlex.join(cmd), file=sys.stderr)
     subprocess.run(cmd, check=True)
 
@@ -273,8 +280,8 @@ def main(argv=None) -> int:
     if not (args.build or args.run or args.report_only):
         ap.error("give --build, --run or --report-only")
     if args.build or args.run:
-        for k in sizes:
-            build(k, args.base, args.workers)
+        for k in sorted(sizes):
+            build(k, args.base, args.workers, smaller=(1, *sizes))
     if args.run:
         from policy import eval as ev
 

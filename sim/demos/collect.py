@@ -203,9 +203,62 @@ def _commit(writer, result: dict, staging: Path) -> None:
     shutil.rmtree(staging, ignore_errors=True)
 
 
+# the settings a recording does not depend on: how many recordings per task and scene a data set holds
+SIZE_FIELDS = ("per_task", "val_per_task")
+
+
+def _reuse(writers: dict, settings: Settings, source: Path) -> int:
+    """Commit, in each split, the leading units still to do that the data set ``source`` already holds:
+    their frame files are hard-linked (copied where links fail) and their manifest entries re-based.
+    A unit's recording depends on its key and the settings other than SIZE_FIELDS, never on the data
+    set's size, so this gives the frames and manifests a build from scratch would (tested); reuse stops
+    at a split's first unit ``source`` lacks, so the order of the units stays the one a build follows.
+    Frame files are only ever replaced, never written in place, so shared links stay intact."""
+    from sim.dataset import frame_path
+    from sim.demos.play import Recording, Window
+
+    source = Path(source)
+    mine = {k: v for k, v in settings.as_dict().items() if k not in SIZE_FIELDS}
+    reused = 0
+    for split, writer in writers.items():
+        path = source / split / "manifest.json"
+        if not path.is_file():
+            raise ValueError(f"--reuse {source}: no data set there ({path} is missing)")
+        man = json.loads(path.read_text())
+        theirs = {k: v for k, v in man["settings"].items() if k not in SIZE_FIELDS}
+        if theirs != mine:
+            diff = sorted(k for k in set(theirs) | set(mine) if theirs.get(k) != mine.get(k))
+            raise ValueError(f"--reuse {source}: made with other settings ({', '.join(diff)} differ); only "
+                             f"{' and '.join(SIZE_FIELDS)} may differ")
+        entries = {r["key"]: r for r in man["recordings"]}
+        for unit in (u for u in units(settings) if u.split == split):
+            if unit.key in writer.done_keys:
+                continue
+            entry = entries.get(unit.key)
+            if entry is None:
+                break
+            start, n = int(writer.manifest["next_frame"]), entry["end"] - entry["start"] + 1
+            for i in range(n):
+                src, dst = frame_path(source / split, entry["start"] + i), frame_path(writer.dir, start + i)
+                dst.unlink(missing_ok=True)
+                try:
+                    os.link(src, dst)
+                except OSError:
+                    shutil.copyfile(src, dst)
+            rec = Recording(scene=entry["scene"], windows=[Window(t, a - entry["start"], b - entry["start"])
+                                                           for t, a, b, _ in entry["windows"]],
+                            attempts=[tuple(a) for a in entry["attempts"]])
+            rec.frames = [None] * n  # frames are already in place
+            writer.add(unit.key, rec, {t: ann for t, _, _, ann in entry["windows"]}, frames_written=True,
+                       digest=entry.get("digest"))
+            reused += 1
+    return reused
+
+
 def collect(out: Path, settings: Settings, workers: int, instructions: dict[str, list[str]], embed: bool = True,
-            executor: str = "local", address: str | None = None) -> dict:
-    """Generate (or resume) the data set in ``out``; return a summary. ``executor``: see sim.executor."""
+            executor: str = "local", address: str | None = None, reuse: Path | None = None) -> dict:
+    """Generate (or resume) the data set in ``out``; return a summary. ``executor``: see sim.executor.
+    ``reuse``: a data set of the same settings but its size, whose recordings are taken over (``_reuse``)."""
     from tqdm import tqdm
 
     from sim.executor import parallel_map
@@ -225,6 +278,7 @@ def collect(out: Path, settings: Settings, workers: int, instructions: dict[str,
         for f in w.dir.glob("episode_*.npz"):
             if int(f.stem.split("_")[1]) >= nxt:
                 f.unlink()
+    reused = _reuse(writers, settings, reuse) if reuse is not None else 0
     todo = [u for u in units(settings) if u.key not in writers[u.split].done_keys]
     total = len(units(settings))
     t0 = time.perf_counter()
@@ -248,7 +302,7 @@ def collect(out: Path, settings: Settings, workers: int, instructions: dict[str,
     if embed:
         _embed(out, writers)
     return {"recordings": total, "new_recordings": len(todo), "new_frames": frames, "new_windows": windows,
-            "seconds": time.perf_counter() - t0}
+            "reused_recordings": reused, "seconds": time.perf_counter() - t0}
 
 
 def _embed(out: Path, writers) -> None:
@@ -288,6 +342,8 @@ def parser() -> argparse.ArgumentParser:
                     "own scenes A-D, optional: see sim.calvin; CALVIN's camera sizes and scene names)")
     ap.add_argument("--instructions", help="train instruction set (JSON task -> phrasings; default: lang/data/train.json)")
     ap.add_argument("--no-embed", action="store_true", help="do not compute language/emb")
+    ap.add_argument("--reuse", help="a data set made with the same settings but --per-task / --val-per-task: the "
+                    "recordings it holds are linked in, not recorded again (the result equals a build from scratch)")
     return ap
 
 
@@ -365,7 +421,7 @@ def _write_summary(out: Path, summary: dict, workers: int, command: str) -> None
 
 
 def build(out: str | os.PathLike, settings: Settings, *, workers: int = 1, embed: bool = True, executor: str = "local",
-          address: str | None = None, command: str | None = None) -> dict:
+          address: str | None = None, command: str | None = None, reuse: str | os.PathLike | None = None) -> dict:
     """Generate (or resume) the data set ``settings`` describe at ``out`` and write its summary.json;
     ``settings.instructions`` is the path of the train instruction set. What ``python -m sim.demos.collect``
     runs; ``policy.eval`` calls it to build the default data set. A ValueError names bad input."""
@@ -376,7 +432,10 @@ def build(out: str | os.PathLike, settings: Settings, *, workers: int = 1, embed
     digest = hashlib.sha1(json.dumps(instructions, sort_keys=True).encode()).hexdigest()[:12]
     settings = Settings(**{**asdict(settings), "instructions": digest})
     out = Path(out)
-    summary = collect(out, settings, workers, instructions, embed=embed, executor=executor, address=address)
+    if reuse is not None and Path(reuse).resolve() == out.resolve():
+        raise ValueError(f"--reuse {reuse} is the --out folder itself")
+    summary = collect(out, settings, workers, instructions, embed=embed, executor=executor, address=address,
+                      reuse=Path(reuse) if reuse is not None else None)
     _write_summary(out, summary, workers, command or f"python -m sim.demos.collect --out {out} --workers {workers}")
     return summary
 
@@ -396,10 +455,11 @@ def main(argv=None) -> int:
     command = "python -m sim.demos.collect " + " ".join(argv if argv is not None else sys.argv[1:])
     try:
         summary = build(args.out, settings, workers=args.workers, embed=not args.no_embed, executor=args.executor,
-                        address=args.address, command=command)
+                        address=args.address, command=command, reuse=args.reuse)
     except ValueError as e:
         parser().error(str(e))
-    print(f"{args.out}: {summary['new_recordings']} new recordings of {summary['recordings']} "
+    reused = f", {summary['reused_recordings']} linked from {args.reuse}" if args.reuse else ""
+    print(f"{args.out}: {summary['new_recordings']} new recordings of {summary['recordings']}{reused} "
           f"({summary['new_frames']} frames, {summary['new_windows']} windows) in {summary['seconds']:.0f} s")
     return 0
 
