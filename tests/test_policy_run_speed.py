@@ -26,8 +26,11 @@ def test_costs_per_run_against_the_first_and_the_section_it_writes(tmp_path, cap
     # 1800 s for 200k steps against 7200 s for 400k: half the time per step; 500 episodes -> 1 h per 1000
     assert "| 500 (partial) |" in new and "| x0.50 |" in new and "| 1.00 |" in new and "nothing else" in new
     assert "| 2.00 |" in next(line for line in text.splitlines() if line.startswith("| old |"))
-    # a rerun replaces its section only
-    assert run_speed.main([a, b, "--performance", str(perf)]) == 0
+    # a rerun replaces its section only; a goal for the last run says whether it is met
+    assert run_speed.main([a, b, "--performance", str(perf), "--goal-hours", "1.25"]) == 0
+    assert "new: 60 minutes per 1000 episodes (goal: at most 75): met." in perf.read_text()
+    assert run_speed.main([a, b, "--performance", str(perf), "--goal-hours", "0.5"]) == 0
+    assert "(goal: at most 30): not met." in perf.read_text()
     assert perf.read_text().count(run_speed.BEGIN) == 1
 
 
@@ -39,3 +42,5 @@ def test_bad_input_names_the_value(tmp_path, capsys):
     assert "give RUN=TEXT" in capsys.readouterr().err
     assert exit_code(run_speed.main, [str(tmp_path / "missing")]) == 2
     assert "has no summary.json" in capsys.readouterr().err
+    assert exit_code(run_speed.main, [a, "--goal-hours", "0"]) == 2
+    assert "--goal-hours must be > 0, got 0.0" in capsys.readouterr().err

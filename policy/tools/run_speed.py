@@ -46,6 +46,12 @@ def table(rows: list[dict], notes: dict[str, str]) -> str:
     return "\n".join(lines)
 
 
+def goal(r: dict, hours: float) -> str:
+    h = r["hours_per_1000"]
+    return (f"{r['run']}: {60 * h:.0f} minutes per 1000 episodes (goal: at most {60 * hours:.0f}): "
+            f"{'met' if h <= hours else 'not met'}.")
+
+
 def main(argv=None) -> int:
     from policy.tools.report import insert, load
 
@@ -53,6 +59,8 @@ def main(argv=None) -> int:
     ap.add_argument("runs", nargs="+", help="policy.eval run folders or summary JSON files; the first is the reference")
     ap.add_argument("--note", action="append", default=[], metavar="RUN=TEXT",
                     help="what else ran on the machine beside RUN (its folder or file name)")
+    ap.add_argument("--goal-hours", type=float, help="a goal for the last run: at most this many hours per 1000 "
+                    "episodes (the text says whether it is met)")
     ap.add_argument("--performance", help="write the section into this markdown file (e.g. results/performance.md)")
     args = ap.parse_args(argv)
     notes = {}
@@ -68,11 +76,14 @@ def main(argv=None) -> int:
     unknown = sorted(set(notes) - {r["run"] for r in rows})
     if unknown:
         ap.error(f"--note names run(s) {', '.join(unknown)} not given; the runs: {', '.join(r['run'] for r in rows)}")
+    if args.goal_hours is not None and args.goal_hours <= 0:
+        ap.error(f"--goal-hours must be > 0, got {args.goal_hours}")
     cmd = "python -m policy.tools.run_speed " + shlex.join(argv if argv is not None else sys.argv[1:])
     text = "\n\n".join([
         "## Whole evaluation runs", f"Command: `{cmd}`. Wall time summed over every resumption of a run; "
         "time per step against the first run's (a ratio of two separate runs, so the machine's load at each "
-        "time is part of it: see what else ran).", table(rows, notes)])
+        "time is part of it: see what else ran).", table(rows, notes)]
+        + ([goal(rows[-1], args.goal_hours)] if args.goal_hours is not None else []))
     print(text)
     if args.performance:
         insert(Path(args.performance), text + "\n", BEGIN, END)
