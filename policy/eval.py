@@ -432,7 +432,7 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     summarise = lambda: write_summary(out, config, done.values(), wall_before + time.perf_counter() - t0,  # noqa: E731
                                       args.workers, label, argv, planned=len(eps))
-    bar = tqdm(total=len(done) + len(todo), initial=len(done), unit="ep", desc=f"{args.protocol} ({label})")
+    bar = tqdm(total=len(ordered), initial=len(ordered) - len(todo), unit="ep", desc=f"{args.protocol} ({label})")
     wins = sum(bool(r["success"]) for r in done.values())
     with open(results, "a") as f:
         def handle(row):

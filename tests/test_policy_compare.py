@@ -86,6 +86,11 @@ def test_main_writes_table_chart_and_readme_block(tmp_path):
     assert out.with_suffix(".png").stat().st_size > 1000 and json.loads(out.with_suffix(".json").read_text())
     assert "<!-- policy.tools.compare: begin -->" in readme.read_text() and "side by side on the shared subset](res/segmenters.png)" in readme.read_text()
     assert exit_code(main, [str(runs[0]), "--subset", "tasks=x"]) == 2
+    # without chains in the subset, neither the caption nor the table speak of chains
+    assert main([str(r) for r in runs[:2]] + ["--subset", "neutral=4", "--out", str(out)]) == 0
+    text = out.read_text()
+    assert "the first 4 neutral episodes (search" in text and "chains" not in text
+    assert "| hsv | 75.0 % [" in text and "\n|---|---|\n| hsv" in text
 
 
 def test_label_names_a_row_and_two_runs_under_one_name_are_refused(tmp_path):

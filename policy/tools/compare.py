@@ -296,12 +296,15 @@ def table(summaries: list[dict], subset: dict[str, int]) -> str:
     head = {"tasks": f"tasks: success ({subset.get('tasks')} per task, {34 * subset.get('tasks', 0)} rollouts)",
             "neutral": f"neutral: success ({subset.get('neutral')} episodes)",
             "chains": f"chains: average length ({subset.get('chains')} chains)"}
-    lines = ["| segmenter | " + " | ".join(head[p] for p in protos) + " | chains: 1 / 2 / 3 / 4 / 5 in a row |",
-             "|---|" + "---|" * len(protos) + "---|"]
+    chains = "chains" in subset
+    lines = ["| segmenter | " + " | ".join(head[p] for p in protos) + (" | chains: 1 / 2 / 3 / 4 / 5 in a row" if chains
+                                                                        else "") + " |",
+             "|---|" + "---|" * (len(protos) + chains)]
     for seg in segs:
         ch = by.get((seg, "chains"))
         rates = " / ".join(f"{100 * r:.0f}" for r in ch["rates"]) + " %" if ch and ch["episodes"] else "-"
-        lines.append(f"| {seg} | " + " | ".join(_cell(by.get((seg, p))) for p in protos) + f" | {rates} |")
+        lines.append(f"| {seg} | " + " | ".join(_cell(by.get((seg, p))) for p in protos)
+                     + (f" | {rates}" if chains else "") + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -375,9 +378,12 @@ def main(argv=None) -> int:
     cmd = "python -m policy.tools.compare " + shlex.join(argv if argv is not None else sys.argv[1:])
     out = Path(args.out)
     png = out.with_suffix(".png")
-    text = (f"Made by `{cmd}`. Each segmenter on the same episodes: the first {subset.get('tasks', '-')} rollouts "
-            f"per task, the first {subset.get('neutral', '-')} neutral episodes, the first "
-            f"{subset.get('chains', '-')} chains (search `{summaries[0]['search']}`, seed {summaries[0]['seed']}); "
+    parts = {"tasks": f"the first {subset.get('tasks')} rollouts per task",
+             "neutral": f"the first {subset.get('neutral')} neutral episodes",
+             "chains": f"the first {subset.get('chains')} chains"}
+    text = (f"Made by `{cmd}`. Each segmenter on the same episodes: "
+            + ", ".join(parts[p] for p in PROTOCOLS if p in subset)
+            + f" (search `{summaries[0]['search']}`, seed {summaries[0]['seed']}); "
             f"95 % intervals in brackets.\n\n" + table(summaries, subset).rstrip()
             + f"\n\n![the segmenters side by side on the shared subset]({png.name})\n")
     pairs = paired_tests(summaries)
