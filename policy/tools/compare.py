@@ -297,14 +297,13 @@ def table(summaries: list[dict], subset: dict[str, int]) -> str:
             "neutral": f"neutral: success ({subset.get('neutral')} episodes)",
             "chains": f"chains: average length ({subset.get('chains')} chains)"}
     chains = "chains" in subset
-    lines = ["| segmenter | " + " | ".join(head[p] for p in protos) + (" | chains: 1 / 2 / 3 / 4 / 5 in a row" if chains
-                                                                        else "") + " |",
-             "|---|" + "---|" * (len(protos) + chains)]
+    cols = ["segmenter", *(head[p] for p in protos), *(["chains: 1 / 2 / 3 / 4 / 5 in a row"] if chains else [])]
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
     for seg in segs:
         ch = by.get((seg, "chains"))
         rates = " / ".join(f"{100 * r:.0f}" for r in ch["rates"]) + " %" if ch and ch["episodes"] else "-"
-        lines.append(f"| {seg} | " + " | ".join(_cell(by.get((seg, p))) for p in protos)
-                     + (f" | {rates}" if chains else "") + " |")
+        cells = [seg, *(_cell(by.get((seg, p))) for p in protos), *([rates] if chains else [])]
+        lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 

@@ -185,7 +185,7 @@ def run_unit(args) -> dict:
 # ------------------------------------------------------------------------------ main
 def _commit(writer, result: dict, staging: Path) -> None:
     from sim.dataset import frame_path
-    from sim.demos.play import Recording, Window
+    from sim.demos.play import Window
 
     from sim.cache import atomic_write_bytes
 
@@ -196,32 +196,32 @@ def _commit(writer, result: dict, staging: Path) -> None:
             atomic_write_bytes(frame_path(writer.dir, start + i), result["frame_bytes"][i])
         else:
             os.replace(staging / f"{i:07d}.npz", frame_path(writer.dir, start + i))
-    rec = Recording(scene=result["scene"], windows=[Window(*w) for w in result["windows"]],
-                    attempts=[tuple(a) for a in result["attempts"]])
-    rec.frames = [None] * result["n_frames"]  # frames are already in place
-    writer.add(unit.key, rec, result["instructions"], frames_written=True, digest=result["digest"])
+    _add_placed(writer, unit.key, result["scene"], [Window(*w) for w in result["windows"]], result["attempts"],
+                result["instructions"], result["n_frames"], result["digest"])
     shutil.rmtree(staging, ignore_errors=True)
+
+
+def _add_placed(writer, key: str, scene: str, windows: list, attempts: list, instructions: dict[str, str],
+                n_frames: int, digest: str | None) -> None:
+    """Commit a recording whose ``n_frames`` frame files are already in place at the writer's next ids."""
+    from sim.demos.play import Recording
+
+    rec = Recording(scene=scene, windows=windows, attempts=[tuple(a) for a in attempts])
+    rec.frames = [None] * n_frames
+    writer.add(key, rec, instructions, frames_written=True, digest=digest)
 
 
 # the settings a recording does not depend on: how many recordings per task and scene a data set holds
 SIZE_FIELDS = ("per_task", "val_per_task")
 
 
-def _reuse(writers: dict, settings: Settings, source: Path) -> int:
-    """Commit, in each split, the leading units still to do that the data set ``source`` already holds:
-    their frame files are hard-linked (copied where links fail) and their manifest entries re-based.
-    A unit's recording depends on its key and the settings other than SIZE_FIELDS, never on the data
-    set's size, so this gives the frames and manifests a build from scratch would (tested); reuse stops
-    at a split's first unit ``source`` lacks, so the order of the units stays the one a build follows.
-    Frame files are only ever replaced, never written in place, so shared links stay intact."""
-    from sim.dataset import frame_path
-    from sim.demos.play import Recording, Window
-
-    source = Path(source)
+def _lent(settings: Settings, source: Path) -> dict[str, dict[str, dict]]:
+    """Per split, the manifest entries (by unit key) of the data set ``source``, which must have been
+    made with ``settings`` but for SIZE_FIELDS (a ValueError names what differs)."""
     mine = {k: v for k, v in settings.as_dict().items() if k not in SIZE_FIELDS}
-    reused = 0
-    for split, writer in writers.items():
-        path = source / split / "manifest.json"
+    out = {}
+    for split in ("training", "validation"):
+        path = Path(source) / split / "manifest.json"
         if not path.is_file():
             raise ValueError(f"--reuse {source}: no data set there ({path} is missing)")
         man = json.loads(path.read_text())
@@ -230,7 +230,24 @@ def _reuse(writers: dict, settings: Settings, source: Path) -> int:
             diff = sorted(k for k in set(theirs) | set(mine) if theirs.get(k) != mine.get(k))
             raise ValueError(f"--reuse {source}: made with other settings ({', '.join(diff)} differ); only "
                              f"{' and '.join(SIZE_FIELDS)} may differ")
-        entries = {r["key"]: r for r in man["recordings"]}
+        out[split] = {r["key"]: r for r in man["recordings"]}
+    return out
+
+
+def _reuse(writers: dict, settings: Settings, source: Path, lent: dict[str, dict[str, dict]]) -> int:
+    """Commit, in each split, the leading units still to do that the data set ``source`` already holds
+    (``lent``, from ``_lent``): their frame files are hard-linked (copied where links fail) and their
+    manifest entries re-based. A unit's recording depends on its key and the settings other than
+    SIZE_FIELDS, never on the data set's size, so this gives the frames and manifests a build from
+    scratch would (tested); reuse stops at a split's first unit ``source`` lacks, so the order of the
+    units stays the one a build follows. Frame files are only ever replaced, never written in place,
+    so shared links stay intact."""
+    from sim.dataset import frame_path
+    from sim.demos.play import Window
+
+    reused = 0
+    for split, writer in writers.items():
+        entries = lent[split]
         for unit in (u for u in units(settings) if u.split == split):
             if unit.key in writer.done_keys:
                 continue
@@ -245,12 +262,9 @@ def _reuse(writers: dict, settings: Settings, source: Path) -> int:
                     os.link(src, dst)
                 except OSError:
                     shutil.copyfile(src, dst)
-            rec = Recording(scene=entry["scene"], windows=[Window(t, a - entry["start"], b - entry["start"])
-                                                           for t, a, b, _ in entry["windows"]],
-                            attempts=[tuple(a) for a in entry["attempts"]])
-            rec.frames = [None] * n  # frames are already in place
-            writer.add(unit.key, rec, {t: ann for t, _, _, ann in entry["windows"]}, frames_written=True,
-                       digest=entry.get("digest"))
+            windows = [Window(t, a - entry["start"], b - entry["start"]) for t, a, b, _ in entry["windows"]]
+            _add_placed(writer, unit.key, entry["scene"], windows, entry["attempts"],
+                        {t: ann for t, _, _, ann in entry["windows"]}, n, entry.get("digest"))
             reused += 1
     return reused
 
@@ -266,6 +280,7 @@ def collect(out: Path, settings: Settings, workers: int, instructions: dict[str,
     from sim.dataset import SplitWriter
 
     fingerprint = settings.as_dict()
+    lent = _lent(settings, reuse) if reuse is not None else None  # checked before anything is written
     if out.exists() and any(out.iterdir()) and not any((out / s / "manifest.json").is_file() for s in ("training", "validation")):
         raise ValueError(f"{out} holds something other than a data set; refusing to write there (choose another --out)")
     writers = {}
@@ -278,7 +293,7 @@ def collect(out: Path, settings: Settings, workers: int, instructions: dict[str,
         for f in w.dir.glob("episode_*.npz"):
             if int(f.stem.split("_")[1]) >= nxt:
                 f.unlink()
-    reused = _reuse(writers, settings, reuse) if reuse is not None else 0
+    reused = _reuse(writers, settings, reuse, lent) if reuse is not None else 0
     todo = [u for u in units(settings) if u.key not in writers[u.split].done_keys]
     total = len(units(settings))
     t0 = time.perf_counter()
