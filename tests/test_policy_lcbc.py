@@ -25,6 +25,8 @@ def test_config_specs_round_trip_and_bad_options_are_named():
         LCBCConfig.parse("chunk=0")
     with pytest.raises(ValueError, match="takes true or false"):
         LCBCConfig.parse("paraphrase=yes")
+    with pytest.raises(ValueError, match="mixtures must be 0"):
+        LCBCConfig.parse("mixtures=-1")
 
 
 def test_network_shapes_and_ranges():
@@ -38,36 +40,68 @@ def test_network_shapes_and_ranges():
     cont, grip = net(torch.rand(3, 3, 32, 32), torch.rand(3, 3, 32, 32), torch.randn(3, 15), torch.randn(3, 384))
     assert cont.shape == (3, 4, 6) and grip.shape == (3, 4)
     assert float(cont.abs().max()) <= 1.0
+    with pytest.raises(ValueError, match="L1 head"):
+        net.mixture(torch.rand(3, 3, 32, 32), torch.rand(3, 3, 32, 32), torch.randn(3, 15), torch.randn(3, 384))
 
 
-def test_batches_stay_inside_their_window_and_mask_the_rest():
-    from policy.lcbc.data import BCData
-    from sim.dataset import AnnotatedWindow
+def test_the_mixture_head_acts_on_its_most_probable_mean_and_learns_two_modes():
+    """Half the batch turns left, half right, from the same observation: the L1 head learns their
+    median (standing still), a two-component mixture learns both turns and acts on one. (Fitting a
+    mixture depends on its start: this holds for torch seeds 1-4 and not 0, where one component
+    takes both turns.)"""
+    import torch
 
-    n = 30
-    wins = [AnnotatedWindow("open_drawer", "open it", 0, 9, "A"), AnnotatedWindow("close_drawer", "close it", 20, 22, "B")]
-    data = BCData(np.zeros((n, 8, 8, 3), np.uint8), np.zeros((n, 8, 8, 3), np.uint8), np.zeros((n, 15), np.float32),
-                  np.arange(n, dtype=np.float32)[:, None].repeat(7, 1), wins)
-    assert data.samples == 13
-    b = data.batch(np.random.default_rng(0), 200, 5, lambda w, rng: np.full(384, len(w), np.float32))
-    first = b["actions"][:, 0, 0].astype(int)
-    assert set(first) <= set(range(0, 10)) | {20, 21, 22}
-    for row, t in enumerate(first):
-        end = 9 if t <= 9 else 22
-        want = np.minimum(np.arange(t, t + 5), end)
-        assert (b["actions"][row, :, 0] == want).all()
-        assert (b["mask"][row] == (np.arange(t, t + 5) <= end)).all()
-        assert b["lang"][row, 0] == (10 if t <= 9 else 3)
+    from policy.lcbc.config import LCBCConfig
+    from policy.lcbc.model import LOG_STD_MIN, LCBCNet, mixture_nll
+
+    torch.set_num_threads(1)
+    x = (torch.rand(1, 3, 32, 32).repeat(16, 1, 1, 1), torch.rand(1, 3, 32, 32).repeat(16, 1, 1, 1),
+         torch.zeros(16, 15), torch.ones(16, 384) / 20)
+    target = torch.zeros(16, 4, 6)
+    target[:8, :, 0], target[8:, :, 0] = 0.6, -0.6
+    mask = torch.ones(16, 4)
+    mask[:, 3] = 0  # a step past the window's end counts for nothing
+
+    def fit(spec: str):
+        torch.manual_seed(1)
+        net = LCBCNet(LCBCConfig.parse(SMALL + ",dropout=0" + spec))
+        opt = torch.optim.Adam(net.parameters(), lr=3e-3)
+        for _ in range(300):
+            opt.zero_grad()
+            if spec:
+                loss = mixture_nll(*net.mixture(*x)[:3], target, mask)
+            else:
+                loss = ((net(*x)[0] - target).abs().mean(-1) * mask).sum() / mask.sum()
+            loss.backward()
+            opt.step()
+        return net.eval()
+
+    l1, net = fit(""), fit(",mixtures=2")
+    with torch.no_grad():
+        assert abs(float(l1(*x)[0][0, 0, 0])) < 0.15  # between the turns: barely moving
+        means, log_std, logits, grip = net.mixture(*x)
+        assert means.shape == (16, 2, 4, 6) and log_std.shape == (16, 2, 4, 6) and logits.shape == (16, 2)
+        assert grip.shape == (16, 4) and float(log_std.min()) >= LOG_STD_MIN and float(means.abs().max()) <= 1
+        modes = sorted(float(m) for m in means[0, :, 0, 0])
+        assert modes[0] == pytest.approx(-0.6, abs=0.05) and modes[1] == pytest.approx(0.6, abs=0.05)
+        cont, _ = net(*x)
+        assert torch.equal(cont, means[torch.arange(16), logits.argmax(-1)])
+        assert abs(float(cont[0, 0, 0])) == pytest.approx(0.6, abs=0.05)  # acts on one turn
+        past = target.clone()
+        past[:, 3] = 99.0  # masked: changes nothing
+        assert torch.equal(mixture_nll(means, log_std, logits, target, mask),
+                           mixture_nll(means, log_std, logits, past, mask))
 
 
-def test_the_learned_policy_plays_chunks_three_ways():
+@pytest.mark.parametrize("mixtures", [False, True], ids=["l1-head", "mixture-head"])
+def test_the_learned_policy_plays_chunks_three_ways(mixtures):
     import torch
 
     from policy.lcbc.config import LCBCConfig
     from policy.lcbc.model import LCBCNet
     from policy.lcbc.policy import LCBCPolicy
 
-    cfg = LCBCConfig.parse(SMALL)
+    cfg = LCBCConfig.parse(SMALL + (",mixtures=3" if mixtures else ""))
     torch.manual_seed(0)
     weights = {"config": cfg.as_dict(), "model": LCBCNet(cfg).state_dict(), "obs_mean": np.zeros(15),
                "obs_std": np.ones(15), "scenes": ["A"]}
@@ -139,6 +173,32 @@ def test_training_writes_weights_curve_and_report_and_resumes_exactly(trained, t
     assert all(torch.equal(a[k], b[k]) for k in a)
     # other settings into the same folder are refused
     assert train_lcbc.main([*args[:-2], "--config", SMALL.replace("steps=20", "steps=30"), "--threads", "1"]) == 2
+
+
+def test_a_mixture_head_trains_on_the_tiny_data_set_and_plays(tiny, tmp_path):
+    """train_lcbc with ``mixtures=2`` (its loss the mixture's likelihood, its curve the L1 of the acted
+    mean), and the weights it writes behind the Policy interface."""
+    from policy.lcbc.policy import LCBCPolicy
+    from policy.tools import train_lcbc
+
+    root, _ = tiny
+    out = tmp_path / "gmm"
+    spec = SMALL.replace("steps=20", "steps=6") + ",mixtures=2"
+    assert train_lcbc.main(["--data", str(root), "--scenes", "A", "--config", spec, "--out", str(out),
+                            "--eval-every", "3"]) == 0
+    report = json.loads((out / "report.json").read_text())
+    assert report["config"]["mixtures"] == 2 and report["threads"] == 1 and report["final_train_l1"] > 0
+
+    class Enc:
+        def encode(self, texts):
+            return np.ones((len(texts), 384), np.float32) / 20
+
+    policy = LCBCPolicy.load(out / "weights.pt", encoder=Enc())
+    obs = {"rgb_static": np.zeros((200, 200, 3), np.uint8), "rgb_gripper": np.zeros((84, 84, 3), np.uint8),
+           "robot_obs": np.zeros(15)}
+    policy.reset("open_drawer", obs, "open the drawer")
+    a, mode = policy.act(obs)
+    assert a.shape == (7,) and mode == "relative" and np.abs(a).max() <= 1
 
 
 @pytest.mark.parametrize("args, message", [

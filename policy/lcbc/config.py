@@ -18,6 +18,9 @@ class LCBCConfig:
     keypoints: int = 32            # spatial-softmax keypoints per view
     hidden: int = 512
     chunk: int = 10                # actions predicted per query (ACT-style chunks)
+    mixtures: int = 0              # 0: one chunk regressed with L1; k >= 1: a mixture of k diagonal
+                                   # Gaussians over the chunk (negative log-likelihood; acting takes the
+                                   # mean of the most probable component)
     lang_dim: int = 384            # sentence embedding size (all-MiniLM-L6-v2)
     obs_dim: int = 15              # robot_obs
     dropout: float = 0.1
@@ -37,6 +40,8 @@ class LCBCConfig:
                      "steps"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"LCBCConfig.{name} must be >= 1, got {getattr(self, name)}")
+        if int(self.mixtures) < 0:
+            raise ValueError(f"LCBCConfig.mixtures must be 0 (L1 head) or >= 1 (components), got {self.mixtures}")
         if not self.channels:
             raise ValueError("LCBCConfig.channels must name at least one block")
         if not 0 <= self.dropout < 1:

@@ -5,17 +5,25 @@ softmax per view, the proprioception, and a head that predicts a chunk of relati
     net = LCBCNet(LCBCConfig())
     cont, grip = net(static, gripper, robot_obs, lang)   # (B, chunk, 6) in [-1, 1], (B, chunk) logits
 
+With ``cfg.mixtures = k >= 1`` the head is a mixture of k diagonal Gaussians over the whole chunk's
+continuous actions (``net.mixture(...)``: means, log standard deviations, component logits, gripper
+logits); ``net(...)`` then gives the mean of the most probable component, so acting stays one call.
+
 Inputs: ``static`` (B, 3, S, S) and ``gripper`` (B, 3, G, G) float images in [0, 1];
 ``robot_obs`` (B, 15) already normalised; ``lang`` (B, d) the instruction's embedding.
 """
 
 from __future__ import annotations
 
+import math
+
 import torch
 from torch import nn
 from torch.nn import functional as F
 
 from policy.lcbc.config import FORMAT, LCBCConfig  # noqa: F401  (FORMAT: re-exported)
+
+LOG_STD_MIN, LOG_STD_MAX = -3.0, 0.0  # of a mixture component, per action dimension (actions lie in [-1, 1])
 
 
 class FiLMBlock(nn.Module):
@@ -75,12 +83,49 @@ class LCBCNet(nn.Module):
         self.lang = nn.Sequential(nn.Linear(cfg.lang_dim, 128), nn.ReLU())
         self.obs = nn.Sequential(nn.Linear(cfg.obs_dim, 64), nn.ReLU())
         width = 2 * 3 * cfg.keypoints + 128 + 64
+        k = cfg.mixtures
+        outputs = cfg.chunk * 7 if k == 0 else k * cfg.chunk * 12 + k + cfg.chunk
         self.head = nn.Sequential(
             nn.Linear(width, cfg.hidden), nn.ReLU(), nn.Dropout(cfg.dropout),
             nn.Linear(cfg.hidden, cfg.hidden), nn.ReLU(), nn.Dropout(cfg.dropout),
-            nn.Linear(cfg.hidden, cfg.chunk * 7))
+            nn.Linear(cfg.hidden, outputs))
+        if k:  # the components start equally likely, so that none takes every sample before the others move
+            last = self.head[-1]
+            n = 2 * k * cfg.chunk * 6
+            nn.init.zeros_(last.weight[n:n + k])
+            nn.init.zeros_(last.bias[n:n + k])
+
+    def _head(self, static, gripper, robot_obs, lang) -> torch.Tensor:
+        z = torch.cat([self.static(static, lang), self.gripper(gripper, lang), self.lang(lang), self.obs(robot_obs)], -1)
+        return self.head(z)
+
+    def mixture(self, static, gripper, robot_obs, lang):
+        """(means (B, k, chunk, 6) in [-1, 1], log std (B, k, chunk, 6) in [LOG_STD_MIN, LOG_STD_MAX],
+        component logits (B, k), gripper logits (B, chunk)) of a mixture head."""
+        k, c = self.cfg.mixtures, self.cfg.chunk
+        if k == 0:
+            raise ValueError("LCBCNet.mixture: this network has the L1 head (mixtures=0)")
+        out = self._head(static, gripper, robot_obs, lang)
+        n = k * c * 6
+        means = torch.tanh(out[:, :n]).view(-1, k, c, 6)
+        t = torch.tanh(out[:, n:2 * n]).view(-1, k, c, 6)
+        log_std = LOG_STD_MIN + 0.5 * (t + 1) * (LOG_STD_MAX - LOG_STD_MIN)
+        return means, log_std, out[:, 2 * n:2 * n + k], out[:, 2 * n + k:]
 
     def forward(self, static, gripper, robot_obs, lang):
-        z = torch.cat([self.static(static, lang), self.gripper(gripper, lang), self.lang(lang), self.obs(robot_obs)], -1)
-        out = self.head(z).view(-1, self.cfg.chunk, 7)
+        if self.cfg.mixtures:
+            means, _, logits, grip = self.mixture(static, gripper, robot_obs, lang)
+            best = logits.argmax(-1)
+            return means[torch.arange(means.shape[0]), best], grip
+        out = self._head(static, gripper, robot_obs, lang).view(-1, self.cfg.chunk, 7)
         return torch.tanh(out[..., :6]), out[..., 6]
+
+
+def mixture_nll(means, log_std, logits, target, mask) -> torch.Tensor:
+    """Mean negative log-likelihood per action element of ``target`` (B, chunk, 6) under the mixture,
+    over the steps ``mask`` (B, chunk) keeps (a chunk is one draw: its steps share the component)."""
+    z = (target[:, None] - means) / log_std.exp()
+    lp = -0.5 * z.pow(2) - log_std - 0.5 * math.log(2 * math.pi)           # (B, k, chunk, 6)
+    lp = (lp * mask[:, None, :, None]).sum((2, 3))                           # (B, k)
+    total = torch.logsumexp(torch.log_softmax(logits, -1) + lp, -1)          # (B,)
+    return -total.sum() / (mask.sum() * means.shape[-1])

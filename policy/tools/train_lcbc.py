@@ -39,7 +39,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--val-scene", help="a training-split scene left out of --scenes, scored every --eval-every steps")
     ap.add_argument("--config", default="", help="LCBCConfig options, e.g. chunk=1,static_size=96,steps=5000")
     ap.add_argument("--out", help="run folder (default runs/lcbc/<scenes>-<config>)")
-    ap.add_argument("--threads", type=int, default=min(2, os.cpu_count() or 1), help="torch threads (default 2)")
+    ap.add_argument("--threads", type=int, default=1,
+                    help="torch threads (default 1: beside other work, torch at 2 threads on these 2 cores ran a "
+                         "small network's step about 100x slower than at 1; give 2 on an idle machine)")
     ap.add_argument("--eval-every", type=int, default=500)
     ap.add_argument("--save-every", type=int, default=500)
     ap.add_argument("--ship", help="copy the final weights here (and a .json report beside them)")
@@ -78,19 +80,28 @@ def to_tensors(b: dict, obs_mean, obs_std, shift: int, rng: np.random.Generator 
 
 
 def loss_of(net, b: dict, obs_mean, obs_std, cfg, rng) -> tuple:
-    """(loss, masked L1 of the six continuous dims, gripper accuracy) of one batch."""
+    """(loss, masked L1 of the six continuous dims, gripper accuracy) of one batch; the loss is that L1
+    (or with a mixture head its negative log-likelihood) plus the gripper's weighted BCE."""
     import torch
     from torch.nn import functional as F
 
+    from policy.lcbc.model import mixture_nll
+
     s, g, o, l = to_tensors(b, obs_mean, obs_std, cfg.shift, rng)
-    cont, grip = net(s, g, o, l)
     act = torch.from_numpy(b["actions"]).float()
     mask = torch.from_numpy(b["mask"]).float()
+    if cfg.mixtures:  # the loss is the mixture's likelihood; the L1 is of the mean the policy acts on
+        means, log_std, logits, grip = net.mixture(s, g, o, l)
+        fit = mixture_nll(means, log_std, logits, act[..., :6], mask)
+        cont = means[torch.arange(means.shape[0]), logits.argmax(-1)]
+    else:
+        cont, grip = net(s, g, o, l)
+        fit = None
     l1 = ((cont - act[..., :6]).abs().mean(-1) * mask).sum() / mask.sum()
     target = (act[..., 6] > 0).float()
     bce = (F.binary_cross_entropy_with_logits(grip, target, reduction="none") * mask).sum() / mask.sum()
     acc = (((grip > 0).float() == target).float() * mask).sum() / mask.sum()
-    return l1 + cfg.gripper_weight * bce, float(l1), float(acc)
+    return (l1 if fit is None else fit) + cfg.gripper_weight * bce, float(l1), float(acc)
 
 
 def data_identity(data_root) -> dict:
