@@ -65,7 +65,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--dim", type=int, default=32, help="region / phrase alignment dimension")
     ap.add_argument("--lr", type=float, default=2e-3)
     ap.add_argument("--seed", type=int, default=3)
-    ap.add_argument("--threads", type=int, default=min(2, os.cpu_count() or 1))
+    ap.add_argument("--threads", type=int, default=1,
+                    help="torch threads (default 1: beside other work, two threads on these 2 cores made a small "
+                         "network's step about 100x slower; the shipped weights' command gives 2, on an idle machine)")
     ap.add_argument("--encoder", default="minilm", help="lang encoder of the phrases (default: %(default)s)")
     ap.add_argument("--randomize", default="none", help="domain randomisation of the training renders (not the "
                     "validation ones): a name in sim/randomizations (photometric, scene, all) or a .json path; "
