@@ -27,7 +27,10 @@ def test_size_k_is_collect_with_2k_recordings_per_task(tmp_path, monkeypatch):
     monkeypatch.setattr(collect, "is_complete", lambda out: str(out).endswith(("_x1", "_x2")))
     calls.clear()
     scaling.build(4, "d", 2, smaller=(1, 2, 4))
-    assert calls[0][calls[0].index("--reuse") + 1] == "d_x2"
+    assert calls[0][calls[0].index("--reuse") + 1] == "d_x2" and "--instructions" not in calls[0]
+    calls.clear()
+    scaling.build(4, "d", 2, smaller=(1, 2, 4), instructions="old_train.json")  # the set 1x was made with
+    assert calls[0][calls[0].index("--instructions") + 1] == "old_train.json"
 
 
 @pytest.mark.slow

@@ -149,6 +149,10 @@ def test_a_larger_data_set_reusing_a_smaller_one_equals_one_built_from_scratch(t
         collect.collect(tmp_path / "y", collect.Settings(**{**large.__dict__, "seed": 3}), workers=1,
                         instructions=instructions, embed=False, reuse=tmp_path / "x1")
     assert not (tmp_path / "y").exists()  # checked before anything is written
+    # another train instruction set (its digest in the settings): refused, saying which set to give
+    with pytest.raises(ValueError, match=r"instructions differ.*give --instructions the set it was made with"):
+        collect.collect(tmp_path / "y", collect.Settings(**{**large.__dict__, "instructions": "other"}), workers=1,
+                        instructions=instructions, embed=False, reuse=tmp_path / "x1")
 
 
 def test_a_recording_does_not_depend_on_what_the_worker_ran_before(tmp_path, monkeypatch, instructions):

@@ -42,8 +42,10 @@ def data_folder(k: int, base: str = DEFAULT_DATA) -> Path:
     return Path(base) if k == 1 else Path(f"{base}_x{k}")
 
 
-def build(k: int, base: str, workers: int, smaller: tuple[int, ...] = ()) -> None:
-    """Build size k; the largest complete size of ``smaller`` lends it its recordings (collect --reuse)."""
+def build(k: int, base: str, workers: int, smaller: tuple[int, ...] = (), instructions: str | None = None) -> None:
+    """Build size k; the largest complete size of ``smaller`` lends it its recordings (collect --reuse).
+    ``instructions``: collect's train instruction set (default: its own, lang/data/train.json); a
+    lender must have been made with the same set."""
     from sim.demos import collect
 
     out = data_folder(k, base)
@@ -55,6 +57,8 @@ def build(k: int, base: str, workers: int, smaller: tuple[int, ...] = ()) -> Non
                    if j < k and collect.is_complete(data_folder(j, base))), None)
     if lender is not None:
         cmd += ["--reuse", str(lender)]
+    if instructions:
+        cmd += ["--instructions", str(instructions)]
     print("$ " + shlex.join(cmd), file=sys.stderr)
     subprocess.run(cmd, check=True)
 
@@ -253,6 +257,8 @@ def main(argv=None) -> int:
     ap.add_argument("--runs", default="runs/scaling")
     ap.add_argument("--out", default="results/scaling.md")
     ap.add_argument("--build", action="store_true", help="build the data sets that are missing (resumable)")
+    ap.add_argument("--instructions", help="the train instruction set the larger sizes are built with (collect "
+                                           "--instructions; it must be the one 1x was made with, which collect checks)")
     ap.add_argument("--run", action="store_true", help="run what is missing (after --build)")
     ap.add_argument("--report-only", action="store_true")
     args = ap.parse_args(argv)
@@ -281,7 +287,7 @@ def main(argv=None) -> int:
         ap.error("give --build, --run or --report-only")
     if args.build or args.run:
         for k in sorted(sizes):
-            build(k, args.base, args.workers, smaller=(1, *sizes))
+            build(k, args.base, args.workers, smaller=(1, *sizes), instructions=args.instructions)
     if args.run:
         from policy import eval as ev
 

@@ -228,8 +228,12 @@ def _lent(settings: Settings, source: Path) -> dict[str, dict[str, dict]]:
         theirs = {k: v for k, v in man["settings"].items() if k not in SIZE_FIELDS}
         if theirs != mine:
             diff = sorted(k for k in set(theirs) | set(mine) if theirs.get(k) != mine.get(k))
+            hint = ""
+            if "instructions" in diff:  # settings hold the instruction set's digest, not its path
+                hint = (f"; its train instruction set has digest {theirs.get('instructions')}, this one "
+                        f"{mine.get('instructions')}: give --instructions the set it was made with")
             raise ValueError(f"--reuse {source}: made with other settings ({', '.join(diff)} differ); only "
-                             f"{' and '.join(SIZE_FIELDS)} may differ")
+                             f"{' and '.join(SIZE_FIELDS)} may differ{hint}")
         out[split] = {r["key"]: r for r in man["recordings"]}
     return out
 
