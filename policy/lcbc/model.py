@@ -89,11 +89,11 @@ class LCBCNet(nn.Module):
             nn.Linear(width, cfg.hidden), nn.ReLU(), nn.Dropout(cfg.dropout),
             nn.Linear(cfg.hidden, cfg.hidden), nn.ReLU(), nn.Dropout(cfg.dropout),
             nn.Linear(cfg.hidden, outputs))
+        n = k * cfg.chunk * 6  # a mixture head's outputs: means, log stds, component logits, gripper logits
+        self._means, self._log_std, self._logits = slice(0, n), slice(n, 2 * n), slice(2 * n, 2 * n + k)
         if k:  # the components start equally likely, so that none takes every sample before the others move
-            last = self.head[-1]
-            n = 2 * k * cfg.chunk * 6
-            nn.init.zeros_(last.weight[n:n + k])
-            nn.init.zeros_(last.bias[n:n + k])
+            nn.init.zeros_(self.head[-1].weight[self._logits])
+            nn.init.zeros_(self.head[-1].bias[self._logits])
 
     def _head(self, static, gripper, robot_obs, lang) -> torch.Tensor:
         z = torch.cat([self.static(static, lang), self.gripper(gripper, lang), self.lang(lang), self.obs(robot_obs)], -1)
@@ -106,19 +106,22 @@ class LCBCNet(nn.Module):
         if k == 0:
             raise ValueError("LCBCNet.mixture: this network has the L1 head (mixtures=0)")
         out = self._head(static, gripper, robot_obs, lang)
-        n = k * c * 6
-        means = torch.tanh(out[:, :n]).view(-1, k, c, 6)
-        t = torch.tanh(out[:, n:2 * n]).view(-1, k, c, 6)
+        means = torch.tanh(out[:, self._means]).view(-1, k, c, 6)
+        t = torch.tanh(out[:, self._log_std]).view(-1, k, c, 6)
         log_std = LOG_STD_MIN + 0.5 * (t + 1) * (LOG_STD_MAX - LOG_STD_MIN)
-        return means, log_std, out[:, 2 * n:2 * n + k], out[:, 2 * n + k:]
+        return means, log_std, out[:, self._logits], out[:, self._logits.stop:]
 
     def forward(self, static, gripper, robot_obs, lang):
         if self.cfg.mixtures:
             means, _, logits, grip = self.mixture(static, gripper, robot_obs, lang)
-            best = logits.argmax(-1)
-            return means[torch.arange(means.shape[0]), best], grip
+            return most_probable(means, logits), grip
         out = self._head(static, gripper, robot_obs, lang).view(-1, self.cfg.chunk, 7)
         return torch.tanh(out[..., :6]), out[..., 6]
+
+
+def most_probable(means, logits) -> torch.Tensor:
+    """The chunk (B, chunk, 6) of each sample's most probable component: what the robot acts on."""
+    return means[torch.arange(means.shape[0]), logits.argmax(-1)]
 
 
 def mixture_nll(means, log_std, logits, target, mask) -> torch.Tensor:

@@ -85,23 +85,22 @@ def loss_of(net, b: dict, obs_mean, obs_std, cfg, rng) -> tuple:
     import torch
     from torch.nn import functional as F
 
-    from policy.lcbc.model import mixture_nll
+    from policy.lcbc.model import mixture_nll, most_probable
 
     s, g, o, l = to_tensors(b, obs_mean, obs_std, cfg.shift, rng)
     act = torch.from_numpy(b["actions"]).float()
     mask = torch.from_numpy(b["mask"]).float()
-    if cfg.mixtures:  # the loss is the mixture's likelihood; the L1 is of the mean the policy acts on
+    if cfg.mixtures:  # one pass gives the mixture for the loss and the mean the policy acts on for the L1
         means, log_std, logits, grip = net.mixture(s, g, o, l)
-        fit = mixture_nll(means, log_std, logits, act[..., :6], mask)
-        cont = means[torch.arange(means.shape[0]), logits.argmax(-1)]
+        cont = most_probable(means, logits)
     else:
         cont, grip = net(s, g, o, l)
-        fit = None
     l1 = ((cont - act[..., :6]).abs().mean(-1) * mask).sum() / mask.sum()
+    fit = mixture_nll(means, log_std, logits, act[..., :6], mask) if cfg.mixtures else l1
     target = (act[..., 6] > 0).float()
     bce = (F.binary_cross_entropy_with_logits(grip, target, reduction="none") * mask).sum() / mask.sum()
     acc = (((grip > 0).float() == target).float() * mask).sum() / mask.sum()
-    return (l1 if fit is None else fit) + cfg.gripper_weight * bce, float(l1), float(acc)
+    return fit + cfg.gripper_weight * bce, float(l1), float(acc)
 
 
 def data_identity(data_root) -> dict:
