@@ -183,3 +183,13 @@ def test_runs_of_one_preset_name_with_other_values_are_not_paired(tmp_path):
         (folder / "config.json").write_text(json.dumps({**cfg, "search_config": PRESETS[preset].as_dict()}))
     with pytest.raises(ValueError, match="disagree on search.*'ours_dev'.*'ours'"):
         compare([a, b], {"neutral": 2})
+
+
+def test_task_gaps_rank_by_discordant_successes_then_share():
+    from policy.tools.compare import _task_gaps
+
+    # outcomes: id -> (success, length, first task); open_drawer: 9 of 10 apart; close_drawer: 1 of 1
+    oa = {i: (True, 1, "open_drawer") for i in range(10)} | {10: (True, 1, "close_drawer"), 11: (True, 1, "turn_on_led")}
+    ob = {i: (i == 0, 1, "open_drawer") for i in range(10)} | {10: (False, 1, "close_drawer"), 11: (True, 1, "turn_on_led")}
+    gaps = _task_gaps(sorted(oa), oa, ob)
+    assert [(g["task"], g["n"], g["a"], g["b"]) for g in gaps] == [("open_drawer", 10, 10, 1), ("close_drawer", 1, 1, 0)]

@@ -160,7 +160,8 @@ def paired_tests(summaries: list[dict]) -> list[dict]:
 
 
 def _task_gaps(ids: list[int], oa: dict, ob: dict, top: int = 3) -> list[dict]:
-    """The (first) tasks on which two runs' success differs most over the shared episodes."""
+    """The (first) tasks on which two runs' success differs most over the shared episodes: most
+    discordant successes first (a 9-of-10 gap before a 1-of-1 one), then the larger share."""
     from sim.tasks import TASKS
 
     per: dict[str, list[int]] = {}
@@ -171,7 +172,8 @@ def _task_gaps(ids: list[int], oa: dict, ob: dict, top: int = 3) -> list[dict]:
         t[2] += ob[i][0]
     gaps = [{"task": t, "n": n, "a": sa, "b": sb} for t, (n, sa, sb) in per.items() if sa != sb and t is not None]
     order = {t: k for k, t in enumerate(TASKS)}
-    gaps.sort(key=lambda g: (-abs(g["b"] - g["a"]) / g["n"], order.get(g["task"], len(order)), g["task"]))
+    gaps.sort(key=lambda g: (-abs(g["b"] - g["a"]), -abs(g["b"] - g["a"]) / g["n"],
+                             order.get(g["task"], len(order)), g["task"]))
     return gaps[:top]
 
 
