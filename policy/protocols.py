@@ -121,7 +121,8 @@ def episodes(protocol: str, n: int, seed: int, data_root, test_instructions: dic
             wins = live_windows(data_root, scene, task)
             if not wins:
                 raise ValueError(f"the data set {data_root} has no scene-{scene} demonstration of {task!r} to start "
-                                 "from; build it with recordings of every task in that scene")
+                                 "from; build it with recordings of every task in that scene, or leave the task out "
+                                 "with --tasks (the others)")
             if len(wins) < n:
                 import sys
 

@@ -105,7 +105,7 @@ def test_task_protocol_episodes_start_from_unseen_scene_d_demonstrations(tiny):
     val = CalvinSplit(root / "validation")
     first = val.frame(val.windows_for("open_drawer", "D")[0].start, ("robot_obs",))["robot_obs"]
     assert np.array_equal(a[0].reset["robot_obs"], first) and a[0].instructions[0] in test["open_drawer"]
-    with pytest.raises(ValueError, match="no scene-D demonstration"):
+    with pytest.raises(ValueError, match="no scene-D demonstration of 'close_drawer'.*leave the task out with --tasks"):
         episodes("tasks", 1, 0, root, {"close_drawer": ["x"]}, ("close_drawer",))
 
 
