@@ -451,13 +451,22 @@ def main(argv=None) -> int:
                                 initializer=_init_worker, initargs=init):
             handle(row)
     bar.close()
-    summarise()
+    if todo or not _summary_holds(old, len(done)):  # a re-read of a finished run leaves its summary (wall, command) as is
+        summarise()
     s = json.loads((out / "summary.json").read_text())
     lo, hi = s["success_ci95"]
     extra = f", average length {s['avg_len']:.2f}" if "avg_len" in s else ""
     print(f"{out}: success {100 * s['success_rate']:.1f} % (95 % CI {100 * lo:.1f}-{100 * hi:.1f}) over "
           f"{s['episodes']} episodes{extra}; summary in {out / 'summary.md'}")
     return 0
+
+
+def _summary_holds(path: Path, episodes: int) -> bool:
+    """Whether the summary at ``path`` exists and counts ``episodes`` episodes."""
+    try:
+        return json.loads(path.read_text()).get("episodes") == episodes
+    except (OSError, ValueError):
+        return False
 
 
 def write_summary(out: Path, config: dict, rows, wall_total: float, workers: int, label: str, argv=None,

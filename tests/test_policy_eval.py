@@ -152,11 +152,18 @@ def test_eval_cli_streams_resumes_and_summarises(tiny, tmp_path, monkeypatch):
     assert (out / "traces" / "episode_00000.png").is_file() and not (out / "videos" / "episode_00001.gif").exists()
 
     # a killed run leaves a half-written line: a rerun repairs it and adds nothing twice
+    summary = (out / "summary.json").read_text()
     with open(out / ev.RESULT_FILE, "a") as f:
         f.write('{"id": 7, "tas')
     assert _run(root, out, "--videos", "1", "--workers", "1") == 0
     again = [json.loads(x) for x in (out / ev.RESULT_FILE).read_text().splitlines()]
     assert again == rows
+    assert (out / "summary.json").read_text() == summary  # nothing ran: wall time and command stay as they were
+    # a summary that is behind its episodes (killed before the last one was written) is rewritten
+    stale = json.loads(summary) | {"episodes": 1}
+    (out / "summary.json").write_text(json.dumps(stale))
+    assert _run(root, out, "--videos", "1", "--workers", "1") == 0
+    assert json.loads((out / "summary.json").read_text())["episodes"] == 2
 
     # other settings into the same folder are refused, naming what differs
     assert _run(root, out, "--videos", "1", "--max-steps", "5") == 2
