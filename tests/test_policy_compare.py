@@ -36,6 +36,10 @@ def test_tasks_subset_takes_the_same_rollouts_of_runs_of_any_size(tmp_path):
     assert out["fastsam"]["success_rate"] == pytest.approx(1 / 3)
     lo, hi = out["hsv"]["success_ci95"]
     assert lo < 0.75 < hi
+    from policy.tools.compare import table
+
+    # the header counts the runs' own tasks (a --tasks subset: 2 tasks x 2), not all 34
+    assert "tasks: success (2 per task, 4 rollouts)" in table(list(out.values()), {"tasks": 2})
 
 
 def test_chains_average_length_is_the_mean_completed(tmp_path):

@@ -295,7 +295,8 @@ def table(summaries: list[dict], subset: dict[str, int]) -> str:
     segs = list(dict.fromkeys(s["segmenter"] for s in summaries))
     by = {(s["segmenter"], s["protocol"]): s for s in summaries}
     protos = [p for p in PROTOCOLS if p in subset]
-    head = {"tasks": f"tasks: success ({subset.get('tasks')} per task, {34 * subset.get('tasks', 0)} rollouts)",
+    rollouts = next((s["planned"] for s in summaries if s["protocol"] == "tasks"), 0)  # runs agree on --tasks
+    head = {"tasks": f"tasks: success ({subset.get('tasks')} per task, {rollouts} rollouts)",
             "neutral": f"neutral: success ({subset.get('neutral')} episodes)",
             "chains": f"chains: average length ({subset.get('chains')} chains)"}
     chains = "chains" in subset
