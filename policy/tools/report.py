@@ -134,11 +134,12 @@ def chart(summaries: list[dict], protocol: str, path: Path) -> None:
     ax.set_xticks(x, tasks, rotation=70, ha="right", fontsize=7)
     ax.set_ylabel("success %")
     ax.set_ylim(0, 100)
-    ax.set_title(f"{protocol} protocol, per task")
-    ax.legend(fontsize=8)
+    ax.set_title(f"{protocol} protocol, per task", pad=8 + 12 * ((len(runs) + 2) // 3))
+    # above the bars, not over them (the first tasks' bars reach the top)
+    ax.legend(fontsize=8, loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=min(3, len(runs)), frameon=False)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
 
 
