@@ -45,3 +45,28 @@ def test_benchmarks_reject_bad_arguments(capsys):
     with pytest.raises(SystemExit):
         bench_rollout.main(["--segmenters", "nope"])
     assert "unknown segmenter" in capsys.readouterr().err
+
+
+def test_rollout_report_states_each_goal_and_rewrites_from_its_json(tmp_path):
+    from policy.tools import bench_rollout
+
+    def res(name, steps_per_s, seg_ms):
+        ms = dict.fromkeys(bench_rollout.PARTS, 2.0) | {"segmentation": seg_ms}
+        return {"segmenter": name, "episodes": 1, "steps": 10, "one_process": {
+            "steps_per_s": steps_per_s, "steps_per_cpu_s": steps_per_s, "ms_per_step": ms}}
+
+    payload = {"command": "python -m policy.tools.bench_rollout", "machine": "x", "load_at_start": 1.0, "search": "ours",
+               "scene": "D", "max_steps": 5, "tasks": None,
+               "results": [res("hsv", 55.0, 1.0), res("fastsam", 9.6, 88.0), res("grounded", 26.0, 23.0)]}
+    js, md = tmp_path / "rollout.json", tmp_path / "performance.md"
+    js.write_text(json.dumps(payload))
+    assert bench_rollout.main(["--report-only", "--json", str(js), "--md", str(md)]) == 0
+    text = md.read_text()
+    assert "hsv, one process: 55.0 steps/s (goal: at least 40 per core): met." in text
+    assert "grounded, one process: 26.0 steps/s (goal: at least 20): met." in text
+    # six other parts at 2 ms: 12 ms beside segmentation, so the goal's 50 ms leave it 38
+    assert ("fastsam, one process: 9.6 steps/s (goal: at least 20): not met; segmentation takes 88.0 of its 100.0 ms "
+            "per step, where the goal leaves it 38.0 ms beside the other parts' 12.0.") in text
+    assert json.loads(js.read_text()) == payload  # the numbers are the run's, unchanged
+    with pytest.raises(SystemExit):
+        bench_rollout.main(["--report-only", "--json", str(tmp_path / "none.json"), "--md", str(md)])

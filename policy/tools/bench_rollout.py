@@ -13,7 +13,10 @@ first ``--episodes`` (round-robin over the tasks, live scene ``--scene``, defaul
   per second and per process, from the first episode's start to the last one's end (process
   start-up and index loading are not counted).
 
-Writes a JSON file and its section of results/performance.md.
+Writes a JSON file and its section of results/performance.md, with each goal met or not: hsv at
+least 40 steps/s per core, fastsam and grounded at least 20 (issue 19; where one falls short, how
+much of a step its segmentation takes). ``--report-only`` writes the section again from the JSON,
+measuring nothing.
 """
 
 from __future__ import annotations
@@ -29,6 +32,8 @@ from pathlib import Path
 
 BEGIN, END = "<!-- policy.tools.bench_rollout: begin -->", "<!-- policy.tools.bench_rollout: end -->"
 GOAL_STEPS_PER_S = 40.0
+GOAL_LEARNED_STEPS_PER_S = 20.0  # fastsam and grounded, one process
+LEARNED = ("fastsam", "grounded")
 PARTS = ("physics", "render_static", "render_gripper", "task_check", "segmentation", "search", "other")
 
 _w: dict = {}
@@ -139,7 +144,20 @@ def main(argv: list[str] | None = None) -> int:
                     "then holds only theirs, so a slow segmenter's index builds in minutes")
     ap.add_argument("--json", default="results/performance/rollout.json")
     ap.add_argument("--md", default="results/performance.md")
+    ap.add_argument("--report-only", action="store_true",
+                    help="measure nothing: write the section of --md again from --json (the numbers of its run)")
     a = ap.parse_args(argv)
+    if a.report_only:
+        import json
+
+        from policy.tools.bench_search import write_results
+
+        try:
+            payload = json.loads(Path(a.json).read_text())
+        except (OSError, ValueError) as e:
+            ap.error(f"--report-only reads {a.json}: {e}")
+        write_results(payload, Path(a.json), Path(a.md), markdown, BEGIN, END)
+        return 0
     for name in ("episodes", "max_steps", "processes"):
         if getattr(a, name) < 1:
             ap.error(f"--{name.replace('_', '-')} must be >= 1, got {getattr(a, name)}")
@@ -226,11 +244,26 @@ def markdown(p: dict, json_path: Path) -> str:
     for r in p["results"]:
         ms = r["one_process"]["ms_per_step"]
         L.append(f"| {r['segmenter']} | " + " | ".join(f"{ms[k]:.2f}" for k in PARTS) + f" | {sum(ms.values()):.2f} |")
+    goals = []
     hsv = next((r for r in p["results"] if r["segmenter"] == "hsv"), None)
     if hsv:
         v = hsv["one_process"]["steps_per_s"]
-        L += ["", f"hsv, one process: {v:.1f} steps/s (goal: at least {GOAL_STEPS_PER_S:.0f} per core): "
-                  f"{'met' if v >= GOAL_STEPS_PER_S else 'not met'}."]
+        goals.append(f"hsv, one process: {v:.1f} steps/s (goal: at least {GOAL_STEPS_PER_S:.0f} per core): "
+                     f"{'met' if v >= GOAL_STEPS_PER_S else 'not met'}.")
+    for r in p["results"]:
+        if r["segmenter"].split(":")[0] not in LEARNED:
+            continue
+        v, ms = r["one_process"]["steps_per_s"], r["one_process"]["ms_per_step"]
+        line = (f"{r['segmenter']}, one process: {v:.1f} steps/s (goal: at least {GOAL_LEARNED_STEPS_PER_S:.0f}): "
+                f"{'met' if v >= GOAL_LEARNED_STEPS_PER_S else 'not met'}")
+        if v < GOAL_LEARNED_STEPS_PER_S:
+            total = sum(ms.values())
+            rest = total - ms["segmentation"]
+            line += (f"; segmentation takes {ms['segmentation']:.1f} of its {total:.1f} ms per step, where the goal "
+                     f"leaves it {1000.0 / GOAL_LEARNED_STEPS_PER_S - rest:.1f} ms beside the other parts' {rest:.1f}")
+        goals.append(line + ".")
+    for g in goals:
+        L += ["", g]
     return "\n".join(L)
 
 
