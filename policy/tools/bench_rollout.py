@@ -14,8 +14,8 @@ first ``--episodes`` (round-robin over the tasks, live scene ``--scene``, defaul
   start-up and index loading are not counted).
 
 Writes a JSON file and its section of results/performance.md, with each goal met or not: hsv at
-least 40 steps/s per core, fastsam and grounded at least 20 (issue 19; where one falls short, how
-much of a step its segmentation takes). ``--report-only`` writes the section again from the JSON,
+least 40 steps/s per core, fastsam and grounded at least 20 (where one falls short: how much of
+a step its segmentation takes). ``--report-only`` writes the section again from the JSON,
 measuring nothing.
 """
 
