@@ -32,8 +32,8 @@ from pathlib import Path
 
 BEGIN, END = "<!-- policy.tools.bench_rollout: begin -->", "<!-- policy.tools.bench_rollout: end -->"
 GOAL_STEPS_PER_S = 40.0
-GOAL_LEARNED_STEPS_PER_S = 20.0  # fastsam and grounded, one process
-LEARNED = ("fastsam", "grounded")
+# one process: segmenter -> (least steps/s, how the goal is worded)
+GOALS = {"hsv": (GOAL_STEPS_PER_S, " per core"), "fastsam": (20.0, ""), "grounded": (20.0, "")}
 PARTS = ("physics", "render_static", "render_gripper", "task_check", "segmentation", "search", "other")
 
 _w: dict = {}
@@ -245,22 +245,18 @@ def markdown(p: dict, json_path: Path) -> str:
         ms = r["one_process"]["ms_per_step"]
         L.append(f"| {r['segmenter']} | " + " | ".join(f"{ms[k]:.2f}" for k in PARTS) + f" | {sum(ms.values()):.2f} |")
     goals = []
-    hsv = next((r for r in p["results"] if r["segmenter"] == "hsv"), None)
-    if hsv:
-        v = hsv["one_process"]["steps_per_s"]
-        goals.append(f"hsv, one process: {v:.1f} steps/s (goal: at least {GOAL_STEPS_PER_S:.0f} per core): "
-                     f"{'met' if v >= GOAL_STEPS_PER_S else 'not met'}.")
     for r in p["results"]:
-        if r["segmenter"].split(":")[0] not in LEARNED:
+        name = r["segmenter"].split(":")[0]
+        if name not in GOALS or (name == "hsv" and r["segmenter"] != "hsv"):
             continue
+        goal, per = GOALS[name]
         v, ms = r["one_process"]["steps_per_s"], r["one_process"]["ms_per_step"]
-        line = (f"{r['segmenter']}, one process: {v:.1f} steps/s (goal: at least {GOAL_LEARNED_STEPS_PER_S:.0f}): "
-                f"{'met' if v >= GOAL_LEARNED_STEPS_PER_S else 'not met'}")
-        if v < GOAL_LEARNED_STEPS_PER_S:
+        line = f"{r['segmenter']}, one process: {v:.1f} steps/s (goal: at least {goal:.0f}{per}): {'met' if v >= goal else 'not met'}"
+        if v < goal and name != "hsv":
             total = sum(ms.values())
             rest = total - ms["segmentation"]
             line += (f"; segmentation takes {ms['segmentation']:.1f} of its {total:.1f} ms per step, where the goal "
-                     f"leaves it {1000.0 / GOAL_LEARNED_STEPS_PER_S - rest:.1f} ms beside the other parts' {rest:.1f}")
+                     f"leaves it {1000.0 / goal - rest:.1f} ms beside the other parts' {rest:.1f}")
         goals.append(line + ".")
     for g in goals:
         L += ["", g]
