@@ -158,6 +158,13 @@ def test_a_learned_policy_sits_beside_the_search_policy_whose_runs_still_agree_o
     (lcbc / "config.json").write_text(json.dumps({**cfg, "policy": "lcbc", "search": "none"}))
     out = {s["segmenter"]: s for s in compare([a, lcbc], {"neutral": 2})}
     assert out["lcbc"]["success_rate"] == 0.5 and out["hsv"]["success_rate"] == 1.0
+    from policy.tools.compare import searched, table
+
+    # the rows are runs, not segmenters, and the learned one's lack of a search is said, not printed as `none`
+    rows = list(out.values())
+    assert table(rows, {"neutral": 2}).startswith("| run |")
+    assert searched(rows) == "search `ours`; the learned policy searches nothing"
+    assert table([out["hsv"]], {"neutral": 2}).startswith("| segmenter |")
     b = _run(tmp_path / "b", "oracle", "neutral", 10, [_row(0, True)])
     cfg = json.loads((b / "config.json").read_text())
     (b / "config.json").write_text(json.dumps({**cfg, "search": "paper"}))

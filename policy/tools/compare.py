@@ -200,7 +200,7 @@ def pairs_table(pairs: list[dict]) -> str:
                          f"{'**yes**' if r['avg_len_significant'] else 'no'} |")
     gaps = [r for r in pairs if r["protocol"] in ("tasks", "neutral") and r["tasks"]]
     if gaps:
-        lines += ["", "Tasks where two segmenters differ most (successes of a / b over the shared episodes of that task):", ""]
+        lines += ["", "Tasks where two rows differ most (successes of a / b over the shared episodes of that task):", ""]
         for r in gaps:
             cells = ", ".join(f"{g['task']} {g['a']}/{g['b']} of {g['n']}" for g in r["tasks"])
             lines.append(f"- {r['protocol']}, {r['a']} vs {r['b']}: {cells}")
@@ -265,7 +265,8 @@ def compare(folders: list[str | Path], subset: dict[str, int]) -> list[dict]:
         for cfg, rows in runs:
             s = summarize_subset(cfg, rows, subset[protocol])
             s["segmenter"] = cfg["_label"]
-            s["spec"] = cfg["segmenter"] if cfg.get("policy", "search") == "search" else cfg["policy"]
+            s["policy"] = cfg.get("policy", "search")
+            s["spec"] = cfg["segmenter"] if s["policy"] == "search" else cfg["policy"]
             s["run"] = Path(cfg["_folder"]).name
             s["search"] = _searched(cfg)
             s["seed"] = cfg.get("seed")
@@ -276,6 +277,27 @@ def compare(folders: list[str | Path], subset: dict[str, int]) -> list[dict]:
     out.sort(key=lambda s: (order.get(s["spec"].split(":")[0], len(order)), s["segmenter"],
                             PROTOCOLS.index(s["protocol"])))
     return out
+
+
+def noun(summaries: list[dict]) -> str:
+    """What the rows are: "segmenter" when every run is the search policy, else "run" (a learned policy's
+    rows, or both kinds side by side)."""
+    return "segmenter" if all(s.get("policy", "search") == "search" for s in summaries) else "run"
+
+
+def where(summaries: list[dict]) -> str:
+    s = summaries[0]
+    return f"calvin_env's scene {s['scene']}" if s["env"] == "calvin" else f"scene {s['scene']}"
+
+
+def searched(summaries: list[dict]) -> str:
+    """The search setting the runs share, as a phrase; the learned policies search nothing."""
+    presets = list(dict.fromkeys(s["search"] for s in summaries if s.get("policy", "search") == "search"))
+    learned = any(s.get("policy", "search") != "search" for s in summaries)
+    text = ", ".join(f"search `{p}`" for p in presets)
+    if learned:
+        text += ("; " if text else "") + "the learned policy searches nothing"
+    return text
 
 
 def _cell(s: dict | None) -> str:
@@ -300,7 +322,7 @@ def table(summaries: list[dict], subset: dict[str, int]) -> str:
             "neutral": f"neutral: success ({subset.get('neutral')} episodes)",
             "chains": f"chains: average length ({subset.get('chains')} chains)"}
     chains = "chains" in subset
-    cols = ["segmenter", *(head[p] for p in protos), *(["chains: 1 / 2 / 3 / 4 / 5 in a row"] if chains else [])]
+    cols = [noun(summaries), *(head[p] for p in protos), *(["chains: 1 / 2 / 3 / 4 / 5 in a row"] if chains else [])]
     lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
     for seg in segs:
         ch = by.get((seg, "chains"))
@@ -339,8 +361,8 @@ def chart(summaries: list[dict], subset: dict[str, int], path: Path) -> None:
                                             for p in rate_protos])
     ax.set_ylabel("success % (95 % CI)")
     ax.set_ylim(0, 100)
-    ax.set_title("single instructions, scene D")
-    # one legend under the axes (inside, it hid bars once there were five segmenters)
+    ax.set_title(f"single instructions, {where(summaries)}")
+    # one legend under the axes (inside, it hid bars once there were five rows)
     fig.legend(*ax.get_legend_handles_labels(), loc="lower center", ncol=min(len(segs), 5), fontsize=8,
                frameon=False)
     if has_chains:
@@ -383,19 +405,18 @@ def main(argv=None) -> int:
     parts = {"tasks": f"the first {subset.get('tasks')} rollouts per task",
              "neutral": f"the first {subset.get('neutral')} neutral episodes",
              "chains": f"the first {subset.get('chains')} chains"}
-    text = (f"Made by `{cmd}`. Each segmenter on the same episodes: "
+    rows = noun(summaries)
+    text = (f"Made by `{cmd}`. Each {rows} on the same episodes: "
             + ", ".join(parts[p] for p in PROTOCOLS if p in subset)
-            + f" (search `{summaries[0]['search']}`, seed {summaries[0]['seed']}); "
+            + f" ({searched(summaries)}, seed {summaries[0]['seed']}); "
             f"95 % intervals in brackets.\n\n" + table(summaries, subset).rstrip()
-            + f"\n\n![the segmenters side by side on the shared subset]({png.name})\n")
+            + f"\n\n![the {rows}s side by side on the shared subset]({png.name})\n")
     pairs = paired_tests(summaries)
     if pairs:
         text += ("\nPaired tests on the same episodes (b - a; success: exact McNemar test, p adjusted by Holm over "
                  "the pairs of each protocol):\n\n" + pairs_table(pairs))
     out.parent.mkdir(parents=True, exist_ok=True)
-    where = (f"calvin_env's scene {summaries[0]['scene']}" if summaries[0]["env"] == "calvin"
-             else f"scene {summaries[0]['scene']}")
-    atomic_write_text(out, f"# Segmenters compared on a shared subset ({where})\n\n" + text)
+    atomic_write_text(out, f"# {rows.capitalize()}s compared on a shared subset ({where(summaries)})\n\n" + text)
     kept = [{k: v for k, v in x.items() if k != "_outcomes"} for x in summaries]
     atomic_write_text(out.with_suffix(".json"), json.dumps({"runs": kept, "pairs": pairs}, indent=1))
     chart(summaries, subset, png)
