@@ -171,6 +171,17 @@ def test_training_writes_weights_curve_and_report_and_resumes_exactly(trained, t
     a = torch.load(out / "weights.pt", weights_only=False)["model"]
     b = torch.load(tmp_path / "r" / "weights.pt", weights_only=False)["model"]
     assert all(torch.equal(a[k], b[k]) for k in a)
+    # a finished run rerun leaves its weights as they are (eval runs name them by sha1); --ship copies them
+    from sim.cache import file_digest
+
+    before = file_digest(tmp_path / "r" / "weights.pt")
+    assert train_lcbc.main([*args, "--ship", str(tmp_path / "ship" / "lcbc.pt")]) == 0
+    assert file_digest(tmp_path / "r" / "weights.pt") == before == file_digest(tmp_path / "ship" / "lcbc.pt")
+    assert (tmp_path / "ship" / "lcbc.json").is_file() and (tmp_path / "ship" / "lcbc.png").is_file()
+    # the same weights saved again give the same bytes (torch names a path's archive after the file)
+    train_lcbc.save_torch(torch.load(out / "weights.pt", weights_only=False), tmp_path / "x.pt")
+    train_lcbc.save_torch(torch.load(out / "weights.pt", weights_only=False), tmp_path / "y.pt")
+    assert file_digest(tmp_path / "x.pt") == file_digest(tmp_path / "y.pt")
     # other settings into the same folder are refused
     assert train_lcbc.main([*args[:-2], "--config", SMALL.replace("steps=20", "steps=30"), "--threads", "1"]) == 2
 

@@ -109,6 +109,29 @@ def data_identity(data_root) -> dict:
     return split_identity(Path(data_root) / "training")
 
 
+def save_torch(obj, path: Path) -> None:
+    """torch.save through a buffer, written atomically: the same object gives the same bytes (saved to a path,
+    torch names its archive after the file, here a temporary one, so every save differed)."""
+    import io
+
+    import torch
+
+    from sim.cache import atomic_write_bytes
+
+    buf = io.BytesIO()
+    torch.save(obj, buf)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def ship_weights(out: Path, ship: Path) -> None:
+    """Copy a run's weights, report and curve to ``ship`` (and its .json and .png)."""
+    from sim.cache import atomic_write_bytes
+
+    atomic_write_bytes(ship, (out / "weights.pt").read_bytes())
+    atomic_write_bytes(ship.with_suffix(".json"), (out / "report.json").read_bytes())
+    atomic_write_bytes(ship.with_suffix(".png"), (out / "curve.png").read_bytes())
+
+
 def main(argv=None) -> int:
     args = parse_args(argv)
     from policy.lcbc.config import LCBCConfig
@@ -150,7 +173,7 @@ def main(argv=None) -> int:
     from policy.lcbc.data import load_bc_data
     from policy.lcbc.lang_table import PhraseTable
     from policy.lcbc.model import LCBCNet
-    from sim.cache import atomic_path, atomic_write_text
+    from sim.cache import atomic_write_text
 
     ckpt_path = out / "checkpoint.pt"
     ckpt = torch.load(ckpt_path, map_location="cpu", weights_only=False) if ckpt_path.is_file() else None
@@ -158,6 +181,12 @@ def main(argv=None) -> int:
         diff = sorted(k for k in settings if ckpt["settings"].get(k) != settings[k])
         return _fail(f"{out} holds a training run with other settings ({', '.join(diff)} differ); give another --out "
                      "or the same settings to resume it")
+    if ckpt is not None and ckpt["step"] >= cfg.steps and (out / "weights.pt").is_file():
+        # a finished run only re-reads its folder: its weights (which eval runs name by sha1) stay as they are
+        print(f"{out}: already trained ({ckpt['step']} steps); weights {out / 'weights.pt'}", file=sys.stderr)
+        if args.ship:
+            ship_weights(out, Path(args.ship))
+        return 0
     try:
         train = load_bc_data(data, scenes, cfg.static_size, cfg.gripper_size)
         valid = load_bc_data(data, [val], cfg.static_size, cfg.gripper_size) if val else None
@@ -199,8 +228,7 @@ def main(argv=None) -> int:
     def save() -> None:
         state = {"settings": settings, "model": net.state_dict(), "opt": opt.state_dict(), "np_rng": rng.bit_generator.state,
                  "torch_rng": torch.get_rng_state(), "history": history, "step": step, "seconds": seconds}
-        with atomic_path(ckpt_path) as tmp:
-            torch.save(state, tmp)
+        save_torch(state, ckpt_path)
 
     out.mkdir(parents=True, exist_ok=True)
     net.train()
@@ -243,21 +271,12 @@ def main(argv=None) -> int:
     weights = {"format": FORMAT, "config": cfg.as_dict(), "model": net.state_dict(), "obs_mean": obs_mean,
                "obs_std": obs_std, "scenes": scenes, "data": settings["data"], "encoder": table.identity,
                "report": report}
-    with atomic_path(out / "weights.pt") as tmp:
-        torch.save(weights, tmp)
+    save_torch(weights, out / "weights.pt")
     atomic_write_text(out / "history.json", json.dumps(history) + "\n")
     atomic_write_text(out / "report.json", json.dumps(report, indent=1) + "\n")
     plot_curve(history, out / "curve.png", f"LCBC on {''.join(scenes)}" + (f" (validation: {val})" if val else ""))
     if args.ship:
-        import shutil
-
-        ship = Path(args.ship)
-        ship.parent.mkdir(parents=True, exist_ok=True)
-        with atomic_path(ship) as tmp:
-            shutil.copyfile(out / "weights.pt", tmp)
-        atomic_write_text(ship.with_suffix(".json"), json.dumps(report, indent=1) + "\n")
-        with atomic_path(ship.with_suffix(".png")) as tmp:
-            shutil.copyfile(out / "curve.png", tmp)
+        ship_weights(out, Path(args.ship))
     print(f"{out}: {step} steps in {seconds / 60:.1f} min; train L1 {report['final_train_l1']:.4f}"
           + (f", {val} L1 {report['final_val_l1']:.4f}" if val else "") + f"; weights {out / 'weights.pt'}")
     return 0
