@@ -49,3 +49,22 @@ def test_a_run_without_summary_is_a_clear_error(tmp_path, capsys):
     (tmp_path / "unfinished").mkdir()
     assert exit_code(report.main, [str(tmp_path / "unfinished"), "--out", str(tmp_path / "o")]) == 2
     assert "has no summary.json" in capsys.readouterr().err
+
+
+def test_two_learned_candidates_get_their_own_rows_and_summary_files(tmp_path):
+    """Two LCBC candidates' runs share a folder name (C-tasks) and the label ``lcbc (ensemble)``: their rows name
+    the weights, and their copied summaries do not overwrite each other."""
+    runs = []
+    for name, rate in (("gmm5", 0.2), ("default", 0.1)):
+        (tmp_path / name).mkdir()
+        runs.append(_run(tmp_path / name, "C-tasks", "tasks", rate, policy="lcbc", segmenter="none",
+                         segmenter_label="lcbc (ensemble)", search="none", scene="C",
+                         command=f"python -m policy.eval --policy lcbc --weights runs/{name}/foldC/weights.pt"))
+    out = tmp_path / "out"
+    assert report.main([*map(str, runs), "--out", str(out)]) == 0
+    text = (out / "comparison.md").read_text()
+    assert text.startswith("# Evaluation runs")
+    assert "| lcbc (ensemble), weights gmm5/foldC | none | 10 | 20.0" in text
+    assert "| lcbc (ensemble), weights default/foldC | none | 10 | 10.0" in text
+    assert json.loads((out / "summaries" / "gmm5-C-tasks.json").read_text())["success_rate"] == 0.2
+    assert json.loads((out / "summaries" / "default-C-tasks.json").read_text())["success_rate"] == 0.1

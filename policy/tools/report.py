@@ -52,6 +52,33 @@ def load(run: Path) -> dict:
     return s
 
 
+def label(s: dict) -> str:
+    """A run's row name: its segmenter label; a learned policy's also names its weights (from the recorded
+    command), since two candidates' runs share the label ``lcbc (ensemble)``."""
+    name = s.get("segmenter_label", s["segmenter"])
+    if s.get("policy", "search") == "search":
+        return name
+    import shlex
+
+    words = shlex.split(s.get("command", ""))
+    if "--weights" not in words[:-1]:
+        return name
+    w = Path(words[words.index("--weights") + 1])
+    return f"{name}, weights {w.name if w.name != 'weights.pt' else '/'.join(w.parts[-3:-1])}"
+
+
+def unique_names(runs: list[Path]) -> list[str]:
+    """The file names of the runs' copied summaries: each folder's name, with its parents' names in front where
+    two runs share one (two candidates' ``C-tasks``)."""
+    names = [Path(r).stem if Path(r).suffix == ".json" else Path(r).name for r in runs]
+    for depth in (2, 3):
+        clash = {n for n in names if names.count(n) > 1}
+        if not clash:
+            break
+        names = ["-".join(Path(r).resolve().parts[-depth:]) if n in clash else n for r, n in zip(runs, names)]
+    return names
+
+
 def _pct(x: float) -> str:
     return f"{100 * x:.1f}"
 
@@ -95,7 +122,7 @@ def table(summaries: list[dict]) -> str:
         avg = f"{s['avg_len']:.2f}" if "avg_len" in s else "-"
         sps = f"{s['steps_per_second']:.0f}" if s.get("steps_per_second") else "-"
         eps = str(s["episodes"]) if s.get("complete", True) else f"{s['episodes']} of {s['planned_episodes']} (partial)"
-        lines.append(f"| {s['protocol']} | {s.get('scene', 'D')} | {_seed(s)} | {s.get('segmenter_label', s['segmenter'])} "
+        lines.append(f"| {s['protocol']} | {s.get('scene', 'D')} | {_seed(s)} | {label(s)} "
                      f"| {_search(s)} | {eps} | {_pct(s['success_rate'])} ({_pct(lo)}-{_pct(hi)}) | {avg} | {sps} | "
                      f"`{s.get('command', '')}` |")
     chains = [s for s in summaries if "rates" in s]
@@ -103,7 +130,7 @@ def table(summaries: list[dict]) -> str:
         lines += ["", "Long-horizon chains (share of chains with at least k tasks done in a row):", "",
                   "| run | 1 | 2 | 3 | 4 | 5 | avg len |", "|---|---|---|---|---|---|---|"]
         for s in chains:
-            lines.append(f"| {s.get('segmenter_label', s['segmenter'])}, search {_search(s)}, scene {s.get('scene', 'D')}, "
+            lines.append(f"| {label(s)}, search {_search(s)}, scene {s.get('scene', 'D')}, "
                          f"seed {_seed(s)} ({s['episodes']} chains) | "
                          + " | ".join(_pct(r) for r in s["rates"]) + f" | {s['avg_len']:.2f} |")
     lines += published({s["protocol"] for s in summaries})
@@ -129,7 +156,7 @@ def chart(summaries: list[dict], protocol: str, path: Path) -> None:
     x = np.arange(len(tasks))
     for k, s in enumerate(runs):
         ax.bar(x + k * width - 0.4 + width / 2, [100 * s["per_task"].get(t, np.nan) for t in tasks], width,
-               label=f"{s.get('segmenter_label', s['segmenter'])}, search {_search(s)}, scene {s.get('scene', 'D')}, "
+               label=f"{label(s)}, search {_search(s)}, scene {s.get('scene', 'D')}, "
                      f"seed {s.get('seed', '-')}: {_pct(s['success_rate'])} %")
     ax.set_xticks(x, tasks, rotation=70, ha="right", fontsize=7)
     ax.set_ylabel("success %")
@@ -154,6 +181,8 @@ def main(argv=None) -> int:
         summaries = [load(Path(r)) for r in args.runs]
     except FileNotFoundError as e:
         ap.error(str(e))
+    for s, name in zip(summaries, unique_names([Path(r) for r in args.runs])):
+        s["_run"] = name
     out = Path(args.out)
     (out / "summaries").mkdir(parents=True, exist_ok=True)
     for r, s in zip(args.runs, summaries):
@@ -167,7 +196,8 @@ def main(argv=None) -> int:
     from sim.cache import atomic_write_text
 
     cmd = "python -m policy.tools.report " + " ".join(argv if argv is not None else sys.argv[1:])
-    atomic_write_text(out / "comparison.md", f"# Search policy runs\n\nCommand: `{cmd}`\n\n" + table(summaries))
+    title = "Search policy runs" if all(s.get("policy", "search") == "search" for s in summaries) else "Evaluation runs"
+    atomic_write_text(out / "comparison.md", f"# {title}\n\nCommand: `{cmd}`\n\n" + table(summaries))
     for protocol in sorted({s["protocol"] for s in summaries}):
         chart(summaries, protocol, out / f"per_task_{protocol}.png")
     if args.readme:
