@@ -8,6 +8,11 @@ from typing import Any, Iterable
 from policy.stats import wilson
 
 
+def is_learned(record: dict[str, Any]) -> bool:
+    """Whether a run's config or summary is a learned policy's (its ``policy`` other than the default search)."""
+    return record.get("policy", "search") != "search"
+
+
 def _task_order(tasks) -> list[str]:
     """The tasks in sim.tasks.TASKS order (unknown names last, sorted)."""
     from sim.tasks import TASKS

@@ -27,6 +27,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from policy.summary import is_learned
+
 FOLDS = ("A", "B", "C")
 PROTOCOLS = ("tasks", "neutral")
 DEFAULTS = {"tasks_per": 3, "neutral": 100}
@@ -110,7 +112,7 @@ def planned_n(planned: dict[str, int], protocol: str, fold: str, out: Path) -> i
 
 def markdown(s: dict[str, Any]) -> str:
     pct = lambda r: "-" if r["rate"] is None else f"{100 * r['rate']:.1f} % [{100 * r['ci95'][0]:.0f}, {100 * r['ci95'][1]:.0f}] (n={r['episodes']})"  # noqa: E731
-    learned = s.get("policy", "search") != "search"
+    learned = is_learned(s)
     who = (f"{s['policy']} ({s['search']}), weights `{s['weights']}`" if learned
            else f"{s['segmenter']}, search `{s['search']}`")
     how = ("trained on the other two" if learned else "search the other two")

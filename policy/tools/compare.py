@@ -32,6 +32,7 @@ from typing import Any
 
 from policy.config import search_label
 from policy.stats import mean_ci, wilson
+from policy.summary import is_learned
 
 PROTOCOLS = ("tasks", "neutral", "chains")
 DEFAULT_SUBSET = {"tasks": 3, "neutral": 100, "chains": 50}
@@ -232,7 +233,7 @@ def compare(folders: list[str | Path], subset: dict[str, int]) -> list[dict]:
         label, f = split_label(arg)
         cfg, rows = load_run(f)
         cfg["_folder"] = str(f)
-        learned = cfg.get("policy", "search") != "search"
+        learned = is_learned(cfg)
         cfg["_label"] = label or (cfg["policy"] if learned else cfg["segmenter"])
         if cfg["protocol"] not in subset:
             raise ValueError(f"{f}: protocol {cfg['protocol']!r} is not in --subset ({', '.join(subset)})")
@@ -245,7 +246,7 @@ def compare(folders: list[str | Path], subset: dict[str, int]) -> list[dict]:
     out = []
     for protocol, runs in found.items():
         ref = runs[0][0]
-        searching = [c for c, _ in runs if c.get("policy", "search") == "search"]
+        searching = [c for c, _ in runs if not is_learned(c)]
         for cfg, _ in runs[1:]:
             for key in MUST_AGREE:
                 if key == "search":  # a learned policy has no search preset: the search policy's runs agree on it
@@ -266,7 +267,7 @@ def compare(folders: list[str | Path], subset: dict[str, int]) -> list[dict]:
             s = summarize_subset(cfg, rows, subset[protocol])
             s["segmenter"] = cfg["_label"]
             s["policy"] = cfg.get("policy", "search")
-            s["spec"] = cfg["segmenter"] if s["policy"] == "search" else cfg["policy"]
+            s["spec"] = cfg["policy"] if is_learned(cfg) else cfg["segmenter"]
             s["run"] = Path(cfg["_folder"]).name
             s["search"] = _searched(cfg)
             s["seed"] = cfg.get("seed")
@@ -282,7 +283,7 @@ def compare(folders: list[str | Path], subset: dict[str, int]) -> list[dict]:
 def noun(summaries: list[dict]) -> str:
     """What the rows are: "segmenter" when every run is the search policy, else "run" (a learned policy's
     rows, or both kinds side by side)."""
-    return "segmenter" if all(s.get("policy", "search") == "search" for s in summaries) else "run"
+    return "run" if any(map(is_learned, summaries)) else "segmenter"
 
 
 def where(summaries: list[dict]) -> str:
@@ -292,8 +293,8 @@ def where(summaries: list[dict]) -> str:
 
 def searched(summaries: list[dict]) -> str:
     """The search setting the runs share, as a phrase; the learned policies search nothing."""
-    presets = list(dict.fromkeys(s["search"] for s in summaries if s.get("policy", "search") == "search"))
-    learned = any(s.get("policy", "search") != "search" for s in summaries)
+    presets = list(dict.fromkeys(s["search"] for s in summaries if not is_learned(s)))
+    learned = any(map(is_learned, summaries))
     text = ", ".join(f"search `{p}`" for p in presets)
     if learned:
         text += ("; " if text else "") + "the learned policy searches nothing"

@@ -18,6 +18,8 @@ import shutil
 import sys
 from pathlib import Path
 
+from policy.summary import is_learned
+
 # The paper's figures (CALVIN ABC -> D) and CALVIN's published long-horizon baselines.
 PAPER = {"tasks": 0.614, "neutral": 0.572}
 BASELINES = {  # rates of 1..5 tasks in a row, average length
@@ -56,7 +58,7 @@ def label(s: dict) -> str:
     """A run's row name: its segmenter label; a learned policy's also names its weights (from the recorded
     command), since two candidates' runs share the label ``lcbc (ensemble)``."""
     name = s.get("segmenter_label", s["segmenter"])
-    if s.get("policy", "search") == "search":
+    if not is_learned(s):
         return name
     import shlex
 
@@ -196,7 +198,7 @@ def main(argv=None) -> int:
     from sim.cache import atomic_write_text
 
     cmd = "python -m policy.tools.report " + " ".join(argv if argv is not None else sys.argv[1:])
-    title = "Search policy runs" if all(s.get("policy", "search") == "search" for s in summaries) else "Evaluation runs"
+    title = "Evaluation runs" if any(map(is_learned, summaries)) else "Search policy runs"
     atomic_write_text(out / "comparison.md", f"# {title}\n\nCommand: `{cmd}`\n\n" + table(summaries))
     for protocol in sorted({s["protocol"] for s in summaries}):
         chart(summaries, protocol, out / f"per_task_{protocol}.png")
