@@ -1,0 +1,37 @@
+#!/usr/bin/env bash
+# Issue 23: the search policy in calvin_env's scene D, zero-shot, seed 1, the validated `ours`
+# preset: tasks 3 per task over the 33 tasks calvin_env's D can start (no demonstration there
+# starts lift_pink_block_slider: its pink block is deeper than the shelf), neutral 200, chains 100;
+# oracle, then hsv with thresholds fitted on calvin_env's A-C frames.
+#
+#   pip install -e ".[calvin]" && pip install --no-deps -e ../shared/third_party/calvin_env
+#   python -m sim.demos.collect --env calvin --out data/calvin_env     # built first when missing
+#   results/jobs/calvin_d.sh                   # both segmenters
+#   results/jobs/calvin_d.sh oracle            # one
+#
+# Resumable: rerun it. Each run's small files are kept under results/runs/calvin/ (keep.sh).
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+. .venv/bin/activate
+WORKERS=${WORKERS:-2}
+TASKS=$(python -c "from sim.tasks import TASKS; print(','.join(t for t in TASKS if t != 'lift_pink_block_slider'))")
+[ -d data/calvin_env ] || python -m sim.demos.collect --env calvin --out data/calvin_env --workers "$WORKERS"
+segs=("$@")
+[ ${#segs[@]} -gt 0 ] || segs=(oracle hsv)
+for seg in "${segs[@]}"; do
+  case $seg in
+    oracle) spec=oracle ;;
+    hsv) spec=hsv:params=segmenters/hsv_params_calvin.json ;;
+    *) echo "unknown segmenter $seg; choices: oracle hsv" >&2; exit 2 ;;
+  esac
+  for p in tasks:3 neutral:200 chains:100; do
+    proto=${p%:*} n=${p#*:} extra=()
+    [ "$proto" = tasks ] && extra=(--tasks "$TASKS")
+    out=runs/calvin/$seg-$proto-ours-seed1
+    echo "== $(date -u +%FT%TZ) calvin_env D: $seg $proto $n"
+    python -m policy.eval --env calvin --segmenter "$spec" --search ours --protocol "$proto" --episodes "$n" \
+      "${extra[@]}" --seed 1 --scene D --workers "$WORKERS" --out "$out"
+    results/jobs/keep.sh "$out"
+  done
+done
+echo "== $(date -u +%FT%TZ) done: ${segs[*]}"
