@@ -4,7 +4,11 @@ A run folder holds ``config.json``: ``RunConfig.as_json()``. A rerun into the sa
 only when its config equals the folder's; ``differences`` names the fields that differ. Fields
 added since older folders were written take the behaviour those runs had (``scene`` D, the
 default searched scenes, test phrasings), and so do search options added since (their defaults
-are the old behaviour), so older folders still resume.
+are the old behaviour), so older folders still resume. ``data_identity`` (the data set's content:
+its splits' manifests, which hold a digest of every recording's frames) is the exception: a folder
+written before it existed has none, takes the identity of the data set it is resumed on, and is
+refused from then on where the content differs (a data set rebuilt on another machine can differ:
+see ``same_data``).
 """
 
 from __future__ import annotations
@@ -40,6 +44,7 @@ class RunConfig:
     policy: str = "search"  # policy.factory.POLICIES
     policy_identity: dict | None = None  # lcbc: policy.lcbc.policy.weights_identity and the execution
     env: str = "calvin-like"  # policy.factory.ENVS
+    data_identity: dict | None = None  # data_identity(): the searched and the start-state splits' content
 
     def __post_init__(self) -> None:
         for name in ("tasks", "search_scenes"):
@@ -70,6 +75,29 @@ class RunConfig:
         return cls(**known)  # keys this version does not know are not settings of the run
 
     def differences(self, other: "RunConfig") -> list[str]:
-        """The fields whose values differ (as JSON sees them), sorted; [] for the same run."""
+        """The fields whose values differ (as JSON sees them), sorted; [] for the same run. A side
+        without ``data_identity`` (an older folder, or a config made before the data set exists)
+        does not differ on it."""
         a, b = self.as_json(), other.as_json()
+        if a.get("data_identity") is None or b.get("data_identity") is None:
+            a.pop("data_identity", None), b.pop("data_identity", None)
         return sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
+
+
+def data_identity(data) -> dict:
+    """What identifies a data set's content for a run: its training split (the windows searched, or
+    trained on) and its validation split (the live scene's start states), by policy.index.split_identity."""
+    from pathlib import Path
+
+    from policy.index import split_identity
+
+    return {split: split_identity(Path(data) / split) for split in ("training", "validation")}
+
+
+def same_data(a: dict, b: dict) -> bool | None:
+    """Whether two run configs (JSON) were made on the same data set content; None when either
+    predates ``data_identity`` (unknown)."""
+    ia, ib = a.get("data_identity"), b.get("data_identity")
+    if ia is None or ib is None:
+        return None
+    return _plain(ia) == _plain(ib)

@@ -67,6 +67,16 @@ def test_runs_that_disagree_or_are_not_runs_are_refused(tmp_path):
         compare([a, c], {"neutral": 5})
     (c / "config.json").write_text(json.dumps({**cfg, "env": "calvin-like", "scene": "D"}))
     assert len(compare([a, c], {"neutral": 5})) == 2  # a config without the keys means the look-alike's D
+    # runs made on two builds of the data set (other frames) are not the same episodes
+    d = _run(tmp_path / "d", "oracle", "neutral", 10, [_row(0, True)])
+    e = _run(tmp_path / "e", "hsv", "neutral", 10, [_row(0, True)])
+    for f, digest in ((d, "1"), (e, "2")):
+        cfg = json.loads((f / "config.json").read_text())
+        (f / "config.json").write_text(json.dumps({**cfg, "data_identity": {"training": {"manifest": digest}}}))
+    with pytest.raises(ValueError, match=r"neutral runs were made on different data: .*d and .*e"):
+        compare([d, e], {"neutral": 5})
+    with pytest.raises(ValueError, match=r"a does not record which data set it ran on \(.*d does\)"):
+        compare([a, d], {"neutral": 5})
     with pytest.raises(ValueError, match="is not a policy.eval run folder"):
         compare([tmp_path], {"neutral": 3})
     with pytest.raises(ValueError, match="unknown protocol 'neutrl'; choose from tasks, neutral, chains"):

@@ -130,7 +130,7 @@ def _run(root, out, *extra):
 
 
 @pytest.mark.slow
-def test_eval_cli_streams_resumes_and_summarises(tiny, tmp_path, monkeypatch):
+def test_eval_cli_streams_resumes_and_summarises(tiny, tmp_path, monkeypatch, capsys):
     root, _ = tiny
     monkeypatch.setenv("SEARCH_POLICY_CACHE", str(tmp_path / "cache"))
     out = tmp_path / "run"
@@ -165,6 +165,19 @@ def test_eval_cli_streams_resumes_and_summarises(tiny, tmp_path, monkeypatch):
     assert _run(root, out, "--videos", "1", "--workers", "1") == 0
     assert json.loads((out / "summary.json").read_text())["episodes"] == 2
 
+    # the run records its data set's content; a folder written before that takes it on its next
+    # read, and a data set with other frames (rebuilt on another machine, say) is refused
+    cfg0 = json.loads((out / "config.json").read_text())
+    assert set(cfg0["data_identity"]) == {"training", "validation"} and cfg0["data_identity"]["training"]["manifest"]
+    (out / "config.json").write_text(json.dumps({k: v for k, v in cfg0.items() if k != "data_identity"}))
+    assert _run(root, out, "--videos", "1", "--workers", "1") == 0
+    assert json.loads((out / "config.json").read_text()) == cfg0
+    capsys.readouterr()
+    other = {**cfg0, "data_identity": {**cfg0["data_identity"], "training": {"manifest": "0" * 40}}}
+    (out / "config.json").write_text(json.dumps(other))
+    assert _run(root, out, "--videos", "1", "--workers", "1") == 2
+    assert "data_identity differs" in capsys.readouterr().err
+    (out / "config.json").write_text(json.dumps(cfg0))
     # other settings into the same folder are refused, naming what differs
     assert _run(root, out, "--videos", "1", "--max-steps", "5") == 2
     # a shift of the live cameras is part of the run's settings, and of its default folder name

@@ -84,6 +84,19 @@ def test_run_config_round_trips_and_reads_older_files():
         RunConfig.from_json({"episodes": 3})
 
 
+def test_the_data_set_s_content_is_part_of_a_run_once_recorded():
+    from policy.run_config import same_data
+
+    ident = {"training": {"manifest": "a"}, "validation": {"manifest": "b"}}
+    other = {"training": {"manifest": "c"}, "validation": {"manifest": "b"}}
+    assert _cfg().differences(_cfg(data_identity=ident)) == []  # an older folder (or one before the data is built)
+    assert _cfg(data_identity=ident).differences(_cfg(data_identity=other)) == ["data_identity"]
+    assert RunConfig.from_json(_cfg(data_identity=ident).as_json()).data_identity == ident
+    assert same_data({"data_identity": ident}, {"data_identity": json.loads(json.dumps(ident))}) is True
+    assert same_data({"data_identity": ident}, {"data_identity": other}) is False
+    assert same_data({}, {"data_identity": ident}) is None
+
+
 def test_the_factory_builds_what_eval_and_the_benchmarks_run(tiny, tmp_path):
     from policy.factory import make_env, make_policy
     from policy.index import build_index

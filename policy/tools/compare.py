@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from policy.config import search_label
+from policy.run_config import same_data
 from policy.stats import mean_ci, wilson
 from policy.summary import is_learned
 
@@ -261,6 +262,16 @@ def compare(folders: list[str | Path], subset: dict[str, int]) -> list[dict]:
                     raise ValueError(f"{protocol} runs disagree on {key}: {ref['_folder']} has {theirs!r}, "
                                      f"{cfg['_folder']} has {mine!r}; compare runs of one setting (runs in two "
                                      "simulators or scenes are not paired)")
+            same = same_data(cfg, ref)
+            if same is False:
+                raise ValueError(f"{protocol} runs were made on different data: {ref['_folder']} and {cfg['_folder']} "
+                                 "hold other data_identity (the data set's frames differ, e.g. rebuilt on another "
+                                 "machine), so their episodes are not the same; compare runs made on one data set")
+            if same is None and (cfg.get("data_identity") is None) != (ref.get("data_identity") is None):
+                old, new = (cfg, ref) if cfg.get("data_identity") is None else (ref, cfg)
+                raise ValueError(f"{old['_folder']} does not record which data set it ran on ({new['_folder']} does): "
+                                 "rerun its policy.eval command on the data set it was made on (a finished run only "
+                                 "re-reads its folder and records it), then compare")
             if protocol == "tasks" and (cfg.get("tasks") or None) != (ref.get("tasks") or None):
                 raise ValueError(f"tasks runs disagree on --tasks: {ref['_folder']} and {cfg['_folder']}")
         for cfg, rows in runs:
