@@ -203,10 +203,6 @@ def _slug(spec: str) -> str:
     return spec.replace(":", "_").replace(",", "_").replace("=", "-").replace("/", "-")
 
 
-def _plain_json(x):
-    return json.loads(json.dumps(x))
-
-
 def ensure_data(data: Path, workers: int) -> None:
     """Build (or finish) the default data set at ``data`` unless a complete one is there: ours with
     every recording its settings call for, or a real CALVIN folder. A killed build is resumed."""
@@ -398,16 +394,17 @@ def main(argv=None) -> int:
         return _fail(str(e))
     from dataclasses import replace
 
-    from policy.run_config import data_identity
+    from policy.run_config import data_identity, same_data
 
     run_config = replace(run_config, data_identity=data_identity(data))
     config = run_config.as_json()
     if cfg_path.is_file():
         stored = json.loads(cfg_path.read_text())
-        if stored.get("data_identity") is None:  # written before runs recorded it: it ran on this data set
+        same = same_data(stored, config)
+        if same is None:  # written before runs recorded it: it ran on this data set
             atomic_write_text(cfg_path, json.dumps({**stored, "data_identity": config["data_identity"]}, indent=1)
                               + "\n")
-        elif _plain_json(stored["data_identity"]) != config["data_identity"]:
+        elif not same:
             return _fail(f"{out} was run on other data: the data set at {data} does not hold the frames it was "
                          "made on (data_identity differs; a data set rebuilt on another machine can differ). "
                          "Give another --out, or the --data it was made on")
