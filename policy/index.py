@@ -16,6 +16,7 @@ processes with a progress bar; finished chunks are kept, so a killed build resum
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import os
@@ -137,17 +138,30 @@ def _seg_world(env: str, scene: str):
     return DeskWorld(scene)
 
 
+@functools.lru_cache(maxsize=2)
+def _worker_split(split_dir: str):
+    from sim.dataset import CalvinSplit
+
+    return CalvinSplit(split_dir)
+
+
+@functools.lru_cache(maxsize=2)
+def _worker_segmenter(spec: str):
+    """One segmenter per worker process and spec, kept across its chunks: a learned one loads its
+    weights and compiles its runtime once, not once per chunk (a window's masks do not depend on
+    what the segmenter saw before; the chunks of one build already shared it)."""
+    from segmenters.registry import from_spec
+
+    return from_spec(spec)
+
+
 def _build_chunk(args) -> int:
     """Worker: segment the windows of one chunk and write them to ``path`` (atomically)."""
     split_dir, spec, scene_of, windows, path, env = args
     import torch
 
     torch.set_num_threads(1)
-    from segmenters.registry import from_spec
-    from sim.dataset import CalvinSplit
-
-    split = CalvinSplit(split_dir)
-    segmenter = from_spec(spec)
+    split, segmenter = _worker_split(split_dir), _worker_segmenter(spec)
     worlds: dict[str, Any] = {}
     parts = []
     for w in windows:
@@ -293,6 +307,8 @@ def build_index(data_root: str | os.PathLike, segmenter_spec: str, *, tasks=None
             chunks.append(path)
             if not path.is_file():
                 jobs.append((str(split_dir), segmenter_spec, scene_of, by_task[t][lo:lo + CHUNK_WINDOWS], path, env))
+    # the largest chunks first, so the build does not end on one long chunk while the other workers idle
+    jobs.sort(key=lambda j: -sum(w.end - w.start + 1 for w in j[3]))
     from tqdm import tqdm
 
     bar = tqdm(total=len(windows), initial=len(windows) - sum(len(j[3]) for j in jobs), unit="window",
@@ -303,8 +319,12 @@ def build_index(data_root: str | os.PathLike, segmenter_spec: str, *, tasks=None
     from sim.executor import parallel_map
 
     t0 = time.perf_counter()
-    for n in parallel_map(_build_chunk, jobs, workers=workers, executor=executor, address=address):
-        bar.update(n)
+    try:
+        for n in parallel_map(_build_chunk, jobs, workers=workers, executor=executor, address=address):
+            bar.update(n)
+    finally:  # one worker: the chunks ran in this process; its next build loads afresh
+        _worker_split.cache_clear()
+        _worker_segmenter.cache_clear()
     bar.close()
     meta = {"version": FORMAT_VERSION, "key": key, "data": str(Path(data_root).resolve()), "segmenter": ident,
             "spec": segmenter_spec, "windows": len(windows), "scenes": indexed, "tasks": None if all_tasks else chosen,

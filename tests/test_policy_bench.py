@@ -70,3 +70,43 @@ def test_rollout_report_states_each_goal_and_rewrites_from_its_json(tmp_path):
     assert json.loads(js.read_text()) == payload  # the numbers are the run's, unchanged
     with pytest.raises(SystemExit):
         bench_rollout.main(["--report-only", "--json", str(tmp_path / "none.json"), "--md", str(md)])
+
+
+@pytest.mark.slow
+def test_index_benchmark_builds_from_scratch_and_reports_the_goal(tiny, tmp_path, monkeypatch):
+    from policy.tools import bench_index
+
+    root, _ = tiny
+    monkeypatch.setenv("SEARCH_POLICY_CACHE", str(tmp_path / "cache"))
+    js, md = tmp_path / "index.json", tmp_path / "performance.md"
+    args = ["--data", str(root), "--workers", "1", "--json", str(js), "--md", str(md)]
+    assert bench_index.main(["--segmenters", "hsv", *args]) == 0
+    first = json.loads(js.read_text())["rows"]
+    # a rerun of the same setting keeps the measured row and measures only the new segmenter
+    assert bench_index.main(["--segmenters", "hsv,oracle", *args]) == 0
+    rows = json.loads(js.read_text())["rows"]
+    assert rows[0] == first[0]
+    assert [r["segmenter"] for r in rows] == ["hsv", "oracle"]
+    for r in rows:  # a fresh folder each: every window segmented, none reused
+        assert r["windows"] > 0 and r["frames"] > r["windows"] and r["seconds"] > 0 and r["bytes_on_disk"] > 0
+        assert r["goal_met"] is True and r["exports_made"] == []
+    assert not (tmp_path / "cache" / "index").exists()  # the project's index cache is not touched
+    text = md.read_text()
+    assert "## Mask index build" in text and "| met |" in text
+    # the report is rewritten from the JSON alone
+    md.unlink()
+    assert bench_index.main(["--report-only", "--json", str(js), "--md", str(md)]) == 0
+    assert "## Mask index build" in md.read_text()
+    with pytest.raises(SystemExit):
+        bench_index.main(["--segmenters", "nope"])
+
+
+def test_index_report_says_how_far_a_build_is_from_the_goal(tmp_path):
+    from policy.tools import bench_index
+
+    row = {"segmenter": "fastsam", "label": "fastsam", "windows": 421, "frames": 40000, "seconds": 3600.0, "workers": 2,
+           "bytes_on_disk": 2**20, "exports_made": ["fastsam-x"], "frames_per_s": 40000 / 3600.0, "goal_met": False}
+    text = bench_index.markdown({"command": "c", "machine": "m", "load_at_start": 0.5, "data": "d",
+                                 "goal_seconds": 1200.0, "rows": [row]}, tmp_path / "index_build.json")
+    assert "| fastsam * | 421 | 40000 | 2 | 60.0 min (3600 s) | 11.1 | 1.0 MiB | not met |" in text
+    assert "fastsam: 60.0 min, 3.0x the goal of 20 min: not met. At 11.1 frames/s on 2 workers, meeting it takes 33.3" in text
