@@ -75,22 +75,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--segmenters", default="hsv,oracle,fastsam,grounded", help="comma-separated segmenter specs")
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="build processes (default 2)")
     ap.add_argument("--data", default="data/calvin_like")
-    ap.add_argument("--json", default="results/performance/index_build.json")
-    ap.add_argument("--md", default="results/performance.md")
-    ap.add_argument("--report-only", action="store_true",
-                    help="measure nothing: write the section of --md again from --json (the numbers of its run)")
+    from policy.tools.bench_search import add_output_args, report_only, write_results
+
+    add_output_args(ap, "results/performance/index_build.json")
     a = ap.parse_args(argv)
-    from policy.tools.bench_search import write_results
-
     if a.report_only:
-        import json
-
-        try:
-            payload = json.loads(Path(a.json).read_text())
-        except (OSError, ValueError) as e:
-            ap.error(f"--report-only reads {a.json}: {e}")
-        write_results(payload, Path(a.json), Path(a.md), markdown, BEGIN, END)
-        return 0
+        return report_only(ap, a, markdown, BEGIN, END)
     if a.workers < 1:
         ap.error(f"--workers must be >= 1, got {a.workers}")
     from segmenters.registry import from_spec

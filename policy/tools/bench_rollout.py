@@ -142,22 +142,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--search-scenes", help="comma-separated searched scenes (default: every training scene but the live one)")
     ap.add_argument("--tasks", help="comma-separated tasks to start from (default: every task); the mask index "
                     "then holds only theirs, so a slow segmenter's index builds in minutes")
-    ap.add_argument("--json", default="results/performance/rollout.json")
-    ap.add_argument("--md", default="results/performance.md")
-    ap.add_argument("--report-only", action="store_true",
-                    help="measure nothing: write the section of --md again from --json (the numbers of its run)")
+    from policy.tools.bench_search import add_output_args, report_only, write_results
+
+    add_output_args(ap, "results/performance/rollout.json")
     a = ap.parse_args(argv)
     if a.report_only:
-        import json
-
-        from policy.tools.bench_search import write_results
-
-        try:
-            payload = json.loads(Path(a.json).read_text())
-        except (OSError, ValueError) as e:
-            ap.error(f"--report-only reads {a.json}: {e}")
-        write_results(payload, Path(a.json), Path(a.md), markdown, BEGIN, END)
-        return 0
+        return report_only(ap, a, markdown, BEGIN, END)
     for name in ("episodes", "max_steps", "processes"):
         if getattr(a, name) < 1:
             ap.error(f"--{name.replace('_', '-')} must be >= 1, got {getattr(a, name)}")
@@ -218,8 +208,6 @@ def main(argv: list[str] | None = None) -> int:
     payload = {"command": command, "machine": f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}",
                "load_at_start": load0, "search": a.search, "scene": scene, "max_steps": a.max_steps,
                "tasks": list(tasks) if only else None, "results": results}
-    from policy.tools.bench_search import write_results
-
     write_results(payload, Path(a.json), Path(a.md), markdown, BEGIN, END)
     return 0
 

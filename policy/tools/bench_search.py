@@ -227,6 +227,24 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def add_output_args(ap, json_default: str) -> None:
+    """A benchmark's --json, --md and --report-only arguments."""
+    ap.add_argument("--json", default=json_default)
+    ap.add_argument("--md", default="results/performance.md")
+    ap.add_argument("--report-only", action="store_true",
+                    help="measure nothing: write the section of --md again from --json (the numbers of its run)")
+
+
+def report_only(ap, a, render, begin: str, end: str) -> int:
+    """--report-only: the section of ``a.md`` written again from ``a.json``; a clear error if it cannot be read."""
+    try:
+        payload = json.loads(Path(a.json).read_text())
+    except (OSError, ValueError) as e:
+        ap.error(f"--report-only reads {a.json}: {e}")
+    write_results(payload, Path(a.json), Path(a.md), render, begin, end)
+    return 0
+
+
 def write_results(payload: dict, json_path: Path, md_path: Path, render, begin: str, end: str) -> None:
     """A benchmark's JSON file, and its section (``render(payload, json_path)``) of ``md_path``."""
     from policy.tools.report import insert
