@@ -110,3 +110,10 @@ def test_index_report_says_how_far_a_build_is_from_the_goal(tmp_path):
                                  "goal_seconds": 1200.0, "rows": [row]}, tmp_path / "index_build.json")
     assert "| fastsam * | 421 | 40000 | 2 | 60.0 min (3600 s) | 11.1 | 1.0 MiB | not met |" in text
     assert "fastsam: 60.0 min, 3.0x the goal of 20 min: not met. At 11.1 frames/s on 2 workers, meeting it takes 33.3" in text
+
+
+def test_every_benchmark_names_the_cpu_it_ran_on():
+    from sim.machine import cpu_model, describe
+
+    line = describe()
+    assert cpu_model() and f"({cpu_model()})" in line and f"{__import__('os').cpu_count()} cores" in line

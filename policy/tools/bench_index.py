@@ -19,24 +19,15 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import shlex
 import sys
 import tempfile
 from pathlib import Path
 
+from sim.machine import describe
+
 BEGIN, END = "<!-- policy.tools.bench_index: begin -->", "<!-- policy.tools.bench_index: end -->"
 GOAL_SECONDS = 20 * 60.0
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
 
 
 def folder_bytes(folder: Path) -> int:
@@ -99,7 +90,7 @@ def main(argv: list[str] | None = None) -> int:
     ensure_data(data, workers=a.workers)
     command = " ".join(["python -m policy.tools.bench_index", *(shlex.quote(x) for x in (argv if argv is not None else sys.argv[1:]))])
     load0 = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
-    machine = f"{platform.machine()} ({cpu_model()}), {os.cpu_count()} cores, Python {platform.python_version()}"
+    machine = describe()
     from policy.index import split_identity
 
     ident = split_identity(data / "training")

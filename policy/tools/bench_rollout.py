@@ -23,12 +23,13 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import shlex
 import sys
 import time
 from collections import defaultdict
 from pathlib import Path
+
+from sim.machine import describe
 
 BEGIN, END = "<!-- policy.tools.bench_rollout: begin -->", "<!-- policy.tools.bench_rollout: end -->"
 GOAL_STEPS_PER_S = 40.0
@@ -205,7 +206,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{spec}: {len(jobs)} episodes, one process, then {a.processes} processes", file=sys.stderr)
         results.append(measure(str(index.folder), spec, a.search, jobs, a.max_steps, a.processes, scene,
                                search_scenes))
-    payload = {"command": command, "machine": f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}",
+    payload = {"command": command, "machine": describe(),
                "load_at_start": load0, "search": a.search, "scene": scene, "max_steps": a.max_steps,
                "tasks": list(tasks) if only else None, "results": results}
     write_results(payload, Path(a.json), Path(a.md), markdown, BEGIN, END)

@@ -30,7 +30,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import shlex
 import sys
 import time
@@ -40,6 +39,7 @@ import numpy as np
 
 from policy.similarity import AreaOrder, best_match, similarity, similarity_naive, spans
 from sim.cameras import GRIPPER, STATIC
+from sim.machine import describe
 
 BEGIN, END = "<!-- policy.tools.bench_search: begin -->", "<!-- policy.tools.bench_search: end -->"
 IMPLS = ("naive", "packed-full", "packed", "pruned-area", "pruned-spans", "pruned")
@@ -218,8 +218,7 @@ def main(argv: list[str] | None = None) -> int:
                          "speedup_vs_naive_median": float(np.median([times["naive"][q] / times[impl][q] for q in shared]))})
     bar.close()
     frames = index.rows
-    payload = {"command": command, "machine": f"{platform.machine()}, {os.cpu_count()} cores, "
-                                              f"Python {platform.python_version()}, numpy {np.__version__}",
+    payload = {"command": command, "machine": f"{describe()}, numpy {np.__version__}",
                "pinned": pinned, "load_at_start": os.getloadavg()[0] if hasattr(os, "getloadavg") else None,
                "index_frames": frames, "tasks": len(tasks), "alpha": a.alpha, "seed": a.seed,
                "rows": rows, "best_match_agrees": agree, "seconds": round(time.perf_counter() - t_start, 1)}

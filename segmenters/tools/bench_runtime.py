@@ -22,13 +22,14 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import shlex
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+
+from sim.machine import describe
 
 CONFIGS = (("torch", "runtime=torch"), ("onnx", "runtime=onnx"), ("openvino f32", "runtime=openvino"),
            ("openvino bf16", "runtime=openvino:precision=bf16"))
@@ -174,8 +175,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{name}: {len(renders.aim)} renders x {len(CONFIGS)} runtimes", file=sys.stderr)
         results[name] = measure(name, renders, log=lambda m: print(m, file=sys.stderr))
     meta = {"command": "python -m segmenters.tools.bench_runtime " + shlex.join(argv), "load": load,
-            "machine": f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
-                       f"numpy {np.__version__}", "scenes": ",".join(scenes), "images": len(renders.aim)}
+            "machine": f"{describe()}, numpy {np.__version__}", "scenes": ",".join(scenes), "images": len(renders.aim)}
     Path(args.json).parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(Path(args.json), json.dumps({"meta": meta, "results": results, "min_iou": MIN_IOU}, indent=1))
     insert_between_markers(args.out, report(results, meta), BEGIN, END)

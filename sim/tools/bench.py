@@ -16,12 +16,13 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+
+from sim.machine import describe
 
 CALVIN_ENV_STEPS_PER_S = 16.0  # CALVIN_FACTS.md's figure for this machine type, used when calvin_env is not installed
 GOAL_STEPS_PER_S = 40.0
@@ -118,7 +119,7 @@ def report(parts: dict[str, float], parallel: dict[int, float], command: str, ca
         "",
         f"Command: `{command}`",
         "",
-        f"Machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
+        f"Machine: {describe()}, "
         f"load average at start {os.getloadavg()[0]:.2f}. One process, scene D, seeded random relative actions, "
         "CPU renderer (ER_TINY_RENDERER).",
         "",
