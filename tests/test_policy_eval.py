@@ -38,6 +38,20 @@ def test_index_covers_every_training_window_and_is_cached(tiny, cache):
     assert other.folder != ix.folder  # keyed by the segmenter's settings
 
 
+@pytest.mark.slow
+def test_index_built_by_two_workers_equals_the_in_process_build(tiny, tmp_path, monkeypatch):
+    """Workers keep their segmenter across chunks and take the largest chunks first: the index is the same."""
+    import policy.index as pi
+
+    root, _ = tiny
+    monkeypatch.setattr(pi, "CHUNK_WINDOWS", 1)  # one window per chunk: each worker runs several chunks
+    one = build_index(root, "hsv", workers=1, cache=tmp_path / "one", quiet=True)
+    two = build_index(root, "hsv", workers=2, cache=tmp_path / "two", quiet=True)
+    assert [w.start for w in one.windows] == [w.start for w in two.windows]
+    for k in ("static_bits", "gripper_bits", "static_area", "gripper_area", "actions", "robot_obs"):
+        assert np.array_equal(getattr(one, k), getattr(two, k)), k
+
+
 def test_index_build_resumes_from_finished_chunks(tiny, tmp_path, monkeypatch):
     import policy.index as pi
 
