@@ -358,5 +358,9 @@ class MaskIndex:
     def rows(self) -> int:
         return int(self.static_area.shape[0])
 
+    def disk_bytes(self) -> int:
+        """The index's size on disk (its folder's files)."""
+        return sum(f.stat().st_size for f in self.folder.iterdir() if f.is_file())
+
     def windows_for(self, task: str, scene: str | None = None) -> list[int]:
         return [i for i, w in enumerate(self.windows) if w.task == task and (scene is None or w.scene == scene)]

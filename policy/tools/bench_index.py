@@ -30,15 +30,9 @@ BEGIN, END = "<!-- policy.tools.bench_index: begin -->", "<!-- policy.tools.benc
 GOAL_SECONDS = 20 * 60.0
 
 
-def folder_bytes(folder: Path) -> int:
-    return sum(p.stat().st_size for p in folder.rglob("*") if p.is_file())
-
-
-def measure(data: Path, spec: str, workers: int) -> dict:
+def measure(data: Path, spec: str, label: str, workers: int) -> dict:
     """Build ``spec``'s full index of ``data`` in a temporary folder; its figures."""
     from policy.index import build_index
-
-    from segmenters.registry import from_spec
     from segmenters.runtimes import exports_dir
 
     def exports() -> set[str]:
@@ -50,9 +44,9 @@ def measure(data: Path, spec: str, workers: int) -> dict:
         build = index.meta["build"]
         if build["windows_built"] != index.meta["windows"]:  # a fresh folder: nothing may be reused
             raise RuntimeError(f"{spec}: built {build['windows_built']} of {index.meta['windows']} windows")
-        row = {"segmenter": spec, "label": from_spec(spec).label(), "windows": index.meta["windows"],
+        row = {"segmenter": spec, "label": label, "windows": index.meta["windows"],
                "frames": index.rows, "seconds": build["seconds"], "workers": build["workers"],
-               "bytes_on_disk": folder_bytes(index.folder),
+               "bytes_on_disk": index.disk_bytes(),
                # a learned segmenter's runtime export is made once per machine; if this build made it,
                # its time is inside ``seconds``
                "exports_made": sorted(exports() - before)}
@@ -80,8 +74,7 @@ def main(argv: list[str] | None = None) -> int:
     if not specs:
         ap.error("--segmenters is empty")
     try:
-        for s in specs:
-            from_spec(s)
+        labels = {s: from_spec(s).label() for s in specs}
     except (ValueError, FileNotFoundError) as e:
         ap.error(str(e))
     from policy.eval import ensure_data
@@ -105,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{s}: kept from {a.json}", file=sys.stderr)
             payload["rows"].append(done[s])
         else:
-            payload["rows"].append(measure(data, s, a.workers))
+            payload["rows"].append(measure(data, s, labels[s], a.workers))
         # each finished row is on disk at once: a killed run resumes with the next segmenter
         write_results(payload, Path(a.json), Path(a.md), markdown, BEGIN, END)
     return 0

@@ -127,7 +127,7 @@ def costs(k: int, seg: str, args) -> dict:
 
     data = data_folder(k, args.base)
     ix = build_index(data, seg, workers=args.workers)
-    disk = sum(f.stat().st_size for f in ix.folder.iterdir() if f.is_file())
+    disk = ix.disk_bytes()
     memory = sum(int(getattr(ix, a).nbytes) for a in ("static_bits", "static_area", "gripper_bits", "gripper_area"))
     ms = [t for protocol in ("tasks", "neutral")
           for r in read_fold(run_folder(Path(args.runs), k, f"{seg}-{args.presets[0]}", protocol))
