@@ -16,3 +16,23 @@ for name in default gmm5 gmm5_static96 gmm5_chunk1; do
   done
 done
 python -m policy.tools.compare "${args[@]}" --subset tasks=3,neutral=100 --out "$out"
+# The choice: most successes over both protocols' episodes pooled (202 in fold C); a tie goes to
+# the candidate listed first above (the simpler one). Appended to OUT, from compare's JSON.
+python - "${out%.md}.json" "$out" <<'PY'
+import json, sys
+runs = json.load(open(sys.argv[1]))["runs"]
+order = ["default", "gmm5", "gmm5_static96", "gmm5_chunk1"]
+won = {}
+for r in runs:
+    w = won.setdefault(r["segmenter"], [0, 0])
+    w[0] += round(r["success_rate"] * r["episodes"]); w[1] += r["episodes"]
+best = max(won, key=lambda k: (won[k][0], -order.index(k)))
+lines = ["", "## The choice", "",
+         "Rule: the most successes over both protocols' episodes pooled; a tie goes to the simpler "
+         "candidate (listed first in results/jobs/lcbc_choose.sh).", "",
+         "| candidate | successes / episodes (tasks + neutral) |", "|---|---|"]
+lines += [f"| {k} | {won[k][0]} / {won[k][1]} |" for k in order if k in won]
+lines += ["", f"Chosen: **{best}**, the recipe results/jobs/lcbc_final.sh trains on A, B, C."]
+open(sys.argv[2], "a").write("\n".join(lines) + "\n")
+print(f"lcbc_choose: chosen {best}")
+PY
