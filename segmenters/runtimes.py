@@ -78,7 +78,11 @@ def onnx_session(path: str | Path):
 def openvino_config(precision: str = "f32") -> dict:
     if precision not in PRECISIONS:
         raise ValueError(f"unknown precision {precision!r}; choose one of: {', '.join(PRECISIONS)}")
-    return {"PERFORMANCE_HINT": "LATENCY", "INFERENCE_NUM_THREADS": THREADS, "INFERENCE_PRECISION_HINT": precision}
+    # No CPU pinning: OpenVINO pins its one inference thread to the first core by default, so every
+    # process of a 2-worker index build or evaluation ran its network on core 0 (two processes: 48 ms
+    # a call each, against 18 ms alone; unpinned, about alone's). Pinning changes no output.
+    return {"PERFORMANCE_HINT": "LATENCY", "INFERENCE_NUM_THREADS": THREADS, "INFERENCE_PRECISION_HINT": precision,
+            "ENABLE_CPU_PINNING": False}
 
 
 def openvino_model(xml: str | Path, precision: str = "f32"):

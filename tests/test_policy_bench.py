@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 
 import pytest
 
@@ -99,6 +100,29 @@ def test_index_benchmark_builds_from_scratch_and_reports_the_goal(tiny, tmp_path
     assert "## Mask index build" in md.read_text()
     with pytest.raises(SystemExit):
         bench_index.main(["--segmenters", "nope"])
+
+
+@pytest.mark.slow
+def test_a_killed_index_benchmark_removes_its_temporary_index(tiny, tmp_path):
+    import os
+    import signal
+    import subprocess
+    import time
+
+    root, _ = tiny
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    env = {**os.environ, "TMPDIR": str(tmp), "SEARCH_POLICY_CACHE": str(tmp_path / "cache")}
+    cmd = [sys.executable, "-m", "policy.tools.bench_index", "--data", str(root), "--segmenters", "oracle",
+           "--workers", "1", "--json", str(tmp_path / "i.json"), "--md", str(tmp_path / "p.md")]
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    while not list(tmp.glob("bench-index-*")) and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert list(tmp.glob("bench-index-*")), "the benchmark never made its temporary index folder"
+    proc.send_signal(signal.SIGTERM)  # mid-build: the folder exists only while a build runs
+    assert proc.wait(timeout=60) == 143
+    assert not list(tmp.glob("bench-index-*"))
 
 
 def test_index_report_says_how_far_a_build_is_from_the_goal(tmp_path):

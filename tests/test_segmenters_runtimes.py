@@ -90,3 +90,21 @@ def test_the_default_rule_and_the_report(tmp_path):
     assert "<!-- segmenters.tools.bench_runtime: begin -->" in out.read_text() and "| grounded | torch |" in out.read_text()
     assert exit_code(main, ["--segmenters", "nope"]) == 2
     assert exit_code(main, ["--from-json", str(tmp_path / "missing.json")]) == 2
+
+
+def test_openvino_models_run_on_one_unpinned_thread(tmp_path):
+    # OpenVINO pins its inference thread to the first core by default, which put every worker
+    # process's network on the same core; the compiled model must say pinning is off
+    torch = pytest.importorskip("torch")
+    pytest.importorskip("openvino")
+    from segmenters.runtimes import openvino_model
+
+    net = torch.nn.Sequential(torch.nn.Conv2d(3, 4, 3, padding=1), torch.nn.ReLU())
+    torch.onnx.export(net, torch.zeros(1, 3, 16, 16), str(tmp_path / "m.onnx"), dynamo=False)
+    model = openvino_model(tmp_path / "m.onnx")
+    assert model.get_property("ENABLE_CPU_PINNING") is False
+    assert int(model.get_property("INFERENCE_NUM_THREADS")) == 1
+    x = np.random.default_rng(0).random((1, 3, 16, 16)).astype(np.float32)
+    with torch.no_grad():
+        want = net(torch.from_numpy(x)).numpy()
+    np.testing.assert_allclose(model({0: x})[0], want, atol=1e-5)

@@ -141,4 +141,9 @@ def markdown(p: dict, json_path: Path) -> str:
 
 
 if __name__ == "__main__":
+    import signal
+
+    # a kill (SIGTERM, as `kill -- -PGID` sends) unwinds like Ctrl-C: the temporary index folder
+    # (a full index is about 235 MiB) is removed and the rows already written stay
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     sys.exit(main())
