@@ -1,8 +1,12 @@
-"""What a benchmark ran on, in one line: ``x86_64 (AMD EPYC), 2 cores, Python 3.11.7``.
+"""What a benchmark ran on, in one line: ``x86_64 (AMD EPYC, family 26 model 2, AVX-512), 2 cores, Python 3.11.7``.
 
-The CPU's model is part of it because figures measured on two machines are not comparable (the
-same network runs twice as fast on one CPU as on another), and the machines this project runs on
-change between sessions. Standard library only.
+The CPU is part of it because figures measured on two machines are not comparable (the same
+network runs twice as fast on one CPU as on another), and the machines this project runs on
+change between sessions. The model name alone does not tell them apart: two hosts that both read
+"AMD EPYC" were a Zen 5 with AVX-512 and an earlier core with AVX2 only, and numpy, OpenVINO and
+onnxruntime pick other kernels on each (a demonstration data set rebuilt on the second came out
+with other frames). So the line also names the CPU's family and model and its widest vector
+instructions. Standard library only.
 """
 
 from __future__ import annotations
@@ -12,16 +16,49 @@ import platform
 from pathlib import Path
 
 
-def cpu_model() -> str:
-    """The CPU's model name (/proc/cpuinfo on Linux; platform.processor() elsewhere)."""
+def _cpuinfo() -> dict[str, str]:
+    """The first processor's fields of /proc/cpuinfo (empty where there is none)."""
+    fields: dict[str, str] = {}
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
+            if not line.strip():
+                break
+            key, _, value = line.partition(":")
+            fields[key.strip()] = value.strip()
     except OSError:
         pass
-    return platform.processor() or "unknown CPU"
+    return fields
+
+
+def cpu_model() -> str:
+    """The CPU's model name (/proc/cpuinfo on Linux; platform.processor() elsewhere)."""
+    return _cpuinfo().get("model name") or platform.processor() or "unknown CPU"
+
+
+def vector_isa(flags: str | None = None) -> str | None:
+    """The widest x86 vector instructions the CPU has: 'AVX-512', 'AVX2', 'AVX' or 'SSE'; None
+    where the flags are unknown (not Linux, or not x86)."""
+    flags = _cpuinfo().get("flags") if flags is None else flags
+    if not flags:
+        return None
+    have = set(flags.split())
+    for flag, name in (("avx512f", "AVX-512"), ("avx2", "AVX2"), ("avx", "AVX"), ("sse2", "SSE")):
+        if flag in have:
+            return name
+    return None
+
+
+def cpu() -> str:
+    """The CPU in a few words: model name, family and model numbers, widest vector instructions."""
+    info = _cpuinfo()
+    parts = [cpu_model()]
+    if info.get("cpu family") and info.get("model"):
+        parts.append(f"family {info['cpu family']} model {info['model']}")
+    isa = vector_isa(info.get("flags", ""))
+    if isa:
+        parts.append(isa)
+    return ", ".join(parts)
 
 
 def describe() -> str:
-    return f"{platform.machine()} ({cpu_model()}), {os.cpu_count()} cores, Python {platform.python_version()}"
+    return f"{platform.machine()} ({cpu()}), {os.cpu_count()} cores, Python {platform.python_version()}"

@@ -137,7 +137,18 @@ def test_index_report_says_how_far_a_build_is_from_the_goal(tmp_path):
 
 
 def test_every_benchmark_names_the_cpu_it_ran_on():
-    from sim.machine import cpu_model, describe
+    from sim.machine import cpu, cpu_model, describe
 
     line = describe()
-    assert cpu_model() and f"({cpu_model()})" in line and f"{__import__('os').cpu_count()} cores" in line
+    assert cpu_model() and f"({cpu()})" in line and cpu().startswith(cpu_model())
+    assert f"{__import__('os').cpu_count()} cores" in line
+
+
+def test_the_machine_line_tells_two_cpus_of_one_model_name_apart():
+    from sim.machine import vector_isa
+
+    # the two "AMD EPYC" hosts of this project: a Zen 5 with AVX-512 and an earlier one with AVX2 only
+    assert vector_isa("fpu sse2 avx avx2 avx512f avx512bw") == "AVX-512"
+    assert vector_isa("fpu sse2 avx avx2 fma") == "AVX2"
+    assert vector_isa("fpu sse sse2") == "SSE"
+    assert vector_isa("") is None
