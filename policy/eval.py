@@ -394,9 +394,9 @@ def main(argv=None) -> int:
         return _fail(str(e))
     from dataclasses import replace
 
-    from policy.run_config import data_identity, same_data
+    from policy.run_config import data_identity, read_splits, same_data
 
-    run_config = replace(run_config, data_identity=data_identity(data))
+    run_config = replace(run_config, data_identity=data_identity(data, read_splits(args.protocol, learned)))
     config = run_config.as_json()
     if cfg_path.is_file():
         stored = json.loads(cfg_path.read_text())

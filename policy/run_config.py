@@ -7,8 +7,8 @@ default searched scenes, test phrasings), and so do search options added since (
 are the old behaviour), so older folders still resume. ``data_identity`` (the data set's content:
 its splits' manifests, which hold a digest of every recording's frames) is the exception: a folder
 written before it existed has none, takes the identity of the data set it is resumed on, and is
-refused from then on where the content differs (a data set rebuilt on another machine can differ:
-see ``same_data``).
+refused from then on where the content of a split it reads differs (a data set rebuilt on another
+machine can differ: see ``read_splits`` and ``same_data``).
 """
 
 from __future__ import annotations
@@ -84,20 +84,33 @@ class RunConfig:
         return sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
 
 
-def data_identity(data) -> dict:
-    """What identifies a data set's content for a run: its training split (the windows searched, or
-    trained on) and its validation split (the live scene's start states), by policy.index.split_identity."""
+def read_splits(protocol: str, learned: bool) -> tuple[str, ...]:
+    """The data set's splits a run reads. The search policy searches the training split's windows;
+    the tasks protocol starts from demonstrations of the live scene (the validation split for D, a
+    held-out training scene's in training/). The neutral and chains protocols start from symbolic
+    states, so a learned policy (its weights are part of its identity) reads no split there."""
+    splits = set() if learned else {"training"}
+    if protocol == "tasks":
+        splits |= {"training", "validation"}
+    return tuple(s for s in ("training", "validation") if s in splits)
+
+
+def data_identity(data, splits: tuple[str, ...] = ("training", "validation")) -> dict:
+    """What identifies a data set's content for a run: the content of each split it reads (see
+    ``read_splits``), by policy.index.split_identity."""
     from pathlib import Path
 
     from policy.index import split_identity
 
-    return {split: split_identity(Path(data) / split) for split in ("training", "validation")}
+    return {split: split_identity(Path(data) / split) for split in splits}
 
 
 def same_data(a: dict, b: dict) -> bool | None:
-    """Whether two run configs (JSON) were made on the same data set content; None when either
-    predates ``data_identity`` (unknown)."""
+    """Whether two run configs (JSON) were made on the same data set content, on the splits both
+    read (a learned policy's neutral run reads none, so it pairs with a search run of any build);
+    None when either predates ``data_identity`` (unknown)."""
     ia, ib = a.get("data_identity"), b.get("data_identity")
     if ia is None or ib is None:
         return None
-    return _plain(ia) == _plain(ib)
+    shared = set(ia) & set(ib)
+    return all(_plain(ia[k]) == _plain(ib[k]) for k in shared)

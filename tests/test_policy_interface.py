@@ -97,6 +97,20 @@ def test_the_data_set_s_content_is_part_of_a_run_once_recorded():
     assert same_data({}, {"data_identity": ident}) is None
 
 
+def test_a_run_is_tied_only_to_the_splits_it_reads():
+    from policy.run_config import read_splits, same_data
+
+    assert read_splits("neutral", learned=False) == read_splits("chains", learned=False) == ("training",)
+    assert read_splits("tasks", learned=False) == read_splits("tasks", learned=True) == ("training", "validation")
+    # a learned policy starts neutral episodes and chains from symbolic states: no split is read, so its
+    # runs resume, and pair with search runs, on a data set rebuilt on another machine
+    assert read_splits("neutral", learned=True) == read_splits("chains", learned=True) == ()
+    search = {"data_identity": {"training": {"manifest": "a"}}}
+    assert same_data({"data_identity": {}}, search) is True
+    assert same_data({"data_identity": {"training": {"manifest": "a"}, "validation": {"manifest": "x"}}}, search) is True
+    assert same_data({"data_identity": {"training": {"manifest": "c"}}}, search) is False
+
+
 def test_the_factory_builds_what_eval_and_the_benchmarks_run(tiny, tmp_path):
     from policy.factory import make_env, make_policy
     from policy.index import build_index
