@@ -66,10 +66,13 @@ class DeskWorld:
         self.shift = load_shift(shift)
         self.scene = self.shift.scene(load_scene(scene))
         self._build_physics()
-        # the composite static camera only mirrors poses into clients of its own: it survives renew()
+        self._build_cameras()
+        self.neutral_robot_obs = self.robot_obs()  # the Panda is built at CALVIN's neutral pose
+
+    def _build_cameras(self) -> None:
+        """The cameras' private render clients, which mirror the physics state (sim.cameras)."""
         self.static_composite = CompositeStaticCamera(self)
         self.gripper_mirror = MirrorGripperCamera(self)
-        self.neutral_robot_obs = self.robot_obs()  # the Panda is built at CALVIN's neutral pose
 
     def _build_physics(self) -> None:
         """A new physics client with the desk and the Panda, and the Python-side state of a new world."""
@@ -103,20 +106,28 @@ class DeskWorld:
         self.target_euler = np.zeros(3)
 
     def renew(self) -> None:
-        """Replace the physics client by a newly built one: afterwards the world steps exactly like a new
-        DeskWorld (about 40 ms, against 130 ms for a new DeskWorld with its cameras).
+        """Replace the physics client and the cameras' render clients by newly built ones: afterwards the
+        world steps and renders exactly like a new DeskWorld.
 
-        set_state does not make a used world a new one: the client keeps collision and solver bookkeeping
-        that no reset call reaches (neither restoreState of a snapshot taken when new nor moving every
-        body apart clears it), so the same actions from the same state can give results that differ by
-        ~1e-7 and grow. sim.demos.collect renews a reused world before each recording, so that a recording does
-        not depend on what its worker ran before. Anything holding the old ``world.p`` must fetch it again."""
+        set_state does not make a used world a new one: the physics client keeps collision and solver
+        bookkeeping that no reset call reaches (neither restoreState of a snapshot taken when new nor moving
+        every body apart clears it), so the same actions from the same state can give results that differ by
+        ~1e-7 and grow. The render clients keep state too: after a recording that left the lightbulb on, a
+        later recording's static images differed from a new world's by one level in a few pixels (A,
+        push_blue_block_right, rep 0, after A rotate_red_block_left: 9 values in one of 270 frames), so
+        a data set's frames depended on which recordings each worker had run before, that is on
+        scheduling. sim.demos.collect renews a reused world before each recording and sim.env before each
+        episode after the first, so that neither depends on what its process ran before. Anything holding
+        the old ``world.p`` must fetch it again."""
         old = self.p
         self._build_physics()
         try:
             old.disconnect()
         except Exception:  # already gone
             pass
+        self.static_composite.close()
+        self.gripper_mirror.close()
+        self._build_cameras()
 
     def close(self) -> None:
         self.static_composite.close()

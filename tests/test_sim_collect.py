@@ -181,6 +181,30 @@ def test_a_recording_does_not_depend_on_what_the_worker_ran_before(tmp_path, mon
             assert np.array_equal(a[key], b[key]), f"frame {k}: {key} differs after a recording in the same world"
 
 
+@pytest.mark.slow
+def test_a_recording_renders_as_in_a_new_world_after_one_that_left_the_lightbulb_on(tmp_path, monkeypatch,
+                                                                                    instructions):
+    """The cameras' render clients carried state across recordings: after A rotate_red_block_left (which
+    ends turning the lightbulb on), A push_blue_block_right's static images differed from a new world's in
+    9 values of one frame, so a data set depended on which recordings each worker ran (DeskWorld.renew)."""
+    monkeypatch.setattr(collect, "_WORLDS", {})
+    settings = collect.Settings(seed=0, instructions="test", **collect.PRESETS["default"])
+    before, unit = (collect.Unit("training", "A", t, 0) for t in ("rotate_red_block_left", "push_blue_block_right"))
+    digests = []
+    try:
+        for history in ([], [before]):
+            for world in collect._WORLDS.values():
+                world.close()
+            collect._WORLDS.clear()
+            for u in [*history, unit]:
+                result = collect.run_unit((settings, u, str(tmp_path / u.key), instructions))
+            digests.append(result["digest"])
+    finally:
+        for world in collect._WORLDS.values():
+            world.close()
+    assert digests[0] == digests[1]
+
+
 def test_writer_reader_round_trip(tmp_path):
     rng = np.random.default_rng(0)
     frames = [Frame(rng.normal(size=15), rng.normal(size=24), 1.0 if i < 3 else -1.0,
