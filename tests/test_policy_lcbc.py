@@ -258,6 +258,27 @@ def test_eval_runs_the_learned_policy_in_d_and_refuses_its_training_scene(traine
     assert "unknown policy 'bc'; choose one of: search, lcbc" in capsys.readouterr().err
 
 
+@pytest.mark.slow
+def test_the_shipped_weights_run_without_training(tiny, tmp_path, monkeypatch):
+    """`policy.eval --policy lcbc` with no --weights plays the shipped weights, whose report names their
+    command, scenes (A, B, C: never D) and training figures."""
+    from policy import eval as ev
+    from policy.lcbc.policy import DEFAULT_WEIGHTS
+
+    assert DEFAULT_WEIGHTS.is_file() and DEFAULT_WEIGHTS.stat().st_size <= 20 * 2**20
+    report = json.loads(DEFAULT_WEIGHTS.with_suffix(".json").read_text())
+    assert report["scenes"] == ["A", "B", "C"] and report["steps"] == report["config"]["steps"]
+    assert report["command"].startswith("python -m policy.tools.train_lcbc") and DEFAULT_WEIGHTS.with_suffix(".png").is_file()
+    root, _ = tiny
+    monkeypatch.setenv("SEARCH_POLICY_CACHE", str(tmp_path / "cache"))
+    run = tmp_path / "run"
+    assert exit_code(ev.main, ["--policy", "lcbc", "--data", str(root), "--protocol", "neutral", "--episodes", "1",
+                               "--max-steps", "3", "--workers", "1", "--routing", "task", "--out", str(run)]) == 0
+    cfg = json.loads((run / "config.json").read_text())
+    assert cfg["policy_identity"]["scenes"] == ["A", "B", "C"]
+    assert len((run / ev.RESULT_FILE).read_text().splitlines()) == 1
+
+
 def test_validation_runs_each_fold_on_its_own_weights(tmp_path, capsys):
     from policy import validate
 
