@@ -59,3 +59,29 @@ def test_bad_sizes_and_no_action_are_clear_errors(capsys):
     assert "multiples >= 1" in capsys.readouterr().err
     assert exit_code(scaling.main, ["--sizes", "1,2"]) == 2
     assert "give --build, --run or --report-only" in capsys.readouterr().err
+
+
+def test_the_learned_baseline_reuses_the_shipped_weights_only_on_their_own_build(tiny, tmp_path, monkeypatch):
+    from policy.lcbc import policy as lcbc_policy
+    from policy.run_config import data_identity
+    from policy.tools import scaling
+
+    root, _ = tiny
+    shipped = tmp_path / "shipped" / "lcbc.pt"
+    shipped.parent.mkdir()
+    shipped.write_bytes(b"weights")
+    report = {"scenes": ["A", "B", "C"], "data": data_identity(root, ("training",))["training"]}
+    shipped.with_suffix(".json").write_text(json.dumps(report))
+    monkeypatch.setattr(lcbc_policy, "DEFAULT_WEIGHTS", shipped)
+    calls = []
+    monkeypatch.setattr(scaling.subprocess, "run", lambda cmd, check: calls.append(cmd))
+    monkeypatch.setattr(lcbc_policy, "load_weights", lambda p: {"config": {"mixtures": 5, "channels": [8, 16]}})
+    args = scaling.argparse.Namespace(runs=str(tmp_path / "runs"), base=str(root))
+    scaling.train_lcbc(1, args)  # size 1 is the shipped weights' own build: copied, not trained
+    assert calls == [] and scaling.lcbc_weights(scaling.Path(args.runs), 1).read_bytes() == b"weights"
+    report["data"] = {"manifest": "0" * 40}  # another build: trained with the shipped recipe
+    shipped.with_suffix(".json").write_text(json.dumps(report))
+    args.runs = str(tmp_path / "runs2")
+    scaling.train_lcbc(1, args)
+    (cmd,) = calls
+    assert cmd[cmd.index("--config") + 1] == "mixtures=5,channels=8-16" and cmd[cmd.index("--data") + 1] == str(root)

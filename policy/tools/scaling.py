@@ -104,18 +104,46 @@ def jobs(args, sizes) -> list[tuple[int, str, str, list[str]]]:
 
 
 def train_lcbc(k: int, args) -> None:
+    """The learned baseline on size k with the shipped weights' recipe. Where size k's training split is
+    the very build the shipped weights were trained on (their report names its manifest), those weights
+    are that training's result and are copied instead of trained again."""
     w = lcbc_weights(Path(args.runs), k)
     if w.is_file():
         return
     from policy.lcbc.policy import DEFAULT_WEIGHTS, load_weights
 
+    data = data_folder(k, args.base)
+    if shipped_matches(data):
+        import shutil
+
+        from sim.cache import atomic_path
+
+        w.parent.mkdir(parents=True, exist_ok=True)
+        print(f"{data}: the shipped weights were trained on this build with this recipe: {DEFAULT_WEIGHTS} is used",
+              file=sys.stderr)
+        with atomic_path(w) as tmp:
+            shutil.copyfile(DEFAULT_WEIGHTS, tmp)
+        return
     cfg = load_weights(DEFAULT_WEIGHTS)["config"]
     spec = ",".join(f"{key}={'-'.join(map(str, v)) if isinstance(v, list) else str(v).lower() if isinstance(v, bool) else v}"
                     for key, v in cfg.items())
-    cmd = [sys.executable, "-m", "policy.tools.train_lcbc", "--data", str(data_folder(k, args.base)), "--scenes",
+    cmd = [sys.executable, "-m", "policy.tools.train_lcbc", "--data", str(data), "--scenes",
            "A,B,C", "--config", spec, "--out", str(w.parent)]
     print("$ " + shlex.join(cmd), file=sys.stderr)
     subprocess.run(cmd, check=True)
+
+
+def shipped_matches(data: Path) -> bool:
+    """Whether the shipped weights' report names ``data``'s training build and the scenes A, B, C."""
+    from policy.lcbc.policy import DEFAULT_WEIGHTS
+    from policy.run_config import data_identity
+
+    report = DEFAULT_WEIGHTS.with_suffix(".json")
+    if not report.is_file() or not (data / "training").is_dir():
+        return False
+    r = json.loads(report.read_text())
+    mine = data_identity(data, ("training",)).get("training")
+    return bool(mine) and r.get("data") == mine and list(r.get("scenes") or []) == ["A", "B", "C"]
 
 
 def costs(k: int, seg: str, args) -> dict:
@@ -291,10 +319,10 @@ def main(argv=None) -> int:
     if args.run:
         from policy import eval as ev
 
-        for k in sizes:
-            if args.lcbc:
+        # the search runs first (minutes each), then the learned baseline's (an hour's training per size)
+        for k, who, _, argv_k in sorted(jobs(args, sizes), key=lambda j: j[1] == "lcbc"):
+            if who == "lcbc":
                 train_lcbc(k, args)
-        for _, _, _, argv_k in jobs(args, sizes):
             rc = ev.main(argv_k)
             if rc:
                 return rc
