@@ -86,8 +86,10 @@ def file_digest(path: str | Path) -> str:
 
 
 def resolve_weights(weights: str) -> Path:
-    """The checkpoint file of the ``weights`` option ("sim" or a path)."""
-    return DEFAULT_WEIGHTS if weights == SHIPPED else Path(weights).expanduser()
+    """The checkpoint file of the ``weights`` option (a shipped name such as "sim", or a path)."""
+    from segmenters.shipped import resolve
+
+    return resolve("fastsam", weights)
 
 
 def scorer_path_for(weights_path: Path) -> Path:
@@ -203,7 +205,8 @@ class FastSAMSegmenter(Segmenter):
     summary = ("ultralytics FastSAM (class-agnostic masks) + a language prompt scorer trained on A-C "
                "(default weights: a nano YOLO-seg trained on A-C renders)")
     options = (
-        Option("weights", str, SHIPPED, "'sim' (the shipped segmenters/weights/fastsam_sim.pt) or a path to a FastSAM "
+        Option("weights", str, SHIPPED, "a shipped name: 'sim' (segmenters/weights/fastsam_sim.pt), 'sim_rand' "
+                                        "(trained with domain randomisation), or a path to a FastSAM "
                                         "checkpoint (FastSAM-s.pt, FastSAM-x.pt, or one from segmenters.tools.fastsam_train)"),
         Option("scorer", str, "auto", "prompt scorer JSON; 'auto': <weights stem>.scorer.json beside the weights if "
                                       "there, else the shipped one"),

@@ -180,7 +180,8 @@ class GroundedSegmenter(Segmenter):
         Option("backend", str, DEFAULT_BACKEND, "grounding model: 'sim' (GLIP-style, trained on A-C renders, shipped) "
                                                 "or 'gdino' (transformers Grounding DINO from the model folder)",
                choices=tuple(_BACKENDS)),
-        Option("weights", str, "sim", "backend sim: 'sim' (the shipped segmenters/weights/grounded_sim.pt) or a "
+        Option("weights", str, "sim", "backend sim: a shipped name, 'sim' (segmenters/weights/grounded_sim.pt) or "
+                                      "'sim_rand' (trained with domain randomisation), or a "
                                       "checkpoint path written by python -m segmenters.tools.grounded_train"),
         Option("model", str, "", "backend gdino: path to a local Grounding DINO checkpoint folder (save_pretrained "
                                  "of model and processor); required there"),

@@ -200,7 +200,10 @@ def blobs(prob: np.ndarray, threshold: float, min_px: int = 2) -> tuple[np.ndarr
 
 # ----------------------------------------------------------------------------------- checkpoint
 def resolve_weights(weights: str) -> Path:
-    return DEFAULT_WEIGHTS if weights in ("", SHIPPED) else Path(weights).expanduser()
+    """The checkpoint file of the ``weights`` option (a shipped name such as "sim", or a path)."""
+    from segmenters.shipped import resolve
+
+    return resolve("grounded", weights)
 
 
 def save_checkpoint(path: Path, net, *, thresholds: dict[str, float], encoder: str, phrases: dict[str, np.ndarray],

@@ -100,6 +100,25 @@ def test_training_names_a_bad_randomisation_and_refuses_other_settings_in_a_run_
               "--batch", "6", "--randomize", "photometric"])
 
 
+def test_the_trainer_ships_its_result_under_a_name(tiny, tmp_path, monkeypatch, capsys):
+    from segmenters import shipped
+    from segmenters.tools.fastsam_train import main
+
+    out, _ = tiny
+    with pytest.raises(SystemExit):
+        main(["--out", str(out), "--images", "6", "--install", "Rand"])
+    assert "--install: shipped weights name 'Rand' must be lower-case" in capsys.readouterr().err
+    with pytest.raises(ValueError, match=r"fastsam weights 'sim_test': no shipped checkpoint of that name"):
+        get_segmenter("fastsam", weights="sim_test")
+    monkeypatch.setattr(shipped, "WEIGHTS_DIR", tmp_path)
+    main(["--out", str(out), "--images", "6", "--val-images", "6", "--epochs", "1", "--imgsz", "64",
+          "--batch", "6", "--scorer-epochs", "20", "--infer-sizes", "64", "--install", "sim_test"])  # resumes, ships
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fastsam_sim_test.json", "fastsam_sim_test.md",
+                                                          "fastsam_sim_test.pt", "fastsam_sim_test.scorer.json"]
+    seg = get_segmenter("fastsam", weights="sim_test")
+    assert seg.scorer_path == tmp_path / "fastsam_sim_test.scorer.json" and seg.label() == "fastsam [weights=sim_test]"
+
+
 def test_polygon_labels_fill_back_to_the_mask():
     import cv2
 

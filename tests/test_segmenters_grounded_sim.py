@@ -194,6 +194,28 @@ def test_training_cli_refuses_scene_d_and_other_settings_then_runs_tiny(tmp_path
         grounded_train.main([*args[:-2], "--threads", "1", "--lr", "0.01"])
 
 
+def test_shipped_checkpoints_are_named_and_installed_by_the_trainer(tmp_path, monkeypatch):
+    from segmenters import shipped
+    from segmenters.tools import grounded_train
+
+    with pytest.raises(ValueError, match=r"grounded weights 'nope': no shipped checkpoint of that name .*choose one "
+                                         r"of sim"):
+        get_segmenter("grounded", weights="nope")
+    with pytest.raises(SystemExit):
+        grounded_train.parse_args(["--out", str(tmp_path), "--install", "Bad-Name"])
+    monkeypatch.setattr(shipped, "WEIGHTS_DIR", tmp_path / "weights")
+    (tmp_path / "weights").mkdir()
+    monkeypatch.setattr(grounded_train, "THRESHOLDS", (0.5,))
+    grounded_train.main(["--out", str(tmp_path / "run"), "--scenes", "A", "--states", "2", "--val-states", "1",
+                         "--epochs", "1", "--width", "4", "--dim", "8", "--threads", "1", "--install", "sim_test"])
+    assert sorted(p.name for p in (tmp_path / "weights").iterdir()) == ["grounded_sim_test.json",
+                                                                        "grounded_sim_test.md", "grounded_sim_test.pt"]
+    assert shipped.shipped_names("grounded") == ["sim_test"]
+    seg = get_segmenter("grounded", weights="sim_test")
+    assert seg.label() == "grounded [weights=sim_test]"
+    assert seg.segment(np.zeros((84, 84, 3), np.uint8), "gripper", Query("switch")).shape == (84, 84)
+
+
 def test_unseen_phrase_ways_weigh_the_anchors_and_the_cli_refuses_d_and_bad_ways(frames, tiny_ckpt, capsys):
     from segmenters.tools import grounded_unseen as gu
     from segmenters.grounded_sim import SimGroundingBackend

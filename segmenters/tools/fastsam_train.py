@@ -23,8 +23,9 @@
 5. ``OUT/report.json`` and ``OUT/report.md``: the command, images, epochs, seconds, ultralytics'
    mask mAP on the validation renders, the scorer's accuracy and per-object IoU, latency.
 
-To ship: copy ``fastsam.pt``, ``fastsam.scorer.json`` and ``report.md`` to
-``segmenters/weights/fastsam_sim.{pt,scorer.json,md}``.
+To ship: ``--install NAME`` copies ``fastsam.pt``, ``fastsam.scorer.json`` and the report to
+``segmenters/weights/fastsam_NAME.{pt,scorer.json,json,md}`` (``sim``: the default weights;
+``sim_rand``: the randomised ones, ``weights=sim_rand``).
 """
 
 from __future__ import annotations
@@ -367,6 +368,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--model", default="yolov8n-seg.yaml", help="ultralytics model YAML (built offline)")
     p.add_argument("--hours", type=float, default=0.0, help="stop training after this many hours (ultralytics' time=)")
     p.add_argument("--scorer-epochs", type=int, default=300)
+    p.add_argument("--install", metavar="NAME", help="ship the result as segmenters/weights/fastsam_NAME.* "
+                                                     "(sim: the default weights; sim_rand: the randomised ones)")
     p.add_argument("--conf", type=float, default=0.25, help="FastSAM confidence for the scorer's candidate masks")
     p.add_argument("--infer-sizes", default="", help="inference sizes to calibrate per view, e.g. 224,320 "
                                                      "(default: 1, 1.5 and 2 times --imgsz)")
@@ -375,6 +378,13 @@ def parse_args(argv=None) -> argparse.Namespace:
         p.error(f"--infer-sizes {a.infer_sizes!r} must be multiples of 32, comma-separated")
     if a.imgsz % 32 or a.imgsz < 32:
         p.error(f"--imgsz {a.imgsz} must be a positive multiple of 32")
+    if a.install:
+        from segmenters.shipped import shipped_path
+
+        try:
+            shipped_path("fastsam", a.install)
+        except ValueError as e:
+            p.error(f"--install: {e}")
     if a.images < 1 or a.epochs < 1:
         p.error("--images and --epochs must be >= 1")
     if not 0.0 <= a.demo_share <= 1.0:
@@ -480,6 +490,12 @@ def main(argv=None) -> dict:
     atomic_write_text(out / "report.json", json.dumps(report, indent=1))
     atomic_write_text(out / "report.md", markdown(report))
     print(markdown(report))
+    if args.install:
+        from segmenters.shipped import install
+
+        print("installed as", install("fastsam", args.install, weights, {".scorer.json": out / "fastsam.scorer.json",
+                                                                      ".json": out / "report.json",
+                                                                      ".md": out / "report.md"}))
     return report
 
 

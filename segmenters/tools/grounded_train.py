@@ -72,7 +72,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--randomize", default="none", help="domain randomisation of the training renders (not the "
                     "validation ones): a name in sim/randomizations (photometric, scene, all) or a .json path; "
                     "default none")
-    ap.add_argument("--install", action="store_true", help="copy the result to segmenters/weights/grounded_sim.*")
+    ap.add_argument("--install", nargs="?", const="sim", metavar="NAME",
+                    help="ship the result as segmenters/weights/grounded_NAME.{pt,json,md} (default NAME: sim, the "
+                         "default weights; sim_rand: the randomised ones, weights=sim_rand)")
     args = ap.parse_args(argv)
     from sim.scene_spec import training_scenes
 
@@ -85,6 +87,13 @@ def parse_args(argv=None) -> argparse.Namespace:
             ap.error(f"--{key.replace('_', '-')} must be >= 1, got {getattr(args, key)}")
     if args.lr <= 0 or args.hours < 0:
         ap.error(f"--lr must be > 0 and --hours >= 0, got {args.lr} and {args.hours}")
+    if args.install:
+        from segmenters.shipped import shipped_path
+
+        try:
+            shipped_path("grounded", args.install)
+        except ValueError as e:
+            ap.error(f"--install: {e}")
     from sim.randomize import load_randomization
 
     try:
@@ -405,12 +414,9 @@ def main(argv=None) -> dict:
     (out / "report.md").write_text(markdown(report))
     log(f"wrote {weights} and {out / 'report.md'}")
     if args.install:
-        from segmenters.grounded_sim import DEFAULT_WEIGHTS
+        from segmenters.shipped import install
 
-        shutil.copyfile(weights, DEFAULT_WEIGHTS)
-        shutil.copyfile(out / "report.json", DEFAULT_WEIGHTS.with_suffix(".json"))
-        shutil.copyfile(out / "report.md", DEFAULT_WEIGHTS.with_suffix(".md"))
-        log(f"installed as {DEFAULT_WEIGHTS}")
+        log(f"installed as {install('grounded', args.install, weights, {'.json': out / 'report.json', '.md': out / 'report.md'})}")
     return report
 
 
