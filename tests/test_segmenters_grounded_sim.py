@@ -262,3 +262,18 @@ def test_recipes_are_trained_on_some_training_scenes_and_scored_on_another(tiny,
         rs.main([*argv[:6], "--val-scene", "D"])
     with pytest.raises(SystemExit):
         rs.main(["--segmenter", "grounded", "--candidates", "demo_share=0.5"])
+    with pytest.raises(SystemExit):
+        rs.main([*argv, "--ship", "sim"])  # the default weights are not replaced
+    # the chosen recipe trained on A, B, C and shipped under a name of its own
+    from segmenters import shipped
+
+    monkeypatch.setattr(shipped, "WEIGHTS_DIR", tmp_path / "weights")
+    (tmp_path / "weights").mkdir()
+    monkeypatch.setattr("segmenters.tools.grounded_train.THRESHOLDS", (0.5,))
+    assert rs.main([*argv, "--ship", "sim_test", "--ship-args", "--states 2 --val-states 1 --epochs 1 --width 4 "
+                    "--dim 8 --threads 1"]) == 0
+    chosen = next(r for r in kept.values() if f"**{r['recipe']}** (chosen)" in text)
+    report = json.loads((tmp_path / "weights" / "grounded_sim_test.json").read_text())
+    assert report["settings"]["scenes"] == ["A", "B", "C"]
+    assert (report["settings"].get("randomize") or {}).get("name", "none") == chosen["options"]["randomize"]
+    assert get_segmenter("grounded", weights="sim_test").label() == "grounded [weights=sim_test]"

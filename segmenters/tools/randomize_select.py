@@ -19,6 +19,11 @@ three sets and both views; the best mean is chosen. Scene D is refused. Each can
 run (``--runs``/<segmenter>/<slug>) resumes, and its scores are kept in ``<out stem>/<segmenter>.json``
 keyed by its weights' digest, so a rerun trains and scores only what is missing. Writes the
 segmenter's section of ``--out`` (default results/randomization.md).
+
+With ``--ship NAME`` the chosen recipe is then trained on every training scene (A, B, C) with the
+shipped weights' recipe otherwise (``--trainer-args`` and ``--hours`` are the candidates' budget and
+do not apply; ``--ship-args`` does) and shipped as ``segmenters/weights/<segmenter>_NAME.*``, which
+``weights=NAME`` loads beside the default weights (``sim_rand`` for issue 25's randomised rows).
 """
 
 from __future__ import annotations
@@ -141,6 +146,9 @@ def main(argv=None) -> int:
     ap.add_argument("--data", default="data/calvin_like")
     ap.add_argument("--runs", default="runs/randomize_select")
     ap.add_argument("--out", default="results/randomization.md")
+    ap.add_argument("--ship", metavar="NAME", help="then train the chosen recipe on A, B, C and ship it as "
+                                                   "weights=NAME (e.g. sim_rand)")
+    ap.add_argument("--ship-args", default="", help="more trainer options for that training, e.g. '--threads 2'")
     args = ap.parse_args(argv)
     from sim.randomize import load_randomization
     from sim.scene_spec import training_scenes
@@ -158,6 +166,15 @@ def main(argv=None) -> int:
         ap.error(str(e))
     if val in train_scenes:
         ap.error(f"--val-scene {val} is one of --train-scenes {','.join(train_scenes)}")
+    if args.ship:
+        from segmenters.shipped import shipped_path
+
+        try:
+            shipped_path(args.segmenter, args.ship)
+        except ValueError as e:
+            ap.error(f"--ship: {e}")
+        if args.ship == "sim":
+            ap.error("--ship sim would replace the default weights; name the new ones (e.g. sim_rand)")
     from sim.cache import atomic_write_text, file_digest, insert_between_markers
 
     out = Path(args.out)
@@ -183,7 +200,24 @@ def main(argv=None) -> int:
                            f"<!-- randomize_select {args.segmenter}: end -->",
                            title=TITLE)
     print(md)
+    if args.ship:
+        ship(args.segmenter, next(r["options"] for r in rows if r["recipe"] == chosen), args)
     return 0
+
+
+def ship(kind: str, opts: dict[str, str], args) -> Path:
+    """Train ``opts`` on every training scene with the shipped recipe (resumes) and ship it as ``args.ship``."""
+    from segmenters.shipped import install
+    from sim.scene_spec import TRAIN_SCENES
+
+    weights = train(kind, opts, ",".join(TRAIN_SCENES), 0.0, Path(args.runs) / "ship", args.data,
+                    shlex.split(args.ship_args))
+    beside = {".json": weights.with_name("report.json"), ".md": weights.with_name("report.md")}
+    if kind == "fastsam":
+        beside[".scorer.json"] = weights.with_name("fastsam.scorer.json")
+    dest = install(kind, args.ship, weights, beside)
+    print(f"shipped {slug(opts)} trained on {','.join(TRAIN_SCENES)} as {dest} ({kind}:weights={args.ship})")
+    return dest
 
 
 if __name__ == "__main__":
