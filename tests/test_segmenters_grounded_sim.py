@@ -272,8 +272,12 @@ def test_recipes_are_trained_on_some_training_scenes_and_scored_on_another(tiny,
     monkeypatch.setattr("segmenters.tools.grounded_train.THRESHOLDS", (0.5,))
     assert rs.main([*argv, "--ship", "sim_test", "--ship-args", "--states 2 --val-states 1 --epochs 1 --width 4 "
                     "--dim 8 --threads 1"]) == 0
-    chosen = next(r for r in kept.values() if f"**{r['recipe']}** (chosen)" in text)
     report = json.loads((tmp_path / "weights" / "grounded_sim_test.json").read_text())
     assert report["settings"]["scenes"] == ["A", "B", "C"]
-    assert (report["settings"].get("randomize") or {}).get("name", "none") == chosen["options"]["randomize"]
+    assert report["settings"]["randomize"]["name"] == "photometric"  # the only candidate that randomises
+    assert "Shipped as `grounded:weights=sim_test`: randomize-photometric" in out.read_text()
+    rows = [{"options": {"randomize": "none"}, "scores": {"mean": 0.9}},
+            {"options": {"randomize": "all"}, "scores": {"mean": 0.5}},
+            {"options": {"randomize": "scene"}, "scores": {"mean": 0.6}}]
+    assert rs.ship_choice(rows) == {"randomize": "scene"} and rs.ship_choice(rows[:1]) == {"randomize": "none"}
     assert get_segmenter("grounded", weights="sim_test").label() == "grounded [weights=sim_test]"

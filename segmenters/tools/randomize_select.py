@@ -20,7 +20,8 @@ run (``--runs``/<segmenter>/<slug>) resumes, and its scores are kept in ``<out s
 keyed by its weights' digest, so a rerun trains and scores only what is missing. Writes the
 segmenter's section of ``--out`` (default results/randomization.md).
 
-With ``--ship NAME`` the chosen recipe is then trained on every training scene (A, B, C) with the
+With ``--ship NAME`` the best recipe that randomises (the chosen one, unless no randomisation wins)
+is then trained on every training scene (A, B, C) with the
 shipped weights' recipe otherwise (``--trainer-args`` and ``--hours`` are the candidates' budget and
 do not apply; ``--ship-args`` does) and shipped as ``segmenters/weights/<segmenter>_NAME.*``, which
 ``weights=NAME`` loads beside the default weights (``sim_rand`` for issue 25's randomised rows).
@@ -196,13 +197,26 @@ def main(argv=None) -> int:
         rows.append(kept[key])
     chosen = max(rows, key=lambda r: r["scores"]["mean"])["recipe"]
     md = markdown(args.segmenter, rows, chosen, command, args)
+    if args.ship:
+        to_ship = ship_choice(rows)
+        verdict = ("the chosen recipe" if slug(to_ship) == chosen else
+                   f"the best that randomises; {chosen}, which does not, scored higher here")
+        md += (f"\nShipped as `{args.segmenter}:weights={args.ship}`: {slug(to_ship)} ({verdict}), trained on A, B, C "
+               f"with the shipped recipe otherwise (segmenters/weights/{args.segmenter}_{args.ship}.md).\n")
     insert_between_markers(out, md, f"<!-- randomize_select {args.segmenter}: begin -->",
                            f"<!-- randomize_select {args.segmenter}: end -->",
                            title=TITLE)
     print(md)
     if args.ship:
-        ship(args.segmenter, next(r["options"] for r in rows if r["recipe"] == chosen), args)
+        ship(args.segmenter, to_ship, args)
     return 0
+
+
+def ship_choice(rows: list[dict]) -> dict[str, str]:
+    """The recipe to ship: the best-scoring one that randomises (the point of a randomised row),
+    else the best one; the report says whether it beat the unrandomised candidates."""
+    randomised = [r for r in rows if r["options"].get("randomize", "none") not in ("", "none")]
+    return max(randomised or rows, key=lambda r: r["scores"]["mean"])["options"]
 
 
 def ship(kind: str, opts: dict[str, str], args) -> Path:
