@@ -73,3 +73,28 @@ def test_layouts_are_paired_with_d_clean_by_episode(tmp_path):
     assert l1["robustness"] == pytest.approx(0.1 / 0.8) and rows[1]["episodes"] == 0
     text = layouts_markdown(rows, ["hsv"], SimpleNamespace(layouts="sim/layouts/*.json", neutral=10))
     assert "| L1 | 10 (x0.12" in text and "| L2 | - |" in text
+
+
+def test_segmenters_are_paired_with_the_reference_per_shift(tmp_path):
+    from policy.tools.shift_runs import folder, versus, versus_markdown
+
+    def write(seg, shift, wins):
+        path = folder(tmp_path, seg, "neutral", shift)
+        path.mkdir(parents=True)
+        (path / "episodes.jsonl").write_text("".join(json.dumps({"id": i, "success": w}) + "\n" for i, w in enumerate(wins)))
+
+    write("hsv", "clean", [True] * 20)
+    write("hsv", "noise", [False] * 20)  # hsv breaks under noise ...
+    write("grounded", "clean", [True] * 19 + [False])
+    write("grounded", "noise", [True] * 18 + [False] * 2)  # ... grounded holds up
+    rows = versus(tmp_path, ["hsv", "grounded", "oracle"], {"neutral": ["noise", "jpeg"]}, "hsv")
+    noise = next(r for r in rows if r["shift"] == "noise")
+    assert noise["diff"] == pytest.approx(0.9) and noise["paired"]["only_b"] == 18 and noise["paired"]["only_a"] == 0
+    assert noise["paired"]["p_holm"] < 0.05
+    clean = next(r for r in rows if r["shift"] == "clean")
+    assert clean["paired"]["only_a"] == 1 and clean["paired"]["p_holm"] == 1.0
+    assert {r["shift"] for r in rows} == {"clean", "noise"}  # jpeg has not run; oracle has no runs
+    text = versus_markdown(rows, ["hsv", "grounded", "oracle"], "hsv")
+    assert "| noise | +90* (18 / 0) | - |" in text and "| clean | -5 (0 / 1) | - |" in text
+    assert versus(tmp_path, ["grounded"], {"neutral": ["noise"]}, "hsv") == []
+    assert "| noise | +90* (18 / 0) [20 of 100] |" in versus_markdown(rows, ["hsv", "grounded"], "hsv", {"neutral": 100})

@@ -12,7 +12,11 @@ policy.eval run folder under ``--runs`` (``<segmenter>-<protocol>-<shift>``): it
 refuses other settings. A shift run and its clean run hold the same episodes (the same seed), so
 each shift is compared with clean by an exact McNemar test on the episodes both finished, with
 Holm's correction over the shifts of one segmenter and protocol. Robustness is success under the
-shift over clean success.
+shift over clean success. Each segmenter is also paired with ``--versus`` (default hsv) under the
+same shift on the same episodes (the difference in success, exact McNemar, Holm over the shifts), so
+the report says where one holds up and the other breaks, and whether that is significant. Name the
+tasks runs' shifts with ``--tasks-shifts`` once rows are added to masks.json later, so the worst three
+do not move under runs already made.
 
 Layout shifts beside the visual ones: every scene file of ``--layouts`` (default sim/layouts/*.json:
 new positions of the button, switch, slider and drawer, block sizes and woods) as the live scene,
@@ -179,6 +183,65 @@ def collect(runs: Path, segmenters, protocols: dict[str, list[str]]) -> list[dic
     return rows
 
 
+def versus(runs: Path, segmenters, protocols: dict[str, list[str]], reference: str) -> list[dict]:
+    """Each segmenter against ``reference`` on the same episodes, per protocol and shift (clean too):
+    the difference in success and the exact McNemar test, Holm-corrected over the shifts of one
+    segmenter and protocol. Where one holds up under a shift and the other breaks, this says so."""
+    from policy.stats import mcnemar
+    from policy.validate import read_fold
+
+    out = []
+    if reference not in segmenters:
+        return out
+    for seg in segmenters:
+        if seg == reference:
+            continue
+        for protocol, shifts in protocols.items():
+            group = []
+            for shift in ("clean", *shifts):
+                ref = {r["id"]: bool(r["success"]) for r in read_fold(folder(runs, reference, protocol, shift))}
+                res = {r["id"]: bool(r["success"]) for r in read_fold(folder(runs, seg, protocol, shift))}
+                shared = sorted(set(ref) & set(res))
+                if not shared:
+                    continue
+                test = mcnemar({i: ref[i] for i in shared}, {i: res[i] for i in shared})
+                diff = (sum(res[i] for i in shared) - sum(ref[i] for i in shared)) / len(shared)
+                group.append({"segmenter": seg, "reference": reference, "protocol": protocol, "shift": shift,
+                              "diff": diff, "paired": test})
+            holm(group)
+            out += group
+    return out
+
+
+def versus_markdown(rows: list[dict], segmenters, reference: str, planned: dict[str, int] | None = None) -> str:
+    """Per protocol a table of success differences from ``reference`` in points (``*``: Holm p < 0.05);
+    a pair still short of its ``planned`` episodes shows how many it shares."""
+    others = [s for s in segmenters if s != reference]
+    L = []
+    for protocol in ("neutral", "tasks"):
+        prot = [r for r in rows if r["protocol"] == protocol]
+        if not prot:
+            continue
+        if not L:
+            L += [f"### against {reference}", "", f"Each segmenter's success minus {reference}'s on the same episodes "
+                  "and shift, in points; in brackets the episodes only it solved / only "
+                  f"{reference} solved; `*`: exact McNemar p < 0.05 after Holm over the shifts of one segmenter "
+                  "and protocol.", ""]
+        L += [f"{protocol}:", "", "| shift | " + " | ".join(others) + " |", "|---|" + "---|" * len(others)]
+        for shift in dict.fromkeys(r["shift"] for r in prot):
+            cells = []
+            for seg in others:
+                r = next((x for x in prot if x["segmenter"] == seg and x["shift"] == shift), None)
+                short = r is not None and r["paired"]["n"] < (planned or {}).get(protocol, 0)
+                cells.append("-" if r is None else
+                             f"{100 * r['diff']:+.0f}{'*' if r['paired']['p_holm'] < 0.05 else ''} "
+                             f"({r['paired']['only_b']} / {r['paired']['only_a']})"
+                             + (f" [{r['paired']['n']} of {planned[protocol]}]" if short else ""))
+            L.append(f"| {shift} | " + " | ".join(cells) + " |")
+        L.append("")
+    return "\n".join(L)
+
+
 def markdown(rows: list[dict], segmenters, command: str, args, tasks_shifts) -> str:
     L = ["## The policy under visual shifts", "",
          f"Made by `{command}`. Scene D, seed {args.seed}, search `{args.search}`; every shift at severity 2. Neutral: "
@@ -258,6 +321,8 @@ def main(argv=None) -> int:
     ap.add_argument("--layouts", default="sim/layouts/*.json", help="scene files run as layout shifts (a glob or "
                     "comma-separated paths; 'none' for none)")
     ap.add_argument("--layout-segmenters", default="hsv,oracle", help="segmenters of the layout runs")
+    ap.add_argument("--versus", default="hsv", help="the segmenter every other one is paired with per shift "
+                    "(default hsv, the paper's)")
     ap.add_argument("--report-only", action="store_true", help="write the report of what has run; run nothing")
     args = ap.parse_args(argv)
     from segmenters.registry import from_spec
@@ -303,16 +368,21 @@ def main(argv=None) -> int:
     def write() -> None:
         from sim.cache import atomic_write_text, insert_between_markers
 
-        rows = collect(runs, segmenters, {k: v for k, v in (("neutral", shifts), ("tasks", tasks_shifts))
-                                          if k in protocols})
+        by_protocol = {k: v for k, v in (("neutral", shifts), ("tasks", tasks_shifts)) if k in protocols}
+        rows = collect(runs, segmenters, by_protocol)
+        vs_rows = versus(runs, segmenters, by_protocol, args.versus)
         lay_rows = collect_layouts(runs, layout_segs, layouts) if "neutral" in protocols else []
         text = markdown(rows, segmenters, command.replace(" --report-only", ""), args, tasks_shifts)
+        ntasks = len(args.tasks.split(",")) if args.tasks else 34
+        text += "\n" + versus_markdown(vs_rows, segmenters, args.versus,
+                                       {"neutral": args.neutral, "tasks": args.tasks_per * ntasks}) if vs_rows else ""
         insert_between_markers(out, text + "\n" + layouts_markdown(lay_rows, layout_segs, args), BEGIN, END,
                                title="# Visual shifts\n")
         stem = out.with_suffix("")
         stem.mkdir(parents=True, exist_ok=True)
         atomic_write_text(stem / "policy.json", json.dumps({"command": command, "tasks_shifts": tasks_shifts,
-                                                            "rows": rows, "layouts": lay_rows}, indent=1) + "\n")
+                                                            "rows": rows, "versus": vs_rows, "layouts": lay_rows},
+                                                           indent=1) + "\n")
         heatmap(rows, segmenters, stem / "policy_heatmap.png")
 
     if not args.report_only:
