@@ -98,3 +98,9 @@ def test_segmenters_are_paired_with_the_reference_per_shift(tmp_path):
     assert "| noise | +90* (18 / 0) | - |" in text and "| clean | -5 (0 / 1) | - |" in text
     assert versus(tmp_path, ["grounded"], {"neutral": ["noise"]}, "hsv") == []
     assert "| noise | +90* (18 / 0) [20 of 100] |" in versus_markdown(rows, ["hsv", "grounded"], "hsv", {"neutral": 100})
+
+
+def test_columns_are_titled_like_table_rows():
+    from policy.tools.shift_runs import header
+
+    assert header("hsv") == "hsv" and header("grounded:weights=sim_rand") == "grounded [weights=sim_rand]"

@@ -68,6 +68,14 @@ def plan(segmenters, shifts, tasks_shifts, protocols=("neutral", "tasks")) -> li
     return out
 
 
+def header(spec: str) -> str:
+    """A column title for a segmenter spec: ``grounded:weights=sim_rand`` -> ``grounded [weights=sim_rand]``."""
+    from segmenters.registry import parse_spec
+
+    name, options = parse_spec(spec)
+    return name + (f" [{', '.join(f'{k}={v}' for k, v in options.items())}]" if options else "")
+
+
 def layout_folder(runs: Path, seg: str, layout: Path) -> Path:
     from policy.eval import _slug
 
@@ -155,7 +163,7 @@ def layouts_markdown(rows: list[dict], segmenters, args) -> str:
     names = list(dict.fromkeys(r["layout"] for r in rows))
     L = ["### layouts (neutral)", "", f"Each layout of `{args.layouts}` as the live scene, {args.neutral} neutral "
          "episodes (D's, by id); robustness and `*` against D clean as above.", "",
-         "| layout | " + " | ".join(segmenters) + " |", "|---|" + "---|" * len(segmenters)]
+         "| layout | " + " | ".join(map(header, segmenters)) + " |", "|---|" + "---|" * len(segmenters)]
     for name in names:
         cells = []
         for seg in segmenters:
@@ -227,7 +235,7 @@ def versus_markdown(rows: list[dict], segmenters, reference: str, planned: dict[
                   "and shift, in points; in brackets the episodes only it solved / only "
                   f"{reference} solved; `*`: exact McNemar p < 0.05 after Holm over the shifts of one segmenter "
                   "and protocol.", ""]
-        L += [f"{protocol}:", "", "| shift | " + " | ".join(others) + " |", "|---|" + "---|" * len(others)]
+        L += [f"{protocol}:", "", "| shift | " + " | ".join(map(header, others)) + " |", "|---|" + "---|" * len(others)]
         for shift in dict.fromkeys(r["shift"] for r in prot):
             cells = []
             for seg in others:
@@ -254,7 +262,7 @@ def markdown(rows: list[dict], segmenters, command: str, args, tasks_shifts) -> 
         if not prot:
             continue
         shifts = list(dict.fromkeys(r["shift"] for r in prot))
-        L += [f"### {protocol}", "", "| shift | " + " | ".join(segmenters) + " |", "|---|" + "---|" * len(segmenters)]
+        L += [f"### {protocol}", "", "| shift | " + " | ".join(map(header, segmenters)) + " |", "|---|" + "---|" * len(segmenters)]
         for shift in shifts:
             cells = []
             for seg in segmenters:
@@ -286,7 +294,7 @@ def heatmap(rows: list[dict], segmenters, path: Path) -> None:
             grid[shifts.index(r["shift"]), segmenters.index(r["segmenter"])] = r["robustness"]
     fig, ax = plt.subplots(figsize=(1.6 + 1.3 * len(segmenters), 0.9 + 0.38 * len(shifts)))
     im = ax.imshow(grid, cmap="RdYlGn", vmin=0, vmax=1.2, aspect="auto")
-    ax.set_xticks(range(len(segmenters)), segmenters)
+    ax.set_xticks(range(len(segmenters)), [header(x).replace(" [", "\n[") for x in segmenters], fontsize=8)
     ax.set_yticks(range(len(shifts)), [f"{s}:2" for s in shifts])
     for i in range(len(shifts)):
         for j in range(len(segmenters)):
