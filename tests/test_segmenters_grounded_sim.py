@@ -254,6 +254,7 @@ def test_recipes_are_trained_on_some_training_scenes_and_scored_on_another(tiny,
     assert rs.main(argv) == 0
     text = out.read_text()
     assert "randomize-none" in text and "randomize-photometric" in text and "(chosen)" in text
+    assert "Training: randomize-none: 1 epochs, final training loss" in text
     kept = json.loads((tmp_path / "rand" / "grounded.json").read_text())
     assert len(kept) == 2 and all(set(r["scores"]) == {"aimed", "demos", "randomized", "mean"} for r in kept.values())
     assert rs.main(argv) == 0  # a rerun trains and scores nothing again

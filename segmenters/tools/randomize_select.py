@@ -124,11 +124,27 @@ def score(kind: str, weights: Path, scene: str, n: int, data: str, val_randomize
     return set_scores(from_spec(f"{kind}:weights={weights}"), validation_sets([scene], n, data, val_randomize, seed))
 
 
+def training_note(kind: str, weights: Path) -> str | None:
+    """How far a candidate trained, from its run's report: epochs, and the final training loss (grounded)
+    or validation mask mAP50-95 (fastsam), so a table shows when a budget stopped a candidate early."""
+    path = Path(weights).with_name("report.json")
+    if not path.is_file():
+        return None
+    r = json.loads(path.read_text())
+    if kind == "grounded":
+        return f"{r['epochs_done']} epochs, final training loss {r['history'][-1]['loss']:.3f}"
+    val = r.get("validation", {}).get("mask_mAP50-95")
+    return f"{r['yolo']['epochs_done']} epochs" + (f", validation mask mAP50-95 {val:.3f}" if val is not None else "")
+
+
 def markdown(kind: str, rows: list[dict], chosen: str | None, command: str, args) -> str:
     L = [f"### {kind}", "", f"Made by `{command}`. Trained on {args.train_scenes}, scored on scene {args.val_scene} "
          f"({args.n} states per set); `randomized`: the aimed states under `{args.val_randomize}` drawn with seed "
          f"{args.val_seed}. Macro IoU (static / gripper).", "",
          *score_table("recipe", [(r["recipe"], r["scores"]) for r in rows], chosen)]
+    notes = [f"{r['recipe']}: {n}" for r in rows if (n := training_note(kind, r["weights"]))]
+    if notes:
+        L += ["", "Training: " + "; ".join(notes) + "."]
     return "\n".join(L) + "\n"
 
 
