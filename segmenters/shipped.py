@@ -40,14 +40,19 @@ def resolve(kind: str, weights: str) -> Path:
     return Path(weights).expanduser()
 
 
-def install(kind: str, name: str, weights: Path, beside: dict[str, Path]) -> Path:
-    """Ship ``weights`` as ``kind``'s checkpoint ``name``, each file atomically, with the files beside
-    it by suffix: ``{".json": report.json, ".md": report.md, ".scorer.json": ...}`` -> ``<kind>_<name><suffix>``."""
+def install(kind: str, name: str, weights: Path) -> Path:
+    """Ship a training run's ``weights`` as ``kind``'s checkpoint ``name``, each file atomically, with
+    the run's files beside it: ``report.json`` -> ``<kind>_<name>.json``, ``report.md`` -> ``.md`` and,
+    where there is one, ``<weights stem>.scorer.json`` (fastsam's prompt scorer) -> ``.scorer.json``."""
     import os
     import shutil
 
+    weights = Path(weights)
     dest = shipped_path(kind, name)
-    for src, to in ((Path(weights), dest), *((Path(p), dest.with_name(dest.stem + sfx)) for sfx, p in beside.items())):
+    beside = {".json": weights.with_name("report.json"), ".md": weights.with_name("report.md"),
+              ".scorer.json": weights.with_name(weights.stem + ".scorer.json")}
+    pairs = [(weights, dest), *((src, dest.with_name(dest.stem + sfx)) for sfx, src in beside.items() if src.is_file())]
+    for src, to in pairs:
         tmp = to.with_name(to.name + ".tmp")
         shutil.copyfile(src, tmp)
         os.replace(tmp, to)

@@ -54,6 +54,8 @@ def test_bad_shift_names_are_clear_errors(capsys):
 
     assert exit_code(shift_runs.main, ["--shifts", "fog", "--tasks-shifts", "noise"]) == 2
     assert "unknown shift 'fog'" in capsys.readouterr().err
+    assert exit_code(shift_runs.main, ["--versus", "nope", "--tasks-shifts", "noise", "--report-only"]) == 2
+    assert "--versus 'nope': unknown segmenter 'nope'; choose one of" in capsys.readouterr().err
 
 
 def test_layouts_are_paired_with_d_clean_by_episode(tmp_path):

@@ -350,6 +350,10 @@ def main(argv=None) -> int:
             load_shift(s)
     except ValueError as e:
         ap.error(str(e))
+    try:
+        from_spec(args.versus)  # one not among --segmenters pairs nothing
+    except ValueError as e:
+        ap.error(f"--versus {args.versus!r}: {e}")
     protocols = [x.strip() for x in args.protocols.split(",") if x.strip()]
     if not protocols or any(x not in ("neutral", "tasks") for x in protocols):
         ap.error(f"--protocols {args.protocols!r}: choose from neutral, tasks")

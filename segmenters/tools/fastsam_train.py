@@ -493,9 +493,7 @@ def main(argv=None) -> dict:
     if args.install:
         from segmenters.shipped import install
 
-        print("installed as", install("fastsam", args.install, weights, {".scorer.json": out / "fastsam.scorer.json",
-                                                                      ".json": out / "report.json",
-                                                                      ".md": out / "report.md"}))
+        print("installed as", install("fastsam", args.install, weights))
     return report
 
 

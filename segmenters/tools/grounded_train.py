@@ -29,7 +29,6 @@ import io
 import json
 import os
 import shlex
-import shutil
 import sys
 import time
 from pathlib import Path
@@ -416,7 +415,7 @@ def main(argv=None) -> dict:
     if args.install:
         from segmenters.shipped import install
 
-        log(f"installed as {install('grounded', args.install, weights, {'.json': out / 'report.json', '.md': out / 'report.md'})}")
+        log(f"installed as {install('grounded', args.install, weights)}")
     return report
 
 

@@ -163,8 +163,8 @@ def main(argv=None) -> int:
     ap.add_argument("--data", default="data/calvin_like")
     ap.add_argument("--runs", default="runs/randomize_select")
     ap.add_argument("--out", default="results/randomization.md")
-    ap.add_argument("--ship", metavar="NAME", help="then train the chosen recipe on A, B, C and ship it as "
-                                                   "weights=NAME (e.g. sim_rand)")
+    ap.add_argument("--ship", metavar="NAME", help="then train the best recipe that randomises on A, B, C "
+                                                   "and ship it as weights=NAME (e.g. sim_rand)")
     ap.add_argument("--ship-args", default="", help="more trainer options for that training, e.g. '--threads 2'")
     args = ap.parse_args(argv)
     from sim.randomize import load_randomization
@@ -242,10 +242,7 @@ def ship(kind: str, opts: dict[str, str], args) -> Path:
 
     weights = train(kind, opts, ",".join(TRAIN_SCENES), 0.0, Path(args.runs) / "ship", args.data,
                     shlex.split(args.ship_args))
-    beside = {".json": weights.with_name("report.json"), ".md": weights.with_name("report.md")}
-    if kind == "fastsam":
-        beside[".scorer.json"] = weights.with_name("fastsam.scorer.json")
-    dest = install(kind, args.ship, weights, beside)
+    dest = install(kind, args.ship, weights)
     print(f"shipped {slug(opts)} trained on {','.join(TRAIN_SCENES)} as {dest} ({kind}:weights={args.ship})")
     return dest
 
