@@ -344,7 +344,7 @@ def table(summaries: list[dict], subset: dict[str, int]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def chart(summaries: list[dict], subset: dict[str, int], path: Path) -> None:
+def chart(summaries: list[dict], subset: dict[str, int], path: Path, title: str | None = None) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -373,7 +373,7 @@ def chart(summaries: list[dict], subset: dict[str, int], path: Path) -> None:
                                             for p in rate_protos])
     ax.set_ylabel("success % (95 % CI)")
     ax.set_ylim(0, 100)
-    ax.set_title(f"single instructions, {where(summaries)}")
+    ax.set_title(title or f"single instructions, {where(summaries)}")
     # one legend under the axes (inside, it hid bars once there were five rows)
     fig.legend(*ax.get_legend_handles_labels(), loc="lower center", ncol=min(len(segs), 5), fontsize=8,
                frameon=False)

@@ -9,7 +9,7 @@
 #   results/jobs/calvin_d.sh                   # both segmenters
 #   results/jobs/calvin_d.sh oracle            # one
 #
-# Resumable: rerun it. Each run's small files are kept under results/runs/calvin/ (keep.sh).
+# Then writes results/calvin.md (policy.tools.calvin_report). Resumable: rerun it. Each run's small files are kept under results/runs/calvin/ (keep.sh).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 . .venv/bin/activate
@@ -34,4 +34,5 @@ for seg in "${segs[@]}"; do
     results/jobs/keep.sh "$out"
   done
 done
+python -m policy.tools.calvin_report
 echo "== $(date -u +%FT%TZ) done: ${segs[*]}"

@@ -1,0 +1,193 @@
+"""python -m policy.tools.calvin_report: results/calvin.md, the project in CALVIN's own simulator.
+
+    python -m policy.tools.calvin_report                       # after results/jobs/calvin_d.sh
+    python -m policy.tools.calvin_report --runs runs/calvin --beside runs/eval --out results/calvin.md
+
+Three parts: the scripted experts in calvin_env's four scenes (from ``sim.demos.expert_report --env
+calvin``'s JSON), the search policy's three protocols in calvin_env's scene D (every ``policy.eval
+--env calvin`` run folder under ``--runs``, on the shared subset: ``policy.tools.compare``, paired
+tests between its segmenters), and beside them the look-alike's scene D on the same subset: for each
+segmenter run in calvin_env, the look-alike run of that segmenter (ignoring its options: hsv in
+calvin_env reads its own thresholds), search preset and seed under ``--beside``, its tasks protocol
+counted on the tasks the calvin_env run started. Runs in two simulators are not paired (other
+scenes, renderer, robot and demonstrations): the two sides stand beside each other with their
+intervals, no test between them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import sys
+from pathlib import Path
+from typing import Any
+
+from policy.stats import wilson
+from policy.tools.compare import chart, compare, load_run, paired_tests, pairs_table, parse_subset, table
+
+DEFAULT_SUBSET = "tasks=3,neutral=200,chains=100"  # issue 23's sizes: 3 per task, 200 neutral, 100 chains
+
+
+def run_folders(root: Path, env: str) -> list[Path]:
+    """The policy.eval run folders directly under ``root`` made in ``env`` (a config without ``env``
+    was made in the look-alike)."""
+    if not root.is_dir():
+        return []
+    out = []
+    for f in sorted(root.iterdir()):
+        if (f / "config.json").is_file():
+            cfg, _ = load_run(f)
+            if cfg.get("env", "calvin-like") == env and cfg.get("policy", "search") == "search":
+                out.append(f)
+    return out
+
+
+def base(spec: str) -> str:
+    return spec.split(":")[0]
+
+
+def beside_folders(calvin: list[Path], root: Path, subset: dict[str, int]) -> list[Path]:
+    """For each calvin_env run, a look-alike run in scene D of its segmenter (base name), protocol,
+    search preset and seed with at least the subset's size; the largest when several."""
+    from policy.tools.compare import subset_ids
+
+    want = set()
+    for f in calvin:
+        cfg, _ = load_run(f)
+        want.add((base(cfg["segmenter"]), cfg["protocol"], cfg.get("search"), cfg.get("seed")))
+    best: dict[tuple, tuple[int, Path]] = {}
+    for f in run_folders(root, "calvin-like"):
+        cfg, rows = load_run(f)
+        key = (base(cfg["segmenter"]), cfg["protocol"], cfg.get("search"), cfg.get("seed"))
+        if key not in want or cfg.get("scene", "D") != "D" or cfg.get("shift", "clean") != "clean" \
+                or cfg["protocol"] not in subset:
+            continue
+        try:
+            subset_ids({**cfg, "tasks": None}, subset[cfg["protocol"]])
+        except ValueError:  # smaller than the subset
+            continue
+        if key not in best or len(rows) > best[key][0]:
+            best[key] = (len(rows), f)
+    return [f for _, f in sorted(best.values(), key=lambda x: str(x[1]))]
+
+
+def restrict_tasks(s: dict, tasks: list[str], per_task: int) -> dict:
+    """A tasks summary counted on the episodes whose task is in ``tasks`` (the look-alike's 34 tasks
+    against calvin_env's D, which cannot start one), ``per_task`` rollouts each."""
+    kept = {i: o for i, o in s["_outcomes"].items() if o[2] in tasks}
+    wins, planned = sum(o[0] for o in kept.values()), per_task * len(tasks)
+    return {**s, "_outcomes": kept, "episodes": len(kept), "planned": planned, "complete": len(kept) == planned,
+            "success_rate": wins / len(kept) if kept else None, "success_ci95": list(wilson(wins, len(kept))),
+            "tasks": list(tasks)}
+
+
+def experts_section(path: Path) -> str:
+    if not path.is_file():
+        return (f"No expert report at {path}: run `python -m sim.demos.expert_report --env calvin --attempts 10 "
+                f"--workers 1`.\n")
+    d = json.loads(path.read_text())
+    scenes, goal = d["scenes"], d.get("goal_success", 0.9)
+    lines = [f"From `{d.get('command', 'sim.demos.expert_report --env calvin')}` ([calvin_experts.md](calvin_experts.md), "
+             "every task and scene, with the failures' reasons). Judge: CALVIN's own task oracle.", "",
+             "| scene | successes / attempts | tasks attempted | tasks under the goal (" + f"{100 * goal:.0f} %) |",
+             "|---|---|---|---|"]
+    for sc in scenes:
+        cells = [(t, c[sc]) for t, c in d["cells"].items() if sc in c and c[sc]["attempts"]]
+        wins, tries = sum(c["successes"] for _, c in cells), sum(c["attempts"] for _, c in cells)
+        under = [f"{t} {c['successes']}/{c['attempts']}" for t, c in cells if c["successes"] < goal * c["attempts"]]
+        lines.append(f"| {sc} | {wins}/{tries} ({100 * wins / max(tries, 1):.1f} %) | {len(cells)} | "
+                     f"{', '.join(under) or 'none'} |")
+    ends = d.get("dead_ends") or []
+    if ends:
+        lines += ["", "Recordings whose focus was never attempted, not counted above (no start state these experts "
+                      "can do, e.g. a big block on the shelf, or a lead-in that left no free place; calvin_experts.md's "
+                      "notes): " + ", ".join(f"{e['task']} in {e['scene']} x{e['recordings']}" for e in ends) + "."]
+    return "\n".join(lines) + "\n"
+
+
+def relabel(summaries: list[dict], suffix: str) -> list[dict]:
+    return [{**s, "segmenter": f"{s['segmenter']} ({suffix})"} for s in summaries]
+
+
+def report(runs: Path, beside: Path, experts: Path, subset: dict[str, int], out: Path, cmd: str) -> dict[str, Any]:
+    from sim.cache import atomic_write_text
+
+    calvin = run_folders(runs, "calvin")
+    text = ["# The search policy in CALVIN's own simulator (calvin_env)", "",
+            f"Made by `{cmd}`. CALVIN's simulator (calvin_env, MIT licence; README \"CALVIN's own simulator\") "
+            "runs CALVIN's four scenes and judges with CALVIN's task oracle; the demonstrations searched are our "
+            "scripted experts' recordings in calvin_env's A, B and C (`python -m sim.demos.collect --env calvin`), "
+            "not CALVIN's teleoperated data (517 GB, not available here), so no figure here is comparable with "
+            "published CALVIN results (results/README.md \"Published CALVIN figures\").", "",
+            "## Scripted experts in calvin_env's scenes A-D", "", experts_section(experts)]
+    result: dict[str, Any] = {"command": cmd, "subset": subset, "calvin": [], "beside": [], "pairs": []}
+    text += ["## The search policy in calvin_env's scene D (zero-shot)", ""]
+    if not calvin:
+        text.append(f"No calvin_env run under {runs} yet: run `results/jobs/calvin_d.sh` (oracle, then hsv with "
+                    "thresholds fitted on calvin_env's A-C frames; resumable), then this command.\n")
+    else:
+        protos = {load_run(f)[0]["protocol"] for f in calvin}
+        sub = {p: k for p, k in subset.items() if p in protos}
+        ours = compare(calvin, sub)
+        result["calvin"] = ours
+        pairs = paired_tests(ours)
+        result["pairs"] = pairs
+        seeds = sorted({s["seed"] for s in ours})
+        parts = {"tasks": f"the first {sub.get('tasks')} rollouts of each task calvin_env's D can start",
+                 "neutral": f"the first {sub.get('neutral')} neutral episodes",
+                 "chains": f"the first {sub.get('chains')} chains"}
+        text += [f"Each run on the same episodes: {', '.join(parts[p] for p in sub)}, seed "
+                 f"{', '.join(map(str, seeds))}; 95 % intervals in brackets.", "",
+                 table(ours, sub).rstrip(), ""]
+        if pairs:
+            text += ["Paired tests between calvin_env's runs (b - a; exact McNemar, Holm over each protocol's "
+                     "pairs):", "", pairs_table(pairs).rstrip(), ""]
+        near = beside_folders(calvin, beside, sub)
+        looks = compare(near, {p: sub[p] for p in {load_run(f)[0]["protocol"] for f in near}}) if near else []
+        cal_tasks = next((s.get("tasks") for s in ours if s["protocol"] == "tasks" and s.get("tasks")), None)
+        looks = [restrict_tasks(s, cal_tasks, sub['tasks']) if s["protocol"] == "tasks" and cal_tasks else s for s in looks]
+        result["beside"] = looks
+        text += ["## Beside: the look-alike's scene D on the same subset", ""]
+        if looks:
+            text += [f"The look-alike runs of the same segmenters (search preset and seed as above; hsv with its own "
+                     f"thresholds), counted on the same subset sizes{' and the same tasks' if cal_tasks else ''}: "
+                     + ", ".join(f"`{s['run']}`" for s in looks) + ". Another simulator: beside, not paired.", "",
+                     table(looks, sub).rstrip(), ""]
+            both = relabel(ours, "calvin_env") + relabel(looks, "look-alike")
+            png = out.with_suffix(".png")
+            chart(both, sub, png, title="single instructions, scene D of each simulator")
+            text += [f"![calvin_env's D beside the look-alike's]({png.name})", ""]
+        else:
+            text.append(f"No look-alike run of these segmenters under {beside} holds the subset (e.g. "
+                        "results/jobs/search_seed1.sh hsv).\n")
+    body = "\n".join(text).rstrip() + "\n"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out, body)
+    strip = lambda xs: [{k: v for k, v in x.items() if k != "_outcomes"} for x in xs]  # noqa: E731
+    atomic_write_text(out.with_suffix(".json"), json.dumps({**result, "calvin": strip(result["calvin"]),
+                                                            "beside": strip(result["beside"])}, indent=1))
+    return result
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m policy.tools.calvin_report", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--runs", default="runs/calvin", help="the calvin_env run folders (default: %(default)s)")
+    ap.add_argument("--beside", default="runs/eval", help="the look-alike's run folders (default: %(default)s)")
+    ap.add_argument("--experts", default="results/calvin_experts.json",
+                    help="sim.demos.expert_report --env calvin's JSON (default: %(default)s)")
+    ap.add_argument("--subset", default=DEFAULT_SUBSET, help="the shared subset per protocol (default: %(default)s)")
+    ap.add_argument("--out", default="results/calvin.md", help="Markdown report (default: %(default)s)")
+    args = ap.parse_args(argv)
+    try:
+        subset = parse_subset(args.subset)
+        cmd = "python -m policy.tools.calvin_report " + shlex.join(argv if argv is not None else sys.argv[1:])
+        report(Path(args.runs), Path(args.beside), Path(args.experts), subset, Path(args.out), cmd.strip())
+    except ValueError as e:
+        ap.error(str(e))
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

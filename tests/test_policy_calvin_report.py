@@ -1,0 +1,77 @@
+"""policy.tools.calvin_report: calvin_env's runs on the shared subset, the look-alike's beside them."""
+
+from __future__ import annotations
+
+import json
+
+from policy.tools.calvin_report import beside_folders, main, report, run_folders
+from sim.tasks import TASKS
+from tests.cli_helpers import exit_code
+
+
+def _run(folder, segmenter, protocol, n, rows, *, env=None, tasks=None, data="/data"):
+    folder.mkdir(parents=True)
+    cfg = {"segmenter": segmenter, "protocol": protocol, "episodes_arg": n, "tasks": tasks, "max_steps": 360,
+           "search": "ours", "seed": 1, "routing": "router", "data": data, "scene": "D"}
+    if env:
+        cfg["env"] = env
+    (folder / "config.json").write_text(json.dumps(cfg))
+    (folder / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    return folder
+
+
+def _row(i, success, task=None, completed=None):
+    return {"id": i, "success": success, "completed": int(success) if completed is None else completed,
+            "tasks": [task] if task else None}
+
+
+def _experts(path):
+    cells = {"open_drawer": {s: {"successes": 10, "attempts": 10} for s in "ABCD"},
+             "push_into_drawer": {**{s: {"successes": 10, "attempts": 10} for s in "ABC"},
+                                  "D": {"successes": 8, "attempts": 10}}}
+    path.write_text(json.dumps({"command": "python -m sim.demos.expert_report --env calvin", "scenes": list("ABCD"),
+                                "goal_success": 0.9, "cells": cells,
+                                "dead_ends": [{"task": "lift_pink_block_slider", "scene": "D", "recordings": 10}]}))
+    return path
+
+
+def test_report_sets_calvin_runs_beside_the_look_alike_on_the_same_subset(tmp_path):
+    cal, look = tmp_path / "calvin", tmp_path / "eval"
+    two = [t for t in TASKS if t != "lift_pink_block_slider"][:2]
+    # calvin_env: 2 tasks x 3 rollouts, neutral 4 episodes (subset 2 per task, 3 neutral)
+    _run(cal / "oracle-tasks", "oracle", "tasks", 3, [_row(i, i % 3 != 2, two[i // 3]) for i in range(6)],
+         env="calvin", tasks=two, data="/cal")
+    _run(cal / "hsv-tasks", "hsv:params=x.json", "tasks", 3, [_row(i, i == 0, two[i // 3]) for i in range(6)],
+         env="calvin", tasks=two, data="/cal")
+    _run(cal / "oracle-neutral", "oracle", "neutral", 4, [_row(i, True) for i in range(4)], env="calvin", data="/cal")
+    # look-alike: all 34 tasks x 2 rollouts (ids t*2+j); only the calvin tasks' rollouts count
+    rows = [_row(t * 2 + j, TASKS[t] in two, TASKS[t]) for t in range(len(TASKS)) for j in range(2)]
+    _run(look / "hsv-tasks-ours-seed1", "hsv", "tasks", 2, rows)
+    _run(look / "hsv-neutral-small", "hsv", "neutral", 2, [_row(0, True), _row(1, True)])  # smaller than the subset
+    _run(look / "fastsam-tasks", "fastsam", "tasks", 2, rows)  # no calvin_env run of fastsam: not beside
+    assert [f.name for f in run_folders(cal, "calvin")] == ["hsv-tasks", "oracle-neutral", "oracle-tasks"]
+    subset = {"tasks": 2, "neutral": 3}
+    assert [f.name for f in beside_folders(run_folders(cal, "calvin"), look, subset)] == ["hsv-tasks-ours-seed1"]
+    out = tmp_path / "calvin.md"
+    res = report(cal, look, _experts(tmp_path / "experts.json"), subset, out, "cmd")
+    by = {(s["segmenter"], s["protocol"]): s for s in res["calvin"]}
+    assert by[("oracle", "tasks")]["episodes"] == 4 and by[("oracle", "tasks")]["success_rate"] == 1.0
+    assert by[("hsv:params=x.json", "tasks")]["success_rate"] == 0.25
+    assert by[("oracle", "neutral")]["episodes"] == 3
+    (pair,) = [p for p in res["pairs"] if p["protocol"] == "tasks"]
+    assert pair["paired"] == 4 and {pair["only_a"], pair["only_b"]} == {0, 3}
+    (look_hsv,) = res["beside"]
+    assert look_hsv["episodes"] == 4 and look_hsv["planned"] == 4 and look_hsv["success_rate"] == 1.0
+    text = out.read_text()
+    assert "| A | 20/20 (100.0 %) | 2 | none |" in text and "push_into_drawer 8/10" in text
+    assert "lift_pink_block_slider in D x10" in text and "beside, not paired" in text
+    assert out.with_suffix(".png").is_file() and json.loads(out.with_suffix(".json").read_text())["beside"]
+
+
+def test_report_without_runs_says_what_to_run_and_bad_subset_is_an_error(tmp_path, capsys):
+    out = tmp_path / "calvin.md"
+    assert main(["--runs", str(tmp_path / "none"), "--experts", str(_experts(tmp_path / "e.json")),
+                 "--out", str(out)]) == 0
+    assert "results/jobs/calvin_d.sh" in out.read_text()
+    assert exit_code(main, ["--subset", "walks=3", "--out", str(out)]) == 2
+    assert "unknown protocol 'walks'" in capsys.readouterr().err
