@@ -129,14 +129,12 @@ def holm(group: list[dict]) -> None:
 
 def collect_layouts(runs: Path, segmenters, layouts) -> list[dict]:
     """Per segmenter and layout: neutral success, paired with the segmenter's clean neutral run in D."""
-    from policy.validate import read_fold
-
     rows = []
     for seg in segmenters:
-        base = {r["id"]: bool(r["success"]) for r in read_fold(folder(runs, seg, "neutral", "clean"))}
+        base = _outcomes(folder(runs, seg, "neutral", "clean"))
         group = []
         for lay in layouts:
-            res = {r["id"]: bool(r["success"]) for r in read_fold(layout_folder(runs, seg, lay))}
+            res = _outcomes(layout_folder(runs, seg, lay))
             row = outcome_row(res, segmenter=seg, protocol="neutral", layout=Path(lay).stem)
             if pair_with_clean(row, res, base):
                 group.append(row)
@@ -174,15 +172,13 @@ def layouts_markdown(rows: list[dict], segmenters, args) -> str:
 
 
 def collect(runs: Path, segmenters, protocols: dict[str, list[str]]) -> list[dict]:
-    from policy.validate import read_fold
-
     rows = []
     for seg in segmenters:
         for protocol, shifts in protocols.items():
-            base = {r["id"]: bool(r["success"]) for r in read_fold(folder(runs, seg, protocol, "clean"))}
+            base = _outcomes(folder(runs, seg, protocol, "clean"))
             group = []
             for shift in ("clean", *shifts):
-                res = {r["id"]: bool(r["success"]) for r in read_fold(folder(runs, seg, protocol, shift))}
+                res = _outcomes(folder(runs, seg, protocol, shift))
                 row = outcome_row(res, segmenter=seg, protocol=protocol, shift=shift)
                 if shift != "clean" and pair_with_clean(row, res, base):
                     group.append(row)
@@ -191,13 +187,28 @@ def collect(runs: Path, segmenters, protocols: dict[str, list[str]]) -> list[dic
     return rows
 
 
+def _against(ref: dict[int, bool], res: dict[int, bool], **labels) -> dict | None:
+    """A row of ``res`` against ``ref`` on the episodes both finished (None when they share none)."""
+    from policy.stats import mcnemar
+
+    shared = sorted(set(ref) & set(res))
+    if not shared:
+        return None
+    test = mcnemar({i: ref[i] for i in shared}, {i: res[i] for i in shared})
+    diff = (sum(res[i] for i in shared) - sum(ref[i] for i in shared)) / len(shared)
+    return {**labels, "diff": diff, "paired": test}
+
+
+def _outcomes(path: Path) -> dict[int, bool]:
+    from policy.validate import read_fold
+
+    return {r["id"]: bool(r["success"]) for r in read_fold(path)}
+
+
 def versus(runs: Path, segmenters, protocols: dict[str, list[str]], reference: str) -> list[dict]:
     """Each segmenter against ``reference`` on the same episodes, per protocol and shift (clean too):
     the difference in success and the exact McNemar test, Holm-corrected over the shifts of one
     segmenter and protocol. Where one holds up under a shift and the other breaks, this says so."""
-    from policy.stats import mcnemar
-    from policy.validate import read_fold
-
     out = []
     if reference not in segmenters:
         return out
@@ -205,19 +216,30 @@ def versus(runs: Path, segmenters, protocols: dict[str, list[str]], reference: s
         if seg == reference:
             continue
         for protocol, shifts in protocols.items():
-            group = []
-            for shift in ("clean", *shifts):
-                ref = {r["id"]: bool(r["success"]) for r in read_fold(folder(runs, reference, protocol, shift))}
-                res = {r["id"]: bool(r["success"]) for r in read_fold(folder(runs, seg, protocol, shift))}
-                shared = sorted(set(ref) & set(res))
-                if not shared:
-                    continue
-                test = mcnemar({i: ref[i] for i in shared}, {i: res[i] for i in shared})
-                diff = (sum(res[i] for i in shared) - sum(ref[i] for i in shared)) / len(shared)
-                group.append({"segmenter": seg, "reference": reference, "protocol": protocol, "shift": shift,
-                              "diff": diff, "paired": test})
+            group = [r for shift in ("clean", *shifts)
+                     if (r := _against(_outcomes(folder(runs, reference, protocol, shift)),
+                                       _outcomes(folder(runs, seg, protocol, shift)), segmenter=seg,
+                                       reference=reference, protocol=protocol, shift=shift))]
             holm(group)
             out += group
+    return out
+
+
+def versus_layouts(runs: Path, segmenters, layouts, reference: str) -> list[dict]:
+    """Each layout segmenter against ``reference`` in each layout scene (neutral, the same episodes),
+    as rows ``layout <name>`` of the neutral protocol, Holm-corrected over the layouts of one segmenter."""
+    out = []
+    if reference not in segmenters:
+        return out
+    for seg in segmenters:
+        if seg == reference:
+            continue
+        group = [r for lay in layouts
+                 if (r := _against(_outcomes(layout_folder(runs, reference, lay)), _outcomes(layout_folder(runs, seg, lay)),
+                                   segmenter=seg, reference=reference, protocol="neutral",
+                                   shift=f"layout {Path(lay).stem}"))]
+        holm(group)
+        out += group
     return out
 
 
@@ -234,7 +256,7 @@ def versus_markdown(rows: list[dict], segmenters, reference: str, planned: dict[
             L += [f"### against {reference}", "", f"Each segmenter's success minus {reference}'s on the same episodes "
                   "and shift, in points; in brackets the episodes only it solved / only "
                   f"{reference} solved; `*`: exact McNemar p < 0.05 after Holm over the shifts of one segmenter "
-                  "and protocol.", ""]
+                  "and protocol (the layouts, live scenes of their own, a family apart).", ""]
         L += [f"{protocol}:", "", "| shift | " + " | ".join(map(header, others)) + " |", "|---|" + "---|" * len(others)]
         for shift in dict.fromkeys(r["shift"] for r in prot):
             cells = []
@@ -384,6 +406,8 @@ def main(argv=None) -> int:
         rows = collect(runs, segmenters, by_protocol)
         vs_rows = versus(runs, segmenters, by_protocol, args.versus)
         lay_rows = collect_layouts(runs, layout_segs, layouts) if "neutral" in protocols else []
+        if "neutral" in protocols:
+            vs_rows += [r for r in versus_layouts(runs, layout_segs, layouts, args.versus) if r["segmenter"] in segmenters]
         text = markdown(rows, segmenters, command.replace(" --report-only", ""), args, tasks_shifts)
         ntasks = len(args.tasks.split(",")) if args.tasks else 34
         text += "\n" + versus_markdown(vs_rows, segmenters, args.versus,
