@@ -103,7 +103,7 @@ def test_segmenters_are_paired_with_the_reference_per_shift(tmp_path):
 
 
 def test_layout_segmenters_are_paired_with_the_reference_per_layout(tmp_path):
-    from policy.tools.shift_runs import layout_folder, versus_layouts, versus_markdown
+    from policy.tools.shift_runs import layout_folder, versus, versus_markdown
 
     def write(seg, lay, wins):
         path = layout_folder(tmp_path, seg, lay)
@@ -116,13 +116,13 @@ def test_layout_segmenters_are_paired_with_the_reference_per_layout(tmp_path):
     write("hsv", lays[1], [True] * 20)
     write("oracle", lays[1], [True] * 19 + [False])
     write("hsv", lays[2], [True] * 5)  # oracle's L3 has not run
-    rows = versus_layouts(tmp_path, ["hsv", "oracle"], lays, "hsv")
+    rows = versus(tmp_path, ["hsv", "oracle"], {}, "hsv", lays)
     assert [r["shift"] for r in rows] == ["layout L1", "layout L2"]
     l1 = rows[0]
     assert l1["diff"] == pytest.approx(0.6) and l1["paired"]["only_b"] == 12 and l1["paired"]["p_holm"] < 0.05
     assert rows[1]["paired"]["only_a"] == 1 and rows[1]["paired"]["p_holm"] == 1.0
     assert "| layout L1 | +60* (12 / 0) |" in versus_markdown(rows, ["hsv", "oracle"], "hsv")
-    assert versus_layouts(tmp_path, ["oracle"], lays, "hsv") == []
+    assert versus(tmp_path, ["oracle"], {}, "hsv", lays) == []
 
 
 def test_columns_are_titled_like_table_rows():

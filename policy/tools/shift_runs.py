@@ -205,41 +205,28 @@ def _outcomes(path: Path) -> dict[int, bool]:
     return {r["id"]: bool(r["success"]) for r in read_fold(path)}
 
 
-def versus(runs: Path, segmenters, protocols: dict[str, list[str]], reference: str) -> list[dict]:
+def versus(runs: Path, segmenters, protocols: dict[str, list[str]], reference: str, layouts=()) -> list[dict]:
     """Each segmenter against ``reference`` on the same episodes, per protocol and shift (clean too):
     the difference in success and the exact McNemar test, Holm-corrected over the shifts of one
-    segmenter and protocol. Where one holds up under a shift and the other breaks, this says so."""
+    segmenter and protocol. Where one holds up under a shift and the other breaks, this says so.
+    ``layouts``: also each layout scene, as neutral rows ``layout <name>``, a Holm family of their own."""
+    families = [[(protocol, shift, lambda seg, p=protocol, s=shift: folder(runs, seg, p, s))
+                 for shift in ("clean", *shifts)] for protocol, shifts in protocols.items()]
+    if layouts:
+        families.append([("neutral", f"layout {Path(lay).stem}", lambda seg, lay=lay: layout_folder(runs, seg, lay))
+                         for lay in layouts])
     out = []
     if reference not in segmenters:
         return out
     for seg in segmenters:
         if seg == reference:
             continue
-        for protocol, shifts in protocols.items():
-            group = [r for shift in ("clean", *shifts)
-                     if (r := _against(_outcomes(folder(runs, reference, protocol, shift)),
-                                       _outcomes(folder(runs, seg, protocol, shift)), segmenter=seg,
+        for family in families:
+            group = [r for protocol, shift, at in family
+                     if (r := _against(_outcomes(at(reference)), _outcomes(at(seg)), segmenter=seg,
                                        reference=reference, protocol=protocol, shift=shift))]
             holm(group)
             out += group
-    return out
-
-
-def versus_layouts(runs: Path, segmenters, layouts, reference: str) -> list[dict]:
-    """Each layout segmenter against ``reference`` in each layout scene (neutral, the same episodes),
-    as rows ``layout <name>`` of the neutral protocol, Holm-corrected over the layouts of one segmenter."""
-    out = []
-    if reference not in segmenters:
-        return out
-    for seg in segmenters:
-        if seg == reference:
-            continue
-        group = [r for lay in layouts
-                 if (r := _against(_outcomes(layout_folder(runs, reference, lay)), _outcomes(layout_folder(runs, seg, lay)),
-                                   segmenter=seg, reference=reference, protocol="neutral",
-                                   shift=f"layout {Path(lay).stem}"))]
-        holm(group)
-        out += group
     return out
 
 
@@ -407,7 +394,7 @@ def main(argv=None) -> int:
         vs_rows = versus(runs, segmenters, by_protocol, args.versus)
         lay_rows = collect_layouts(runs, layout_segs, layouts) if "neutral" in protocols else []
         if "neutral" in protocols:
-            vs_rows += [r for r in versus_layouts(runs, layout_segs, layouts, args.versus) if r["segmenter"] in segmenters]
+            vs_rows += [r for r in versus(runs, layout_segs, {}, args.versus, layouts) if r["segmenter"] in segmenters]
         text = markdown(rows, segmenters, command.replace(" --report-only", ""), args, tasks_shifts)
         ntasks = len(args.tasks.split(",")) if args.tasks else 34
         text += "\n" + versus_markdown(vs_rows, segmenters, args.versus,
