@@ -15,9 +15,14 @@ def test_worst_shifts_skip_privileged_segmenters_and_severity_one(tmp_path):
     rows = [{"segmenter": s, "shift": sh, "iou": {"static": st, "gripper": gr}} for s, sh, st, gr in [
         ("hsv", "clean", 1.0, 1.0), ("hsv", "noise:2", 0.2, 0.2), ("hsv", "blur:2", 0.5, 0.5), ("hsv", "gain:2", 0.9, 0.9),
         ("hsv", "gain:1", 0.0, 0.0), ("oracle", "clean", 1.0, 1.0), ("oracle", "gain:2", 0.0, 0.0)]]
+    rows += [{"segmenter": "grounded", "shift": sh, "iou": {"static": v, "gripper": v}}
+             for sh, v in (("clean", 1.0), ("noise:2", 0.9), ("blur:2", 0.9), ("gain:2", 0.1))]
+    rows = [{**r, "key": [r["segmenter"], r["shift"]]} for r in rows]
+    # a layout's row is measured clean in another scene: neither D's clean nor a shift
+    rows.append({"segmenter": "hsv", "shift": "clean", "key": ["hsv", "layout L1"], "iou": {"static": 0.1, "gripper": 0.1}})
     path = tmp_path / "masks.json"
     path.write_text(json.dumps({"masks": rows}))
-    assert worst_shifts(path, 2) == ["noise", "blur"]
+    assert worst_shifts(path, 2) == ["gain", "noise"]  # mean robustness: gain 0.5, noise 0.55, blur 0.7
     with pytest.raises(ValueError, match="run python -m segmenters.tools.bench_shifts first"):
         worst_shifts(tmp_path / "none.json", 2)
 

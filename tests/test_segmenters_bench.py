@@ -148,15 +148,18 @@ def test_bench_shifts_reports_robustness_and_reruns_only_what_is_missing(tmp_pat
     from segmenters.tools import bench_shifts
 
     out = tmp_path / "shifts.md"
-    args = ["--segmenters", "hsv,oracle", "--shifts", "gain", "--n", "2", "--out", str(out)]
+    args = ["--segmenters", "hsv,oracle", "--shifts", "gain", "--layouts", "sim/layouts/L1.json", "--n", "2",
+            "--out", str(out)]
     assert bench_shifts.main(args) == 0
     text = out.read_text()
     assert "| gain:2 |" in text and "(x1.00)" in text  # the oracle reads ground truth: unmoved
+    assert "| layout L1 |" in text and "each layout of `sim/layouts/L1.json`, clean" in text
     assert (tmp_path / "shifts" / "masks_heatmap.png").stat().st_size > 1000
     kept = json.loads((tmp_path / "shifts" / "masks.json").read_text())["masks"]
     assert {tuple(m["key"]) for m in kept} == {(s, sh) for s in ("hsv", "oracle (privileged)")
-                                               for sh in ("clean", "gain:1", "gain:2")}
+                                               for sh in ("clean", "gain:1", "gain:2", "layout L1")}
     calls = []
     monkeypatch.setattr(bench_shifts, "measure", lambda *a, **k: calls.append(a))
     assert bench_shifts.main(args) == 0 and calls == []  # everything kept
     assert exit_code(bench_shifts.main, ["--shifts", "fog", "--out", str(out)]) == 2
+    assert exit_code(bench_shifts.main, ["--layouts", "nope.json", "--out", str(out)]) == 2

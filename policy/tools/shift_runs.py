@@ -46,10 +46,11 @@ def worst_shifts(masks_json: Path, k: int) -> list[str]:
         raise ValueError(f"{masks_json} is missing: run python -m segmenters.tools.bench_shifts first, or name the "
                          "shifts with --tasks-shifts")
     rows = json.loads(masks_json.read_text())["masks"]
-    clean = {r["segmenter"]: r["iou"] for r in rows if r["shift"] == "clean"}
+    row = lambda r: (r.get("key") or [None, r["shift"]])[1]  # noqa: E731  (a layout's row is "layout <name>", clean)
+    clean = {r["segmenter"]: r["iou"] for r in rows if row(r) == "clean"}
     score: dict[str, list[float]] = {}
     for r in rows:
-        name, _, sev = r["shift"].partition(":")
+        name, _, sev = row(r).partition(":")
         if sev != "2" or r["segmenter"].split(":")[0] in PRIVILEGED or r["segmenter"] not in clean:
             continue
         c = clean[r["segmenter"]]

@@ -1,11 +1,13 @@
 """python -m segmenters.tools.bench_shifts: mask quality of every segmenter under every visual shift.
 
     python -m segmenters.tools.bench_shifts [--segmenters hsv,fastsam,grounded,oracle] [--shifts all]
-                                            [--scene D] [--n 40] [--out results/shifts.md]
+                                            [--scene D] [--layouts "sim/layouts/*.json"] [--n 40] [--out results/shifts.md]
 
 The aimed benchmark states of the unseen scene (segmenters.tools.renders, seed 0), rendered clean
 and under each shift of sim/shifts at severities 1 and 2 (the same states; the shift's noise seeded
-per state), every object of interest queried in both views. Per segmenter, shift and severity:
+per state), every object of interest queried in both views; and each generated layout of ``--layouts``
+(a scene file, rendered clean: the parts moved, other block sizes and woods) as rows ``layout <name>``,
+its robustness against the scene's clean IoU. Per segmenter, shift and severity:
 macro IoU per view (objects weighted equally, frames whose ground truth has at least 10 pixels)
 and robustness, IoU under the shift over clean IoU. Each (segmenter, shift) result is kept in
 ``<out stem>/masks/<segmenter>__<shift>.json`` with the identity of its renders and segmenter, so a
@@ -16,6 +18,7 @@ markers), ``<out stem>/masks.json`` and a heat map (``<out stem>/masks_heatmap.p
 from __future__ import annotations
 
 import argparse
+import glob
 import json
 import shlex
 import sys
@@ -102,11 +105,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--segmenters", default="hsv,fastsam,grounded,oracle", help="comma-separated specs (default: %(default)s)")
     ap.add_argument("--shifts", default="all", help="comma-separated shift names, each at both severities (default: all)")
     ap.add_argument("--scene", default="D", help="scene of the renders (default: %(default)s, the unseen one)")
+    ap.add_argument("--layouts", default="sim/layouts/*.json",
+                    help="scene files measured clean as layout rows (a glob or comma-separated paths; 'none' for none)")
     ap.add_argument("--n", type=int, default=40, help="states (default: %(default)s)")
     ap.add_argument("--out", default="results/shifts.md", help="report with the markers (default: %(default)s)")
     args = ap.parse_args(argv)
     from segmenters.registry import from_spec
     from sim.cache import atomic_write_text, insert_between_markers
+    from sim.scene_spec import load_scene
     from sim.shift_spec import CLEAN, SEVERITIES, list_shifts, load_shift
 
     try:
@@ -118,9 +124,15 @@ def main(argv: list[str] | None = None) -> int:
             load_shift(n)
         if args.n < 1:
             raise ValueError(f"--n must be >= 1, got {args.n}")
-    except ValueError as e:
+        layouts = [] if args.layouts == "none" else sorted(
+            {x for part in args.layouts.split(",") if part.strip() for x in (glob.glob(part.strip()) or [part.strip()])})
+        for lay in layouts:
+            load_scene(lay)
+    except (ValueError, FileNotFoundError) as e:
         ap.error(str(e))
     shifts = [CLEAN] + [f"{n}:{s}" for n in names for s in SEVERITIES]
+    # (row, scene, shift): the shifts in --scene, then each layout clean
+    cases = [(sh, args.scene, sh) for sh in shifts] + [(f"layout {Path(lay).stem}", lay, CLEAN) for lay in layouts]
     out = Path(args.out)
     store = out.with_suffix("") / "masks"
     store.mkdir(parents=True, exist_ok=True)
@@ -130,18 +142,19 @@ def main(argv: list[str] | None = None) -> int:
     from segmenters.tools.renders import load_renders
 
     results: dict = {}
-    bar = tqdm(total=len(shifts) * len(specs), desc="masks under shifts", unit="pair")
-    for sh in shifts:
-        digest = load_renders([args.scene], args.n, 0, shift=sh).digest()
+    bar = tqdm(total=len(cases) * len(specs), desc="masks under shifts", unit="pair")
+    for row, scene, sh in cases:
+        digest = load_renders([scene], args.n, 0, shift=sh).digest()
         for spec in specs:
-            path = store / f"{slug(labels[spec])}__{slug(sh)}.json"
+            path = store / f"{slug(labels[spec])}__{slug(row)}.json"
             kept = json.loads(path.read_text()) if path.is_file() else None
             if not (kept and kept["renders"] == digest and kept["identity"] == json.loads(json.dumps(from_spec(spec).identity(), default=str))):
-                kept = measure(spec, sh, args.scene, args.n)
+                kept = measure(spec, sh, scene, args.n)
                 atomic_write_text(path, json.dumps(kept, indent=1, default=str) + "\n")
-            results[(labels[spec], sh)] = kept
+            results[(labels[spec], row)] = kept
             bar.update(1)
     bar.close()
+    shifts += [row for row, _, _ in cases[len(shifts):]]
     segs = [labels[s] for s in specs]
     png = out.with_suffix("") / "masks_heatmap.png"
     heatmap(results, shifts, segs, png)
@@ -149,7 +162,10 @@ def main(argv: list[str] | None = None) -> int:
     text = (f"## Masks under visual shifts\n\nCommand: `{cmd}`. The {args.n} aimed benchmark states of scene "
             f"{args.scene} (seed 0), clean and under each shift of sim/shifts at severities 1 and 2; macro IoU per "
             f"view, static / gripper, over the objects of interest; in brackets the robustness, IoU under the shift "
-            f"over clean IoU (mean of the views). Nothing was tuned on these renders. Per-object IoU: "
+            f"over clean IoU (mean of the views)"
+            + (f"; `layout <name>`: the same number of aimed states in each layout of `{args.layouts}`, clean, "
+               f"against scene {args.scene}'s clean IoU" if layouts else "")
+            + ". Nothing was tuned on these renders. Per-object IoU: "
             f"`{store}/`.\n\n" + table(results, shifts, segs)
             + f"\n![robustness heat map]({png.relative_to(out.parent) if png.is_relative_to(out.parent) else png})\n")
     insert_between_markers(out, text, BEGIN, END, title="# Visual shifts")
