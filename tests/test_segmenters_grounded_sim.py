@@ -277,6 +277,15 @@ def test_recipes_are_trained_on_some_training_scenes_and_scored_on_another(tiny,
     assert report["settings"]["scenes"] == ["A", "B", "C"]
     assert report["settings"]["randomize"]["name"] == "photometric"  # the only candidate that randomises
     assert "Shipped as `grounded:weights=sim_test`: randomize-photometric" in out.read_text()
+
+    def killed(*a):
+        raise RuntimeError("killed while training")
+
+    monkeypatch.setattr(rs, "ship", killed)  # a ship cut short does not report itself shipped
+    with pytest.raises(RuntimeError):
+        rs.main([*argv, "--ship", "sim_cut"])
+    assert "Being shipped (training" in out.read_text() and "weights=sim_cut`" in out.read_text()
+    assert "Shipped as `grounded:weights=sim_cut`" not in out.read_text()
     rows = [{"options": {"randomize": "none"}, "scores": {"mean": 0.9}},
             {"options": {"randomize": "all"}, "scores": {"mean": 0.5}},
             {"options": {"randomize": "scene"}, "scores": {"mean": 0.6}}]

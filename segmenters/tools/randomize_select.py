@@ -213,18 +213,24 @@ def main(argv=None) -> int:
         rows.append(kept[key])
     chosen = max(rows, key=lambda r: r["scores"]["mean"])["recipe"]
     md = markdown(args.segmenter, rows, chosen, command, args)
-    if args.ship:
-        to_ship = ship_choice(rows)
-        verdict = ("the chosen recipe" if slug(to_ship) == chosen else
-                   f"the best that randomises; {chosen}, which does not, scored higher here")
-        md += (f"\nShipped as `{args.segmenter}:weights={args.ship}`: {slug(to_ship)} ({verdict}), trained on A, B, C "
-               f"with the shipped recipe otherwise (segmenters/weights/{args.segmenter}_{args.ship}.md).\n")
-    insert_between_markers(out, md, f"<!-- randomize_select {args.segmenter}: begin -->",
-                           f"<!-- randomize_select {args.segmenter}: end -->",
-                           title=TITLE)
+
+    def write(text: str) -> None:
+        insert_between_markers(out, text, f"<!-- randomize_select {args.segmenter}: begin -->",
+                               f"<!-- randomize_select {args.segmenter}: end -->", title=TITLE)
+
+    if not args.ship:
+        write(md)
+        print(md)
+        return 0
+    to_ship = ship_choice(rows)
+    verdict = ("the chosen recipe" if slug(to_ship) == chosen else
+               f"the best that randomises; {chosen}, which does not, scored higher here")
+    line = (f"`{args.segmenter}:weights={args.ship}`: {slug(to_ship)} ({verdict}), trained on A, B, C with the "
+            f"shipped recipe otherwise (segmenters/weights/{args.segmenter}_{args.ship}.md).\n")
+    write(md + "\nBeing shipped (training; rerun the command if it stops) as " + line)  # true only once it is done
     print(md)
-    if args.ship:
-        ship(args.segmenter, to_ship, args)
+    ship(args.segmenter, to_ship, args)
+    write(md + "\nShipped as " + line)
     return 0
 
 
