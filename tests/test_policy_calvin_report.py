@@ -53,7 +53,7 @@ def test_report_sets_calvin_runs_beside_the_look_alike_on_the_same_subset(tmp_pa
     subset = {"tasks": 2, "neutral": 3}
     assert [f.name for f in beside_folders(run_folders(cal, "calvin"), look, subset)] == ["hsv-tasks-ours-seed1"]
     out = tmp_path / "calvin.md"
-    res = report(cal, look, _experts(tmp_path / "experts.json"), subset, out, "cmd")
+    res = report(cal, [tmp_path / "nowhere", look], _experts(tmp_path / "experts.json"), subset, out, "cmd")
     by = {(s["segmenter"], s["protocol"]): s for s in res["calvin"]}
     assert by[("oracle", "tasks")]["episodes"] == 4 and by[("oracle", "tasks")]["success_rate"] == 1.0
     assert by[("hsv:params=x.json", "tasks")]["success_rate"] == 0.25

@@ -1,7 +1,7 @@
 """python -m policy.tools.calvin_report: results/calvin.md, the project in CALVIN's own simulator.
 
     python -m policy.tools.calvin_report                       # after results/jobs/calvin_d.sh
-    python -m policy.tools.calvin_report --runs runs/calvin --beside runs/eval --out results/calvin.md
+    python -m policy.tools.calvin_report --runs runs/calvin --beside runs/eval,runs/shifts --out results/calvin.md
 
 Three parts: the scripted experts in calvin_env's four scenes (from ``sim.demos.expert_report --env
 calvin``'s JSON), the search policy's three protocols in calvin_env's scene D (every ``policy.eval
@@ -47,9 +47,10 @@ def base(spec: str) -> str:
     return spec.split(":")[0]
 
 
-def beside_folders(calvin: list[Path], root: Path, subset: dict[str, int]) -> list[Path]:
-    """For each calvin_env run, a look-alike run in scene D of its segmenter (base name), protocol,
-    search preset and seed with at least the subset's size; the largest when several."""
+def beside_folders(calvin: list[Path], roots, subset: dict[str, int]) -> list[Path]:
+    """For each calvin_env run, a look-alike run in scene D, clean, of its segmenter (base name),
+    protocol, search preset and seed with at least the subset's size, under any of ``roots`` (a
+    folder or a list of them); the largest when several."""
     from policy.tools.compare import subset_ids
 
     want = set()
@@ -57,7 +58,8 @@ def beside_folders(calvin: list[Path], root: Path, subset: dict[str, int]) -> li
         cfg, _ = load_run(f)
         want.add((base(cfg["segmenter"]), cfg["protocol"], cfg.get("search"), cfg.get("seed")))
     best: dict[tuple, tuple[int, Path]] = {}
-    for f in run_folders(root, "calvin-like"):
+    roots = [roots] if isinstance(roots, (str, Path)) else roots
+    for f in (f for root in roots for f in run_folders(Path(root), "calvin-like")):
         cfg, rows = load_run(f)
         key = (base(cfg["segmenter"]), cfg["protocol"], cfg.get("search"), cfg.get("seed"))
         if key not in want or cfg.get("scene", "D") != "D" or cfg.get("shift", "clean") != "clean" \
@@ -110,10 +112,11 @@ def relabel(summaries: list[dict], suffix: str) -> list[dict]:
     return [{**s, "segmenter": f"{s['segmenter']} ({suffix})"} for s in summaries]
 
 
-def report(runs: Path, beside: Path, experts: Path, subset: dict[str, int], out: Path, cmd: str) -> dict[str, Any]:
+def report(runs: Path, beside, experts: Path, subset: dict[str, int], out: Path, cmd: str) -> dict[str, Any]:
     from sim.cache import atomic_write_text
 
     calvin = run_folders(runs, "calvin")
+    beside = [beside] if isinstance(beside, (str, Path)) else list(beside)
     text = ["# The search policy in CALVIN's own simulator (calvin_env)", "",
             f"Made by `{cmd}`. CALVIN's simulator (calvin_env, MIT licence; README \"CALVIN's own simulator\") "
             "runs CALVIN's four scenes and judges with CALVIN's task oracle; the demonstrations searched are our "
@@ -159,7 +162,7 @@ def report(runs: Path, beside: Path, experts: Path, subset: dict[str, int], out:
             chart(both, sub, png, title="single instructions, scene D of each simulator")
             text += [f"![calvin_env's D beside the look-alike's]({png.name})", ""]
         else:
-            text.append(f"No look-alike run of these segmenters under {beside} holds the subset (e.g. "
+            text.append(f"No look-alike run of these segmenters under {', '.join(map(str, beside))} holds the subset (e.g. "
                         "results/jobs/search_seed1.sh hsv).\n")
     body = "\n".join(text).rstrip() + "\n"
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -173,7 +176,8 @@ def report(runs: Path, beside: Path, experts: Path, subset: dict[str, int], out:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m policy.tools.calvin_report", description=__doc__.split("\n\n")[0])
     ap.add_argument("--runs", default="runs/calvin", help="the calvin_env run folders (default: %(default)s)")
-    ap.add_argument("--beside", default="runs/eval", help="the look-alike's run folders (default: %(default)s)")
+    ap.add_argument("--beside", default="runs/eval,runs/shifts",
+                    help="comma-separated folders of the look-alike's runs (default: %(default)s)")
     ap.add_argument("--experts", default="results/calvin_experts.json",
                     help="sim.demos.expert_report --env calvin's JSON (default: %(default)s)")
     ap.add_argument("--subset", default=DEFAULT_SUBSET, help="the shared subset per protocol (default: %(default)s)")
@@ -182,7 +186,8 @@ def main(argv=None) -> int:
     try:
         subset = parse_subset(args.subset)
         cmd = "python -m policy.tools.calvin_report " + shlex.join(argv if argv is not None else sys.argv[1:])
-        report(Path(args.runs), Path(args.beside), Path(args.experts), subset, Path(args.out), cmd.strip())
+        beside = [Path(b.strip()) for b in args.beside.split(",") if b.strip()]
+        report(Path(args.runs), beside, Path(args.experts), subset, Path(args.out), cmd.strip())
     except ValueError as e:
         ap.error(str(e))
     print(f"wrote {args.out}")
