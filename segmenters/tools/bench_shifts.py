@@ -154,10 +154,10 @@ def main(argv: list[str] | None = None) -> int:
             results[(labels[spec], row)] = kept
             bar.update(1)
     bar.close()
-    shifts += [row for row, _, _ in cases[len(shifts):]]
+    rows = [row for row, _, _ in cases]
     segs = [labels[s] for s in specs]
     png = out.with_suffix("") / "masks_heatmap.png"
-    heatmap(results, shifts, segs, png)
+    heatmap(results, rows, segs, png)
     cmd = "python -m segmenters.tools.bench_shifts " + shlex.join(argv)
     text = (f"## Masks under visual shifts\n\nCommand: `{cmd}`. The {args.n} aimed benchmark states of scene "
             f"{args.scene} (seed 0), clean and under each shift of sim/shifts at severities 1 and 2; macro IoU per "
@@ -166,7 +166,7 @@ def main(argv: list[str] | None = None) -> int:
             + (f"; `layout <name>`: the same number of aimed states in each layout of `{args.layouts}`, clean, "
                f"against scene {args.scene}'s clean IoU" if layouts else "")
             + ". Nothing was tuned on these renders. Per-object IoU: "
-            f"`{store}/`.\n\n" + table(results, shifts, segs)
+            f"`{store}/`.\n\n" + table(results, rows, segs)
             + f"\n![robustness heat map]({png.relative_to(out.parent) if png.is_relative_to(out.parent) else png})\n")
     insert_between_markers(out, text, BEGIN, END, title="# Visual shifts")
     atomic_write_text(out.with_suffix("") / "masks.json", json.dumps(
