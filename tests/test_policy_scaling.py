@@ -50,6 +50,20 @@ def test_runs_per_size_write_success_and_costs(tiny, tmp_path, monkeypatch):
     c = size["costs"]["hsv"]
     assert c["searches"] >= 1 and c["search_ms_p50"] > 0 and c["index_disk_mb"] > 0 and c["build"]["seconds"] >= 0
     assert "| hsv-ours | tasks |" in out.read_text() and out.with_suffix(".png").is_file()
+    # a report of what has run builds no index: oracle has not run, so its costs wait
+    import policy.index
+
+    built = policy.index.build_index
+
+    def only_built(data, seg, **kw):
+        if seg == "oracle":
+            pytest.fail("report-only built the index of a segmenter that has not run")
+        return built(data, seg, **kw)
+
+    monkeypatch.setattr(policy.index, "build_index", only_built)
+    assert scaling.main([*argv[:5], "hsv,oracle", *argv[6:-1], "--report-only"]) == 0
+    costs = json.loads(out.with_suffix(".json").read_text())["sizes"]["1"]["costs"]
+    assert costs["oracle"] == {"pending": "no oracle run of this size yet"}
 
 
 def test_bad_sizes_and_no_action_are_clear_errors(capsys):
