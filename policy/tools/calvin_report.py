@@ -29,18 +29,18 @@ from policy.tools.compare import chart, compare, load_run, paired_tests, pairs_t
 DEFAULT_SUBSET = "tasks=3,neutral=200,chains=100"  # issue 23's sizes: 3 per task, 200 neutral, 100 chains
 
 
+def config(folder: Path) -> dict:
+    """A run folder's config alone (its episodes are read where they are counted)."""
+    return json.loads((Path(folder) / "config.json").read_text())
+
+
 def run_folders(root: Path, env: str) -> list[Path]:
-    """The policy.eval run folders directly under ``root`` made in ``env`` (a config without ``env``
-    was made in the look-alike)."""
+    """The search policy's run folders directly under ``root`` made in ``env`` (a config without
+    ``env`` was made in the look-alike)."""
     if not root.is_dir():
         return []
-    out = []
-    for f in sorted(root.iterdir()):
-        if (f / "config.json").is_file():
-            cfg, _ = load_run(f)
-            if cfg.get("env", "calvin-like") == env and cfg.get("policy", "search") == "search":
-                out.append(f)
-    return out
+    return [f for f in sorted(root.iterdir()) if (f / "config.json").is_file()
+            and config(f).get("env", "calvin-like") == env and config(f).get("policy", "search") == "search"]
 
 
 def base(spec: str) -> str:
@@ -55,7 +55,7 @@ def beside_folders(calvin: list[Path], roots, subset: dict[str, int]) -> list[Pa
 
     want = set()
     for f in calvin:
-        cfg, _ = load_run(f)
+        cfg = config(f)
         want.add((base(cfg["segmenter"]), cfg["protocol"], cfg.get("search"), cfg.get("seed")))
     best: dict[tuple, tuple[int, Path]] = {}
     roots = [roots] if isinstance(roots, (str, Path)) else roots
@@ -130,7 +130,7 @@ def report(runs: Path, beside, experts: Path, subset: dict[str, int], out: Path,
         text.append(f"No calvin_env run under {runs} yet: run `results/jobs/calvin_d.sh` (oracle, then hsv with "
                     "thresholds fitted on calvin_env's A-C frames; resumable), then this command.\n")
     else:
-        protos = {load_run(f)[0]["protocol"] for f in calvin}
+        protos = {config(f)["protocol"] for f in calvin}
         sub = {p: k for p, k in subset.items() if p in protos}
         ours = compare(calvin, sub)
         result["calvin"] = ours
@@ -147,7 +147,7 @@ def report(runs: Path, beside, experts: Path, subset: dict[str, int], out: Path,
             text += ["Paired tests between calvin_env's runs (b - a; exact McNemar, Holm over each protocol's "
                      "pairs):", "", pairs_table(pairs).rstrip(), ""]
         near = beside_folders(calvin, beside, sub)
-        looks = compare(near, {p: sub[p] for p in {load_run(f)[0]["protocol"] for f in near}}) if near else []
+        looks = compare(near, {p: sub[p] for p in {config(f)["protocol"] for f in near}}) if near else []
         cal_tasks = next((s.get("tasks") for s in ours if s["protocol"] == "tasks" and s.get("tasks")), None)
         looks = [restrict_tasks(s, cal_tasks, sub['tasks']) if s["protocol"] == "tasks" and cal_tasks else s for s in looks]
         result["beside"] = looks

@@ -182,8 +182,7 @@ def collect_results(args, sizes) -> dict:
             entry["runs"].setdefault(who, {})[protocol] = {"episodes": n, "successes": s, "rate": s / n if n else None,
                                                            "ci95": list(wilson(s, n))}
         for seg in args.segmenters:
-            ran = any(r["episodes"] for who, by in entry["runs"].items() if who.startswith(f"{seg}-")
-                      for r in by.values())
+            ran = any(r["episodes"] for preset in args.presets for r in entry["runs"].get(f"{seg}-{preset}", {}).values())
             if not ran:  # its runs build its index: a report of what has run builds none
                 entry["costs"][seg] = {"pending": f"no {seg} run of this size yet"}
                 continue

@@ -218,19 +218,19 @@ def main(argv=None) -> int:
         insert_between_markers(out, text, f"<!-- randomize_select {args.segmenter}: begin -->",
                                f"<!-- randomize_select {args.segmenter}: end -->", title=TITLE)
 
-    if not args.ship:
-        write(md)
-        print(md)
-        return 0
-    to_ship = ship_choice(rows)
-    verdict = ("the chosen recipe" if slug(to_ship) == chosen else
-               f"the best that randomises; {chosen}, which does not, scored higher here")
-    line = (f"`{args.segmenter}:weights={args.ship}`: {slug(to_ship)} ({verdict}), trained on A, B, C with the "
-            f"shipped recipe otherwise (segmenters/weights/{args.segmenter}_{args.ship}.md).\n")
-    write(md + "\nBeing shipped (training; rerun the command if it stops) as " + line)  # true only once it is done
+    line = None
+    if args.ship:
+        to_ship = ship_choice(rows)
+        verdict = ("the chosen recipe" if slug(to_ship) == chosen else
+                   f"the best that randomises; {chosen}, which does not, scored higher here")
+        line = (f"`{args.segmenter}:weights={args.ship}`: {slug(to_ship)} ({verdict}), trained on A, B, C with the "
+                f"shipped recipe otherwise (segmenters/weights/{args.segmenter}_{args.ship}.md).\n")
+    # "Shipped as" only once it is done: while the shipped recipe trains, the report says so
+    write(md + (f"\nBeing shipped (training; rerun the command if it stops) as {line}" if line else ""))
     print(md)
-    ship(args.segmenter, to_ship, args)
-    write(md + "\nShipped as " + line)
+    if line:
+        ship(args.segmenter, to_ship, args)
+        write(md + "\nShipped as " + line)
     return 0
 
 
