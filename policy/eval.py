@@ -204,16 +204,22 @@ def _slug(spec: str) -> str:
 
 
 def ensure_data(data: Path, workers: int) -> None:
-    """Build (or finish) the default data set at ``data`` unless a complete one is there: ours with
-    every recording its settings call for, or a real CALVIN folder. A killed build is resumed."""
+    """Build the default data set at ``data`` unless a complete one is there (ours with every recording
+    its settings call for, or a real CALVIN folder); an interrupted build is finished with the settings
+    it was started with. A ValueError says why one cannot be (another instruction set)."""
     from sim.demos import collect
 
     status = collect.is_complete(data)
     calvin = (data / "training" / "lang_annotations" / "auto_lang_ann.npy").is_file()
     if status or (status is None and calvin):
         return
-    what = "finishing the interrupted data set" if status is False else "no data set there: building the default one"
-    print(f"{data}: {what} first (python -m sim.demos.collect --out {data}); it resumes if interrupted.", file=sys.stderr)
+    if status is False:
+        print(f"{data}: finishing the interrupted data set first, with the settings it was started with; it "
+              "resumes if interrupted.", file=sys.stderr)
+        collect.resume(data, workers)
+        return
+    print(f"{data}: no data set there: building the default one first (python -m sim.demos.collect --out {data}); "
+          "it resumes if interrupted.", file=sys.stderr)
     collect.build(data, collect.default_settings(), workers=workers,
                   command=f"python -m sim.demos.collect --out {data} --workers {workers}")
 
@@ -357,7 +363,10 @@ def main(argv=None) -> int:
             return _fail(f"{out} holds a run with other settings ({', '.join(diff)} differ); "
                          "give another --out or the same settings to resume it")
 
-    ensure_data(data, args.workers)
+    try:
+        ensure_data(data, args.workers)
+    except ValueError as e:
+        return _fail(f"--data {args.data}: {e}")
     if search_scenes:
         from sim.dataset import CalvinSplit
 

@@ -342,8 +342,15 @@ def test_missing_or_unfinished_data_sets_are_built_first(tmp_path, monkeypatch, 
     man["recordings"] = man["recordings"][:-1]  # as if killed before the last recording
     (cut / "validation" / "manifest.json").write_text(json.dumps(man))
     assert collect.is_complete(cut) is False
+    # an interrupted build is finished with its own settings, not the default preset's
+    with pytest.raises(ValueError, match="instruction set of digest test"):
+        ev.ensure_data(cut, 1)  # the fixture's instruction set is not the project's: say so, build nothing
+    assert len(calls) == 1
+    monkeypatch.setattr(collect, "_instructions", lambda path, settings: ({}, "test"))
     ev.ensure_data(cut, 1)
-    assert calls[-1][0] == str(cut)
+    out, settings, workers = calls[-1]
+    assert out == str(cut) and workers == 1 and settings == collect.recorded_settings(cut)
+    assert settings != collect.default_settings() and settings.instructions == str(collect.default_instructions_path())
 
 
 def test_failures_of_misrouted_subtasks_count_as_routing():

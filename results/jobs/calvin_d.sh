@@ -15,7 +15,8 @@ cd "$(dirname "$0")/../.."
 . .venv/bin/activate
 WORKERS=${WORKERS:-2}
 TASKS=$(python -c "from sim.tasks import TASKS; print(','.join(t for t in TASKS if t != 'lift_pink_block_slider'))")
-[ -d data/calvin_env ] || python -m sim.demos.collect --env calvin --out data/calvin_env --workers "$WORKERS"
+# summary.json is written last: without it the data set is partial and collect resumes it
+[ -f data/calvin_env/summary.json ] || python -m sim.demos.collect --env calvin --out data/calvin_env --workers "$WORKERS"
 segs=("$@")
 [ ${#segs[@]} -gt 0 ] || segs=(oracle hsv)
 for seg in "${segs[@]}"; do

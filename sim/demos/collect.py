@@ -82,21 +82,56 @@ def units(settings: Settings) -> list[Unit]:
     return out
 
 
+def recorded_settings(out: Path) -> Settings | None:
+    """The settings the data set at ``out`` was (or is being) built with, its instruction set as the
+    digest it was fingerprinted by (None: no manifest of ours there)."""
+    for split in ("training", "validation"):
+        m = Path(out) / split / "manifest.json"
+        if m.is_file():
+            d = dict(json.loads(m.read_text())["settings"])
+            for k in ("train_scenes", "val_scenes", "tasks"):
+                d[k] = tuple(d[k])
+            return Settings(**d)
+    return None
+
+
 def is_complete(out: Path) -> bool | None:
     """Whether the data set at ``out`` holds every recording its settings call for (None: not ours)."""
-    manifests = {split: Path(out) / split / "manifest.json" for split in ("training", "validation")}
-    if not any(m.is_file() for m in manifests.values()):
+    settings = recorded_settings(out)
+    if settings is None:
         return None
     done: dict[str, set[str]] = {}
-    settings = None
-    for split, m in manifests.items():
-        man = json.loads(m.read_text()) if m.is_file() else {"settings": None, "recordings": []}
-        done[split] = {r["key"] for r in man["recordings"]}
-        settings = settings or man["settings"]
-    d = dict(settings)
-    for k in ("train_scenes", "val_scenes", "tasks"):
-        d[k] = tuple(d[k])
-    return all(u.key in done[u.split] for u in units(Settings(**d)))
+    for split in ("training", "validation"):
+        m = Path(out) / split / "manifest.json"
+        done[split] = {r["key"] for r in json.loads(m.read_text())["recordings"]} if m.is_file() else set()
+    return all(u.key in done[u.split] for u in units(settings))
+
+
+def _instructions(path: Path, settings: Settings) -> tuple[dict[str, list[str]], str]:
+    """The phrasings ``settings`` need from the instruction set at ``path``, and the digest that
+    fingerprints them in the data set's settings."""
+    import hashlib
+
+    # extra tasks after the focus task are drawn from every task, so they need every task's phrasings
+    instructions = load_instructions(Path(path), TASKS if settings.extra_tasks else settings.tasks)
+    return instructions, hashlib.sha1(json.dumps(instructions, sort_keys=True).encode()).hexdigest()[:12]
+
+
+def resume(out: str | os.PathLike, workers: int = 1, instructions: str | os.PathLike | None = None) -> dict:
+    """Finish the interrupted build at ``out`` with the settings it was started with (its manifest's), the
+    instruction set being ``instructions`` or else the project's train set. A ValueError says what is
+    missing: no build there, or an instruction set that is not the one it was started with."""
+    settings = recorded_settings(Path(out))
+    if settings is None:
+        raise ValueError(f"{out}: no data set build there to resume")
+    path = Path(instructions) if instructions is not None else default_instructions_path()
+    if path is None or _instructions(path, settings)[1] != settings.instructions:
+        raise ValueError(f"{out} was started with an instruction set of digest {settings.instructions}, not "
+                         f"{path or 'the project train set'}; resume it with python -m sim.demos.collect --out {out} "
+                         "--instructions PATH (the set it was started with) and its other settings")
+    settings = Settings(**{**asdict(settings), "instructions": str(path)})
+    return build(out, settings, workers=workers, command=f"python -m sim.demos.collect --out {out} --workers {workers} "
+                 "(resumed)")
 
 
 def default_instructions_path() -> Path | None:
@@ -444,11 +479,7 @@ def build(out: str | os.PathLike, settings: Settings, *, workers: int = 1, embed
     """Generate (or resume) the data set ``settings`` describe at ``out`` and write its summary.json;
     ``settings.instructions`` is the path of the train instruction set. What ``python -m sim.demos.collect``
     runs; ``policy.eval`` calls it to build the default data set. A ValueError names bad input."""
-    import hashlib
-
-    # extra tasks after the focus task are drawn from every task, so they need every task's phrasings
-    instructions = load_instructions(Path(settings.instructions), TASKS if settings.extra_tasks else settings.tasks)
-    digest = hashlib.sha1(json.dumps(instructions, sort_keys=True).encode()).hexdigest()[:12]
+    instructions, digest = _instructions(Path(settings.instructions), settings)
     settings = Settings(**{**asdict(settings), "instructions": digest})
     out = Path(out)
     if reuse is not None and Path(reuse).resolve() == out.resolve():
