@@ -351,6 +351,8 @@ def test_missing_or_unfinished_data_sets_are_built_first(tmp_path, monkeypatch, 
     out, settings, workers = calls[-1]
     assert out == str(cut) and workers == 1 and settings == collect.recorded_settings(cut)
     assert settings != collect.default_settings() and settings.instructions == str(collect.default_instructions_path())
+    # the summary's command builds those settings again
+    assert collect.parse_args(collect.command_for(cut, settings, 1).split()[3:])[1] == settings
 
 
 def test_failures_of_misrouted_subtasks_count_as_routing():

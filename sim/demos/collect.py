@@ -130,8 +130,17 @@ def resume(out: str | os.PathLike, workers: int = 1, instructions: str | os.Path
                          f"{path or 'the project train set'}; resume it with python -m sim.demos.collect --out {out} "
                          "--instructions PATH (the set it was started with) and its other settings")
     settings = Settings(**{**asdict(settings), "instructions": str(path)})
-    return build(out, settings, workers=workers, command=f"python -m sim.demos.collect --out {out} --workers {workers} "
-                 "(resumed)")
+    return build(out, settings, workers=workers, command=command_for(out, settings, workers))
+
+
+def command_for(out, settings: Settings, workers: int) -> str:
+    """A ``python -m sim.demos.collect`` command line that builds (or resumes) ``settings`` at ``out``."""
+    flags = [f"--out {out}", f"--scenes {','.join(settings.train_scenes)}",
+             f"--val-scenes {','.join(settings.val_scenes)}", f"--tasks {','.join(settings.tasks)}",
+             f"--per-task {settings.per_task}", f"--val-per-task {settings.val_per_task}",
+             f"--extra-tasks {settings.extra_tasks}", f"--seed {settings.seed}", f"--env {settings.env}",
+             f"--instructions {settings.instructions}", f"--workers {workers}"] + (["--depth"] if settings.depth else [])
+    return "python -m sim.demos.collect " + " ".join(flags)
 
 
 def default_instructions_path() -> Path | None:
