@@ -3,7 +3,7 @@
 # scene D, seed 1, search `ours`: neutral 100 per shift, tasks 3 per task on jpeg, motion_blur and
 # noise (the shifts that hurt masks most in results/shifts/masks.json, fixed here). Each
 # segmenter's finished runs are kept (keep.sh) before the next starts, and the report then covers
-# every row.
+# every row after each one.
 #
 #   results/jobs/shift_runs.sh                          # every row, in this order
 #   results/jobs/shift_runs.sh fastsam:weights=sim_rand # one
@@ -22,7 +22,8 @@ for seg in "${segs[@]}"; do
   python -m policy.tools.shift_runs --segmenters "$seg" --tasks-shifts "$TASKS_SHIFTS" --search ours --seed 1 \
     --workers "$WORKERS"
   results/jobs/keep.sh runs/shifts/*
+  # shift_runs' own report covers the row it ran: write the one over every row after each
+  python -m policy.tools.shift_runs --segmenters "$(IFS=,; echo "${ALL[*]}")" --tasks-shifts "$TASKS_SHIFTS" \
+    --search ours --seed 1 --report-only
 done
-python -m policy.tools.shift_runs --segmenters "$(IFS=,; echo "${ALL[*]}")" --tasks-shifts "$TASKS_SHIFTS" \
-  --search ours --seed 1 --report-only
 echo "== $(date -u +%FT%TZ) done: ${segs[*]}"
