@@ -39,8 +39,8 @@ def run_folders(root: Path, env: str) -> list[Path]:
     ``env`` was made in the look-alike)."""
     if not root.is_dir():
         return []
-    return [f for f in sorted(root.iterdir()) if (f / "config.json").is_file()
-            and config(f).get("env", "calvin-like") == env and config(f).get("policy", "search") == "search"]
+    cfgs = {f: config(f) for f in sorted(root.iterdir()) if (f / "config.json").is_file()}
+    return [f for f, c in cfgs.items() if c.get("env", "calvin-like") == env and c.get("policy", "search") == "search"]
 
 
 def base(spec: str) -> str:

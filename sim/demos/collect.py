@@ -82,29 +82,32 @@ def units(settings: Settings) -> list[Unit]:
     return out
 
 
-def recorded_settings(out: Path) -> Settings | None:
+def _manifests(out: Path) -> dict[str, dict]:
+    """The split manifests written so far at ``out`` (a build writes training's first)."""
+    paths = {split: Path(out) / split / "manifest.json" for split in ("training", "validation")}
+    return {split: json.loads(m.read_text()) for split, m in paths.items() if m.is_file()}
+
+
+def recorded_settings(out: Path, manifests: dict[str, dict] | None = None) -> Settings | None:
     """The settings the data set at ``out`` was (or is being) built with, its instruction set as the
     digest it was fingerprinted by (None: no manifest of ours there)."""
-    for split in ("training", "validation"):
-        m = Path(out) / split / "manifest.json"
-        if m.is_file():
-            d = dict(json.loads(m.read_text())["settings"])
-            for k in ("train_scenes", "val_scenes", "tasks"):
-                d[k] = tuple(d[k])
-            return Settings(**d)
-    return None
+    manifests = _manifests(out) if manifests is None else manifests
+    if not manifests:
+        return None
+    d = dict(next(iter(manifests.values()))["settings"])
+    for k in ("train_scenes", "val_scenes", "tasks"):
+        d[k] = tuple(d[k])
+    return Settings(**d)
 
 
 def is_complete(out: Path) -> bool | None:
     """Whether the data set at ``out`` holds every recording its settings call for (None: not ours)."""
-    settings = recorded_settings(out)
+    manifests = _manifests(out)
+    settings = recorded_settings(out, manifests)
     if settings is None:
         return None
-    done: dict[str, set[str]] = {}
-    for split in ("training", "validation"):
-        m = Path(out) / split / "manifest.json"
-        done[split] = {r["key"] for r in json.loads(m.read_text())["recordings"]} if m.is_file() else set()
-    return all(u.key in done[u.split] for u in units(settings))
+    done = {split: {r["key"] for r in m["recordings"]} for split, m in manifests.items()}
+    return all(u.key in done.get(u.split, ()) for u in units(settings))
 
 
 def _instructions(path: Path, settings: Settings) -> tuple[dict[str, list[str]], str]:
@@ -472,12 +475,9 @@ def _write_summary(out: Path, summary: dict, workers: int, command: str) -> None
     path = out / "summary.json"
     old = json.loads(path.read_text()) if path.is_file() else {"seconds": 0.0}
     frames = windows = 0
-    for split in ("training", "validation"):
-        m = out / split / "manifest.json"
-        if m.is_file():
-            man = json.loads(m.read_text())
-            frames += int(man["next_frame"])
-            windows += sum(len(r["windows"]) for r in man["recordings"])
+    for man in _manifests(out).values():
+        frames += int(man["next_frame"])
+        windows += sum(len(r["windows"]) for r in man["recordings"])
     size = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
     atomic_write_text(path, json.dumps({"command": command.strip(), "workers": workers, "frames": frames, "windows": windows,
                                         "bytes": size, "seconds": old["seconds"] + summary["seconds"]}, indent=1) + "\n")
