@@ -5,6 +5,8 @@ object of interest (the task's object; for tasks that name no block, the block t
 moved, read off the recorded scene_obs: offline labelling of one's own demonstrations, not live
 privileged state). Every frame of the window is segmented in both views with that object's query
 and stored bit-packed, together with the frame's recorded actions, relative actions and robot_obs.
+A segmenter that reads ground-truth part ids (the oracle) takes them from the frames when the data
+set stored them (``collect --segmentation``) and otherwise renders each frame's state again.
 
 The index is cached under ``$SEARCH_POLICY_CACHE/index/<key>`` where the key hashes the split's
 identity (its manifest, which holds a digest of each recording's frames, or a real CALVIN
@@ -102,15 +104,21 @@ def window_block(task: str, scene_obs: np.ndarray) -> str | None:
 # ----------------------------------------------------------------------------------------- build
 def _segment_window(split, segmenter, window, seg_world) -> dict[str, np.ndarray | str | None]:
     from segmenters.base import Query
+    from sim.dataset import SEG_KEYS
     from sim.tasks import BLOCK_FREE_TASKS, primary_object
 
-    frames = [split.frame(i, KEYS) for i in range(window.start, window.end + 1)]
-    stack = {k: np.stack([f[k] for f in frames]) for k in KEYS}
+    wants_seg = "seg" in segmenter.requirements.inputs
+    stored = wants_seg and stored_segmentation(split)
+    keys = KEYS + (SEG_KEYS if stored else ())
+    frames = [split.frame(i, keys) for i in range(window.start, window.end + 1)]
+    stack = {k: np.stack([f[k] for f in frames]) for k in keys}
     block = window_block(window.task, stack["scene_obs"])
     obj = primary_object(window.task, f"{block}_block" if window.task in BLOCK_FREE_TASKS else None)
     query = Query(obj, window.instruction, window.task)
     extras: dict[str, dict] = {"static": {}, "gripper": {}}
-    if "seg" in segmenter.requirements.inputs:
+    if stored:  # recorded with the frames (collect --segmentation)
+        extras = {v: {"seg": stack[f"seg_{v}"]} for v in ("static", "gripper")}
+    elif wants_seg:  # rendered again from each frame's state
         segs = {"static": [], "gripper": []}
         for ro, so in zip(stack["robot_obs"], stack["scene_obs"]):
             seg_world.set_state(ro, so)
@@ -125,6 +133,15 @@ def _segment_window(split, segmenter, window, seg_world) -> dict[str, np.ndarray
     for k in ("actions", "rel_actions", "robot_obs"):
         out[k] = stack[k].astype(np.float64)
     return out
+
+
+def stored_segmentation(split) -> bool:
+    """Whether a split's frames hold their ground-truth part ids (a data set built with
+    ``collect --segmentation``, by its manifest's settings; CALVIN's own data never does)."""
+    path = split.dir / "manifest.json"
+    if not path.is_file():
+        return False
+    return bool(json.loads(path.read_text()).get("settings", {}).get("segmentation"))
 
 
 def _seg_world(env: str, scene: str):
@@ -166,7 +183,7 @@ def _build_chunk(args) -> int:
     parts = []
     for w in windows:
         seg_world = None
-        if "seg" in segmenter.requirements.inputs:
+        if "seg" in segmenter.requirements.inputs and not stored_segmentation(split):
             scene = scene_of[w.start]
             seg_world = worlds.get(scene) or worlds.setdefault(scene, _seg_world(env, scene))
         parts.append(_segment_window(split, segmenter, w, seg_world))

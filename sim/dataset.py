@@ -24,6 +24,7 @@ from sim.cache import atomic_write_bytes, atomic_write_text
 
 FRAME_KEYS = ("actions", "rel_actions", "robot_obs", "scene_obs", "rgb_static", "rgb_gripper")
 DEPTH_KEYS = ("depth_static", "depth_gripper")
+SEG_KEYS = ("seg_static", "seg_gripper")  # optional (collect --segmentation): ground-truth part ids
 SPLITS = ("training", "validation")
 MANIFEST = "manifest.json"
 REL_POS_CLIP, REL_ORN_CLIP = 0.02, 0.05
@@ -73,6 +74,8 @@ def frame_arrays(frames, i: int) -> dict[str, np.ndarray]:
     }
     if f.depth_static is not None:
         out["depth_static"], out["depth_gripper"] = f.depth_static, f.depth_gripper
+    if getattr(f, "seg_static", None) is not None:
+        out["seg_static"], out["seg_gripper"] = f.seg_static, f.seg_gripper
     return out
 
 

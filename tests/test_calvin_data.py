@@ -92,3 +92,33 @@ def test_demonstration_frames_of_a_calvin_data_set_are_rerendered_in_calvin_env(
     # (the fingers and the lamps are set from the stored vectors, so a few pixels may differ)
     diff = min(np.abs(rs.rgb_static[0].astype(int) - im).mean() for im in stored)
     assert diff < 2.0, diff
+
+
+def test_a_calvin_data_set_can_store_its_part_ids_for_the_oracle_index(calvin_data, tmp_path):
+    """--segmentation in calvin_env: the same recording (the tiny set's turn_on_led in A, same seed),
+    its part ids stored; the oracle's index read from them agrees with the one rendered again."""
+    from policy.index import build_index
+    from sim.dataset import CalvinSplit
+    from sim.demos.collect import main
+
+    out = tmp_path / "seg"
+    assert main(["--env", "calvin", "--out", str(out), "--preset", "tiny", "--tasks", "turn_on_led", "--val-per-task",
+                 "0", "--workers", "1", "--no-embed", "--segmentation"]) == 0
+    a, b = CalvinSplit(calvin_data / "training"), CalvinSplit(out / "training")
+    (wa,) = a.windows_for("turn_on_led")
+    (wb,) = b.windows_for("turn_on_led")
+    assert wa.end - wa.start == wb.end - wb.start
+    for i in (0, wb.end - wb.start):
+        fa, fb = a.frame(wa.start + i), b.frame(wb.start + i)
+        np.testing.assert_array_equal(fa["rgb_static"], fb["rgb_static"])  # segmentation changes no picture
+        assert fb["seg_static"].shape == (200, 200) and fb["seg_gripper"].shape == (84, 84)
+    rendered = build_index(calvin_data, "oracle", tasks=["turn_on_led"], workers=1, cache=tmp_path / "i", quiet=True)
+    stored = build_index(out, "oracle", workers=1, cache=tmp_path / "i", quiet=True)
+    (ra,) = [w for w in rendered.windows if w.task == "turn_on_led"]
+    (sa,) = [w for w in stored.windows if w.task == "turn_on_led"]
+    for view in ("static", "gripper"):
+        x = np.load(rendered.folder / f"{view}_bits.npy")[ra.row:ra.row + ra.length]
+        y = np.load(stored.folder / f"{view}_bits.npy")[sa.row:sa.row + sa.length]
+        inter = np.unpackbits((x & y).view(np.uint8)).sum()
+        union = np.unpackbits((x | y).view(np.uint8)).sum()
+        assert union > 0 and inter / union > 0.95, (view, inter / union)

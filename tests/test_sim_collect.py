@@ -331,3 +331,31 @@ def test_cli_task_subset_with_extra_tasks_has_phrasings_for_them(tmp_path, monke
     assert collect.main(["--out", str(tmp_path / "y"), "--tasks", "turn_on_led", "--extra-tasks", "0",
                          "--no-embed"]) == 0
     assert set(seen) == {"turn_on_led"}
+
+
+def test_segmentation_is_stored_beside_the_same_frames_and_feeds_the_oracle_index(tmp_path, instructions):
+    """collect --segmentation stores each frame's part ids without changing the recording, and the
+    oracle's index read from them equals the one rendered again from the stored states."""
+    from policy.index import build_index, stored_segmentation
+
+    plain, with_seg = tmp_path / "plain", tmp_path / "seg"
+    collect.collect(plain, _settings(tasks=("open_drawer",), val_per_task=0), workers=1, instructions=instructions,
+                    embed=False)
+    collect.collect(with_seg, _settings(tasks=("open_drawer",), val_per_task=0, segmentation=True), workers=1,
+                    instructions=instructions, embed=False)
+    a, b = CalvinSplit(plain / "training"), CalvinSplit(with_seg / "training")
+    assert not stored_segmentation(a) and stored_segmentation(b) and len(a) == len(b) > 0
+    assert "segmentation" not in json.loads((plain / "training" / "manifest.json").read_text())["settings"]
+    for i in range(len(a)):
+        fa, fb = a.frame(i), b.frame(i)
+        assert set(fb) - set(fa) == {"seg_static", "seg_gripper"}
+        for k in fa:
+            np.testing.assert_array_equal(fa[k], fb[k])
+    ia = build_index(plain, "oracle", workers=1, cache=tmp_path / "index", quiet=True)
+    ib = build_index(with_seg, "oracle", workers=1, cache=tmp_path / "index", quiet=True)
+    assert ia.folder != ib.folder
+    for k in ("static_bits", "gripper_bits"):
+        bits = np.load(ib.folder / f"{k}.npy")
+        assert bits.any()
+        np.testing.assert_array_equal(np.load(ia.folder / f"{k}.npy"), bits)
+    assert "--segmentation" in collect.command_for(with_seg, collect.recorded_settings(with_seg), 1)

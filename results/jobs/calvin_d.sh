@@ -5,7 +5,9 @@
 # oracle, then hsv with thresholds fitted on calvin_env's A-C frames.
 #
 #   pip install -e ".[calvin]" && pip install --no-deps -e ../shared/third_party/calvin_env
-#   python -m sim.demos.collect --env calvin --out data/calvin_env     # built first when missing
+#   python -m sim.demos.collect --env calvin --out data/calvin_env --segmentation  # built first when missing
+#     (--segmentation stores each frame's part ids: the oracle's index reads them instead of rendering
+#     every frame again in calvin_env, which took about 6 minutes per task on one core)
 #   results/jobs/calvin_d.sh                   # both segmenters
 #   results/jobs/calvin_d.sh oracle            # one
 #
@@ -16,7 +18,7 @@ cd "$(dirname "$0")/../.."
 WORKERS=${WORKERS:-2}
 TASKS=$(python -c "from sim.tasks import TASKS; print(','.join(t for t in TASKS if t != 'lift_pink_block_slider'))")
 # summary.json is written last: without it the data set is partial and collect resumes it
-[ -f data/calvin_env/summary.json ] || python -m sim.demos.collect --env calvin --out data/calvin_env --workers "$WORKERS"
+[ -f data/calvin_env/summary.json ] || python -m sim.demos.collect --env calvin --out data/calvin_env --segmentation --workers "$WORKERS"
 segs=("$@")
 [ ${#segs[@]} -gt 0 ] || segs=(oracle hsv)
 for seg in "${segs[@]}"; do

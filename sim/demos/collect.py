@@ -50,12 +50,15 @@ class Settings:
     depth: bool = False
     instructions: str = field(default="", compare=False)  # fingerprinted separately
     env: str = "calvin-like"  # or "calvin": recorded in calvin_env's own scenes (sim.demos.calvin_world)
+    segmentation: bool = False  # also store each frame's ground-truth part ids (seg_static, seg_gripper)
 
     def as_dict(self) -> dict:
         d = asdict(self)
         d["train_scenes"], d["val_scenes"], d["tasks"] = list(self.train_scenes), list(self.val_scenes), list(self.tasks)
         if d["env"] == "calvin-like":  # the look-alike's data sets keep the identity they had before calvin_env came
             del d["env"]
+        if not d["segmentation"]:  # and every data set the one it had before --segmentation came
+            del d["segmentation"]
         return d
 
 
@@ -142,7 +145,8 @@ def command_for(out, settings: Settings, workers: int) -> str:
              f"--val-scenes {','.join(settings.val_scenes)}", f"--tasks {','.join(settings.tasks)}",
              f"--per-task {settings.per_task}", f"--val-per-task {settings.val_per_task}",
              f"--extra-tasks {settings.extra_tasks}", f"--seed {settings.seed}", f"--env {settings.env}",
-             f"--instructions {settings.instructions}", f"--workers {workers}"] + (["--depth"] if settings.depth else [])
+             f"--instructions {settings.instructions}", f"--workers {workers}"] + (["--depth"] if settings.depth else []) \
+        + (["--segmentation"] if settings.segmentation else [])
     return "python -m sim.demos.collect " + " ".join(flags)
 
 
@@ -178,7 +182,7 @@ def _seed(settings: Settings, unit: Unit) -> np.random.SeedSequence:
                                    0 if unit.split == "training" else 1])
 
 
-def _world(env: str, scene: str):
+def _world(env: str, scene: str, segmentation: bool = False):
     """A fresh world for one recording (a used one does not step exactly like a new one)."""
     if env == "calvin":
         from sim.demos.calvin_world import CalvinWorld
@@ -186,7 +190,7 @@ def _world(env: str, scene: str):
         old = _WORLDS.pop(("calvin", scene), None)
         if old is not None:
             old.close()
-        world = _WORLDS[("calvin", scene)] = CalvinWorld(scene)
+        world = _WORLDS[("calvin", scene)] = CalvinWorld(scene, segmentation=segmentation)
         return world
     from sim.world import DeskWorld
 
@@ -207,11 +211,11 @@ def run_unit(args) -> dict:
     from sim.dataset import frame_arrays, frame_file_bytes, frames_digest, write_frame
     from sim.demos.play import record_session
 
-    world = _world(settings.env, unit.scene)
+    world = _world(settings.env, unit.scene, settings.segmentation)
     rng = np.random.default_rng(_seed(settings, unit))
     t0 = time.perf_counter()
     rec = record_session(world, rng, unit.focus, extra_tasks=settings.extra_tasks if unit.split == "training" else 0,
-                         render=True, depth=settings.depth)
+                         render=True, depth=settings.depth, segmentation=settings.segmentation)
     frame_bytes = None
     digest = frames_digest(frame_arrays(rec.frames, i) for i in range(len(rec.frames)))
     if staging is None:
@@ -404,6 +408,9 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--address", help="Ray cluster address (with --executor ray; default: start a local Ray)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--depth", action="store_true", help="also store depth images")
+    ap.add_argument("--segmentation", action="store_true", help="also store each frame's ground-truth part ids "
+                    "(seg_static, seg_gripper): the oracle's mask index reads them instead of rendering every frame "
+                    "again (CALVIN's own data has none; extra keys in CALVIN's layout, which its readers skip)")
     ap.add_argument("--env", default="calvin-like", help="calvin-like (our look-alike, default) or calvin (calvin_env's "
                     "own scenes A-D, optional: see sim.calvin; CALVIN's camera sizes and scene names)")
     ap.add_argument("--instructions", help="train instruction set (JSON task -> phrasings; default: lang/data/train.json)")
@@ -464,7 +471,8 @@ def parse_args(argv=None) -> tuple[argparse.Namespace, Settings]:
     path = Path(args.instructions) if args.instructions else default_instructions_path()
     if path is None:
         ap.error("no instruction set found (lang/data/train.json); give --instructions PATH")
-    settings = Settings(seed=args.seed, depth=args.depth, instructions=str(path), env=args.env, **p)
+    settings = Settings(seed=args.seed, depth=args.depth, segmentation=args.segmentation, instructions=str(path),
+                        env=args.env, **p)
     return args, settings
 
 

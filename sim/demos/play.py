@@ -37,6 +37,8 @@ class Frame:
     rgb_gripper: np.ndarray | None = None
     depth_static: np.ndarray | None = None
     depth_gripper: np.ndarray | None = None
+    seg_static: np.ndarray | None = None  # ground-truth part ids (sim.parts), from the same render
+    seg_gripper: np.ndarray | None = None
 
 
 @dataclass
@@ -57,19 +59,21 @@ class Recording:
 class Recorder:
     """Captures a frame before every action (and one at the end), optionally with images."""
 
-    def __init__(self, world: DeskWorld, render: bool = True, depth: bool = False) -> None:
-        self.world, self.render, self.depth = world, render, depth
+    def __init__(self, world: DeskWorld, render: bool = True, depth: bool = False, segmentation: bool = False) -> None:
+        self.world, self.render, self.depth, self.segmentation = world, render, depth, segmentation
         self.frames: list[Frame] = []
 
     def capture(self, gripper_action: float) -> None:
         w = self.world
         f = Frame(w.robot_obs(), w.scene_obs(), float(gripper_action))
         if self.render:
-            st = w.render_static(depth=self.depth)
-            gr = w.render_gripper(depth=self.depth)
+            st = w.render_static(depth=self.depth, segmentation=self.segmentation)
+            gr = w.render_gripper(depth=self.depth, segmentation=self.segmentation)
             f.rgb_static, f.rgb_gripper = st["rgb"], gr["rgb"]
             if self.depth:
                 f.depth_static, f.depth_gripper = st["depth"], gr["depth"]
+            if self.segmentation:
+                f.seg_static, f.seg_gripper = st["seg"], gr["seg"]
         self.frames.append(f)
 
 
@@ -202,7 +206,7 @@ def random_feasible_task(world: DeskWorld, rng: np.random.Generator) -> str | No
 
 
 def record_session(world: DeskWorld, rng: np.random.Generator, focus: str, extra_tasks: int = 1,
-                   render: bool = True, depth: bool = False) -> Recording:
+                   render: bool = True, depth: bool = False, segmentation: bool = False) -> Recording:
     """One continuous recording built around ``focus``: a start state drawn so the focus can be
     reached, the tasks that lead into it (a lift before a place), the focus, then ``extra_tasks``
     random feasible tasks. It stops at the first failed task and keeps the frames up to the end of
@@ -211,7 +215,7 @@ def record_session(world: DeskWorld, rng: np.random.Generator, focus: str, extra
     if not start_for(focus, world, rng):
         rec.attempts.append((focus, False, f"no start state in {START_TRIES} draws"))
         return rec
-    recorder = Recorder(world, render=render, depth=depth)
+    recorder = Recorder(world, render=render, depth=depth, segmentation=segmentation)
     queue: list[str] = [*LEAD_INS.get(focus, ()), focus]
     keep, extras = 0, 0
     while True:
