@@ -134,3 +134,31 @@ def test_columns_are_titled_like_table_rows():
     from policy.tools.shift_runs import header
 
     assert header("hsv") == "hsv" and header("grounded:weights=sim_rand") == "grounded [weights=sim_rand]"
+
+
+def test_runs_made_on_other_data_are_refused_before_anything_is_paired(tiny, tmp_path, capsys):
+    """Episodes are paired by id across runs: a run folder made on another build of the data set (its
+    data_identity differs) would pair other demonstrations' episodes, so shift_runs refuses it."""
+    from policy.run_config import data_identity
+    from policy.tools import shift_runs
+
+    root, _ = tiny
+    runs = tmp_path / "runs"
+
+    def write(seg, shift, manifest):
+        path = shift_runs.folder(runs, seg, "neutral", shift)
+        path.mkdir(parents=True)
+        (path / "episodes.jsonl").write_text(json.dumps({"id": 0, "success": True}) + "\n")
+        (path / "config.json").write_text(json.dumps({"data_identity": {"training": {"manifest": manifest}}}))
+
+    here = data_identity(root)["training"]["manifest"]
+    write("hsv", "clean", here)
+    write("grounded", "clean", "0123456789abcdef")  # another build
+    argv = ["--segmenters", "hsv,grounded", "--protocols", "neutral", "--shifts", "noise", "--tasks-shifts", "noise",
+            "--layouts", "none", "--data", str(root), "--runs", str(runs), "--out", str(tmp_path / "s.md")]
+    assert shift_runs.main(argv) == 2
+    err = capsys.readouterr().err
+    assert "grounded-neutral-clean (01234567)" in err and "made on other data" in err
+    assert not shift_runs.folder(runs, "hsv", "neutral", "noise").exists()  # nothing ran
+    assert shift_runs.main([*argv, "--report-only"]) == 2 and not (tmp_path / "s.md").exists()
+    assert shift_runs.other_data([shift_runs.folder(runs, "hsv", "neutral", "clean")]) == []

@@ -206,6 +206,26 @@ def _outcomes(path: Path) -> dict[int, bool]:
     return {r["id"]: bool(r["success"]) for r in read_fold(path)}
 
 
+def other_data(folders, reference: dict | None = None) -> list[tuple[Path, str]]:
+    """The run folders (of those that exist) made on other data than ``reference`` (a data_identity;
+    None: the first folder's), as (folder, its training manifest), so that no pairing in the report
+    joins episodes of two data sets: the same episode ids then start from other demonstrations."""
+    from policy.run_config import same_data
+
+    out = []
+    for f in folders:
+        cfg_path = Path(f) / "config.json"
+        if not cfg_path.is_file():
+            continue
+        cfg = json.loads(cfg_path.read_text())
+        if reference is None:
+            reference = cfg.get("data_identity")
+            continue
+        if same_data(cfg, {"data_identity": reference}) is False:
+            out.append((Path(f), str(cfg["data_identity"].get("training", {}).get("manifest", "?"))[:8]))
+    return out
+
+
 def versus(runs: Path, segmenters, protocols: dict[str, list[str]], reference: str, layouts=()) -> list[dict]:
     """Each segmenter against ``reference`` on the same episodes, per protocol and shift (clean too):
     the difference in success and the exact McNemar test, Holm-corrected over the shifts of one
@@ -386,6 +406,25 @@ def main(argv=None) -> int:
         ap.error(f"--layouts: {e}")
     command = "python -m policy.tools.shift_runs " + shlex.join(sys.argv[1:] if argv is None else list(argv))
     runs, out = Path(args.runs), Path(args.out)
+    every = [folder(runs, seg, protocol, shift) for seg, protocol, shift in
+             plan(list(dict.fromkeys([*segmenters, args.versus])), shifts, tasks_shifts, protocols)]
+    every += [layout_folder(runs, seg, lay) for seg in layout_segs for lay in layouts]
+    if args.report_only:
+        mixed = other_data(every)
+    else:
+        from policy.run_config import data_identity
+
+        try:
+            mixed = other_data(every, data_identity(args.data))
+        except FileNotFoundError as e:
+            ap.error(f"--data {args.data!r}: {e}")
+    if mixed:
+        shown = ", ".join(f"{f} ({m})" for f, m in mixed[:4]) + (f" and {len(mixed) - 4} more" if len(mixed) > 4 else "")
+        print(f"shift_runs: runs under {runs} were made on other data than "
+              f"{'the first run' if args.report_only else args.data}: {shown}; a shift's episodes are paired by id "
+              "with clean and with --versus, which needs one data set: give the --data they were made on, or "
+              "another --runs", file=sys.stderr)
+        return 2
 
     def write() -> None:
         from sim.cache import atomic_write_text, insert_between_markers
