@@ -74,7 +74,7 @@ def frame_arrays(frames, i: int) -> dict[str, np.ndarray]:
     }
     if f.depth_static is not None:
         out["depth_static"], out["depth_gripper"] = f.depth_static, f.depth_gripper
-    if getattr(f, "seg_static", None) is not None:
+    if f.seg_static is not None:
         out["seg_static"], out["seg_gripper"] = f.seg_static, f.seg_gripper
     return out
 
