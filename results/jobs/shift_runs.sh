@@ -9,10 +9,13 @@
 #   results/jobs/shift_runs.sh fastsam:weights=sim_rand # one
 #
 # Resumable: rerun it (a kept run resumes on the same data build; restore.sh puts them back).
+# RUNS (default runs/shifts) and OUT (default results/shifts.md) name the run folders and the report:
+# shift_runs refuses runs made on another data build, so a new build gets folders of its own, e.g.
+#   RUNS=runs/shifts_e5d0140a OUT=results/shifts_e5d0140a.md results/jobs/shift_runs.sh
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 . .venv/bin/activate
-WORKERS=${WORKERS:-2}
+WORKERS=${WORKERS:-2} RUNS=${RUNS:-runs/shifts} OUT=${OUT:-results/shifts.md}
 ALL=(hsv oracle grounded grounded:weights=sim_rand fastsam fastsam:weights=sim_rand)
 TASKS_SHIFTS=jpeg,motion_blur,noise
 segs=("$@")
@@ -20,10 +23,10 @@ segs=("$@")
 for seg in "${segs[@]}"; do
   echo "== $(date -u +%FT%TZ) shift runs: $seg"
   python -m policy.tools.shift_runs --segmenters "$seg" --tasks-shifts "$TASKS_SHIFTS" --search ours --seed 1 \
-    --workers "$WORKERS"
-  results/jobs/keep.sh runs/shifts/*
+    --workers "$WORKERS" --runs "$RUNS" --out "$OUT"
+  results/jobs/keep.sh "$RUNS"/*
   # shift_runs' own report covers the row it ran: write the one over every row after each
   python -m policy.tools.shift_runs --segmenters "$(IFS=,; echo "${ALL[*]}")" --tasks-shifts "$TASKS_SHIFTS" \
-    --search ours --seed 1 --report-only
+    --search ours --seed 1 --runs "$RUNS" --out "$OUT" --report-only
 done
 echo "== $(date -u +%FT%TZ) done: ${segs[*]}"
