@@ -50,6 +50,10 @@ def test_runs_per_size_write_success_and_costs(tiny, tmp_path, monkeypatch):
     c = size["costs"]["hsv"]
     assert c["searches"] >= 1 and c["search_ms_p50"] > 0 and c["index_disk_mb"] > 0 and c["build"]["seconds"] >= 0
     assert "| hsv-ours | tasks |" in out.read_text() and out.with_suffix(".png").is_file()
+    from policy.run_config import data_identity
+
+    build = data_identity(root, ("training",))["training"]["manifest"][:8]
+    assert size["build"] == build and f"windows, build {build})" in out.read_text()  # which data each size read
     # a report of what has run builds no index: oracle has not run, so its costs wait
     import policy.index
 

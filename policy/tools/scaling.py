@@ -175,7 +175,10 @@ def collect_results(args, sizes) -> dict:
         data = data_folder(k, args.base)
         if not (data / "training").is_dir():
             continue
-        entry = {"data": str(data), "windows": windows_of(data), "runs": {}, "costs": {}}
+        from policy.run_config import data_identity
+
+        build = data_identity(data, ("training",))["training"].get("manifest", "")[:8]
+        entry = {"data": str(data), "build": build, "windows": windows_of(data), "runs": {}, "costs": {}}
         for _, who, protocol, argv in [j for j in jobs(args, [k])]:
             rows = read_fold(Path(argv[argv.index("--out") + 1]))
             n, s = len(rows), sum(bool(r["success"]) for r in rows)
@@ -200,7 +203,9 @@ def markdown(res: dict, args, command: str) -> str:
     L = ["# Scaling with data", "", f"Made by `{command}`. Scene D, seed {args.seed}; tasks {args.tasks_per} per task, "
          f"neutral {args.neutral}. Data set size k: `sim.demos.collect --per-task {PER_TASK_1X}k`, nested (1x's "
          "recordings are in 2x), the same scene-D start states in every size.", "",
-         "| policy | protocol | " + " | ".join(f"{k}x ({res['sizes'][k]['windows']} windows)" for k in sizes) + " |",
+         "| policy | protocol | " + " | ".join(f"{k}x ({res['sizes'][k]['windows']} windows"
+                                              + (f", build {res['sizes'][k]['build']})" if res['sizes'][k].get('build')
+                                                 else ")") for k in sizes) + " |",
          "|---|---|" + "---|" * len(sizes)]
     for w in who:
         for protocol in ("tasks", "neutral"):
