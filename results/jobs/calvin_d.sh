@@ -7,7 +7,8 @@
 #   pip install -e ".[calvin]" && pip install --no-deps -e ../shared/third_party/calvin_env
 #   python -m sim.demos.collect --env calvin --out data/calvin_env --segmentation  # built first when missing
 #     (--segmentation stores each frame's part ids: the oracle's index reads them instead of rendering
-#     every frame again in calvin_env, which took about 6 minutes per task on one core)
+#     every frame again in calvin_env: 408 windows in 82 s on 2 workers, against about 6 min per task
+#     on one core when rendered again)
 #   results/jobs/calvin_d.sh                   # both segmenters
 #   results/jobs/calvin_d.sh oracle            # one
 #
