@@ -138,7 +138,12 @@ def _segment_window(split, segmenter, window, seg_world) -> dict[str, np.ndarray
 def stored_segmentation(split) -> bool:
     """Whether a split's frames hold their ground-truth part ids (a data set built with
     ``collect --segmentation``, by its manifest's settings; CALVIN's own data never does)."""
-    path = split.dir / "manifest.json"
+    return _stored_segmentation(str(split.dir))
+
+
+@functools.lru_cache(maxsize=4)
+def _stored_segmentation(split_dir: str) -> bool:  # read once per split, not once per window
+    path = Path(split_dir) / "manifest.json"
     if not path.is_file():
         return False
     return bool(json.loads(path.read_text()).get("settings", {}).get("segmentation"))
