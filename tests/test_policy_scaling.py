@@ -103,3 +103,40 @@ def test_the_learned_baseline_reuses_the_shipped_weights_only_on_their_own_build
     scaling.train_lcbc(1, args)
     (cmd,) = calls
     assert cmd[cmd.index("--config") + 1] == "mixtures=5,channels=8-16" and cmd[cmd.index("--data") + 1] == str(root)
+
+
+def test_the_gap_between_presets_is_paired_per_size_and_worded_only_when_complete():
+    from policy.tools.scaling import gap_words, preset_gaps
+
+    n = 60
+    ids = range(n)
+    # ours wins 45 of 60 at every size; paper 15 at 1x, 30 at 2x, 44 at 4x (nested: its wins only grow)
+    ours = {i: i < 45 for i in ids}
+    paper = {k: {i: i < w for i in ids} for k, w in ((1, 15), (2, 30), (4, 44))}
+    out = {}
+    for k in (1, 2, 4):
+        out[(k, "hsv-ours", "tasks")] = ours
+        out[(k, "hsv-paper", "tasks")] = paper[k]
+    (g,) = preset_gaps(out, [1, 2, 4], ["hsv"], ["ours", "paper"], {"tasks": n})
+    assert [r["size"] for r in g["sizes"]] == [1, 2, 4] and all(r["paired"] == n for r in g["sizes"])
+    assert g["sizes"][0]["gap"] == pytest.approx(30 / n) and g["sizes"][0]["ci95"][0] > 0
+    assert g["sizes"][0]["p_holm"] >= g["sizes"][0]["p"]
+    assert g["verdict"] == "closes" and g["sizes"][-1]["ci95"][0] <= 0
+    assert g["own_change"] == {"from": 1, "to": 4, "paired": n, "diff": 29 / n, "p": g["own_change"]["p"]}
+    words = gap_words(g)
+    assert "closes the gap" in words and "+50.0 points at 1x" in words and "25.0 % at 1x to 73.3 % at 4x" in words
+    # a gap that shrinks but stays measurable narrows; one that does not shrink does not close
+    out[(4, "hsv-paper", "tasks")] = paper[2]
+    assert preset_gaps(out, [1, 2, 4], ["hsv"], ["ours", "paper"], {"tasks": n})[0]["verdict"] == "narrows"
+    for k in (2, 4):
+        out[(k, "hsv-paper", "tasks")] = paper[1]
+    assert preset_gaps(out, [1, 2, 4], ["hsv"], ["ours", "paper"], {"tasks": n})[0]["verdict"] == "does not close"
+    out[(1, "hsv-paper", "tasks")] = ours  # no gap at 1x
+    assert preset_gaps(out, [1, 2, 4], ["hsv"], ["ours", "paper"], {"tasks": n})[0]["verdict"] == "no gap"
+    # a run short of its planned episodes (or a size missing) gives the figures so far and no verdict
+    out[(4, "hsv-paper", "tasks")] = {i: False for i in range(10)}
+    (g,) = preset_gaps(out, [1, 2, 4], ["hsv"], ["ours", "paper"], {"tasks": n})
+    assert "verdict" not in g and g["sizes"][-1]["paired"] == 10
+    assert "runs incomplete, no verdict yet; gap so far" in gap_words(g)
+    (g,) = preset_gaps({}, [1, 2], ["hsv"], ["ours", "paper"], {"tasks": n})
+    assert g["sizes"] == [] and gap_words(g).endswith("no verdict yet.")

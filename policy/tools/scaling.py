@@ -172,6 +172,7 @@ def collect_results(args, sizes) -> dict:
     from policy.validate import read_fold
 
     out: dict = {"sizes": {}}
+    outcomes: dict[tuple[int, str, str], dict[int, bool]] = {}
     for k in sizes:
         data = data_folder(k, args.base)
         if not (data / "training").is_dir():
@@ -183,6 +184,7 @@ def collect_results(args, sizes) -> dict:
             n, s = len(rows), sum(bool(r["success"]) for r in rows)
             entry["runs"].setdefault(who, {})[protocol] = {"episodes": n, "successes": s, "rate": s / n if n else None,
                                                            "ci95": list(wilson(s, n))}
+            outcomes[(k, who, protocol)] = {int(r["id"]): bool(r["success"]) for r in rows}
         for seg in args.segmenters:
             ran = any(r["episodes"] for preset in args.presets for r in entry["runs"].get(f"{seg}-{preset}", {}).values())
             if not ran:  # its runs build its index: a report of what has run builds none
@@ -193,7 +195,98 @@ def collect_results(args, sizes) -> dict:
             except (ValueError, FileNotFoundError) as e:
                 entry["costs"][seg] = {"error": str(e)}
         out["sizes"][str(k)] = entry
+    planned = {"tasks": args.tasks_per * (len(args.tasks.split(",")) if args.tasks else n_tasks()),
+               "neutral": args.neutral}
+    out["gaps"] = preset_gaps(outcomes, [k for k in sizes if str(k) in out["sizes"]], args.segmenters, args.presets,
+                              {p: planned[p] for p in args.protocols})
     return out
+
+
+def n_tasks() -> int:
+    """The tasks protocol's task count."""
+    from sim.tasks import TASKS
+
+    return len(TASKS)
+
+
+def preset_gaps(outcomes: dict[tuple[int, str, str], dict[int, bool]], sizes: list[int], segmenters: list[str],
+                presets: list[str], planned: dict[str, int]) -> list[dict]:
+    """For each segmenter, protocol and preset after the first (the validated one), the gap to the first
+    preset at every size on the same episodes (ids; every size runs the same scene-D episodes): the
+    difference in success (first - other), its paired bootstrap 95 % interval and an exact McNemar p
+    (Holm over the sizes); and the other preset's own change from the smallest to the largest size,
+    paired too. ``verdict``, in plain words, is written only when every run is complete (``planned``
+    episodes per protocol): "closes" when the gap's interval at the largest size reaches 0 or below,
+    "narrows" when the gap is smaller there than at the smallest size but its interval is above 0,
+    "does not close" otherwise; "no gap" when there was none to close at the smallest size."""
+    from policy.stats import adjust, mcnemar, paired_bootstrap
+
+    out = []
+    ref = presets[0]
+    for seg in segmenters:
+        for other in presets[1:]:
+            for protocol, n in planned.items():
+                a_of = lambda k: outcomes.get((k, f"{seg}-{ref}", protocol), {})  # noqa: E731
+                b_of = lambda k: outcomes.get((k, f"{seg}-{other}", protocol), {})  # noqa: E731
+                rows = []
+                for k in sizes:
+                    a, b = a_of(k), b_of(k)
+                    ids = sorted(set(a) & set(b))
+                    if not ids:
+                        continue
+                    bs = paired_bootstrap([a[i] for i in ids], [b[i] for i in ids])
+                    m = mcnemar([a[i] for i in ids], [b[i] for i in ids])
+                    rows.append({"size": k, "paired": len(ids), "ref": sum(a[i] for i in ids) / len(ids),
+                                 "other": sum(b[i] for i in ids) / len(ids), "gap": bs["diff"], "ci95": bs["ci95"],
+                                 "p": m["p"]})
+                for r, q in zip(rows, adjust([r["p"] for r in rows])):
+                    r["p_holm"] = q
+                g = {"segmenter": seg, "ref": ref, "other": other, "protocol": protocol, "sizes": rows}
+                complete = len(rows) == len(sizes) >= 2 and all(
+                    len(a_of(k)) == n and len(b_of(k)) == n for k in sizes)
+                if complete:
+                    first, last = rows[0], rows[-1]
+                    lo, hi = first["ci95"]
+                    b0, b1 = b_of(first["size"]), b_of(last["size"])
+                    ids = sorted(set(b0) & set(b1))
+                    own = mcnemar([b0[i] for i in ids], [b1[i] for i in ids])
+                    g["own_change"] = {"from": first["size"], "to": last["size"], "paired": len(ids),
+                                       "diff": (own["only_b"] - own["only_a"]) / len(ids), "p": own["p"]}
+                    if lo <= 0:
+                        g["verdict"] = "no gap"
+                    elif last["ci95"][0] <= 0:
+                        g["verdict"] = "closes"
+                    elif last["gap"] < first["gap"]:
+                        g["verdict"] = "narrows"
+                    else:
+                        g["verdict"] = "does not close"
+                out.append(g)
+    return out
+
+
+def gap_words(g: dict) -> str:
+    """One plain sentence of a ``preset_gaps`` entry."""
+    pct = lambda x: f"{100 * x:.1f} %"  # noqa: E731
+    pts = lambda x: f"{100 * x:+.1f}"  # noqa: E731
+    rows = g["sizes"]
+    head = f"**{g['segmenter']}, {g['protocol']}**: "
+    span = ", ".join(f"{pts(r['gap'])} points at {r['size']}x [{100 * r['ci95'][0]:+.0f}, {100 * r['ci95'][1]:+.0f}]"
+                     f" (n={r['paired']})" for r in rows)
+    if "verdict" not in g:
+        return head + "runs incomplete, no verdict yet" + (f"; gap so far (`{g['ref']}` - `{g['other']}`): {span}."
+                                                           if rows else ".")
+    first, last = rows[0], rows[-1]
+    own = g["own_change"]
+    change = (f"`{g['other']}` itself goes from {pct(first['other'])} at {own['from']}x to {pct(last['other'])} at "
+              f"{own['to']}x on the same {own['paired']} episodes (McNemar p = {own['p']:.3g})")
+    verdict = {
+        "no gap": f"there is no gap to close: at {first['size']}x `{g['other']}` is not measurably below `{g['ref']}`",
+        "closes": f"`{g['other']}` closes the gap with more data: at {last['size']}x its difference from `{g['ref']}` "
+                  f"is no longer measurable on these episodes (it could still be up to {100 * last['ci95'][1]:.0f} points)",
+        "narrows": f"`{g['other']}` narrows the gap with more data but does not close it",
+        "does not close": f"`{g['other']}` does not close the gap with more data",
+    }[g["verdict"]]
+    return (head + verdict + f". Gap (`{g['ref']}` - `{g['other']}`, paired 95 % interval): {span}; " + change + ".")
 
 
 def markdown(res: dict, args, command: str) -> str:
@@ -217,6 +310,12 @@ def markdown(res: dict, args, command: str) -> str:
                     lo, hi = r["ci95"]
                     cells.append(f"{100 * r['rate']:.1f} [{100 * lo:.0f}, {100 * hi:.0f}] (n={r['episodes']})")
             L.append(f"| {w} | {protocol} | " + " | ".join(cells) + " |")
+    if res.get("gaps"):
+        L += ["", "## Does the paper's preset close the gap with more data?", "",
+              "The gap is the validated preset's success minus the other's, on the same scene-D episodes at each "
+              "size (every size runs the same start states), with a paired bootstrap 95 % interval; an interval "
+              "that reaches 0 is a gap these episodes cannot measure, not proof of none.", ""]
+        L += [f"- {gap_words(g)}" for g in res["gaps"]]
     L += ["", "Costs (search wall time over the runs of the first preset, one process per core):", "",
           "| segmenter | cost | " + " | ".join(f"{k}x" for k in sizes) + " |", "|---|---|" + "---|" * len(sizes)]
     for seg in args.segmenters:
@@ -258,7 +357,8 @@ def chart(res: dict, args, path: Path) -> None:
         ax.set_ylabel("success %")
         ax.set_title(f"{protocol} protocol, scene D")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
     for seg in args.segmenters:
         ys = [res["sizes"][k]["costs"].get(seg, {}).get("search_ms_p50") for k in sizes]
         pts = [(xi, y) for xi, y in zip(x, ys) if y is not None]
@@ -269,7 +369,8 @@ def chart(res: dict, args, path: Path) -> None:
     axes[2].set_ylabel("ms per search")
     axes[2].set_title("cost of one search")
     axes[2].grid(alpha=0.3)
-    axes[2].legend(fontsize=7)
+    if axes[2].get_legend_handles_labels()[0]:
+        axes[2].legend(fontsize=7)
     fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=100)
