@@ -9,12 +9,14 @@ from sim.tasks import TASKS
 from tests.cli_helpers import exit_code
 
 
-def _run(folder, segmenter, protocol, n, rows, *, env=None, tasks=None, data="/data"):
+def _run(folder, segmenter, protocol, n, rows, *, env=None, tasks=None, data="/data", manifest=None):
     folder.mkdir(parents=True)
     cfg = {"segmenter": segmenter, "protocol": protocol, "episodes_arg": n, "tasks": tasks, "max_steps": 360,
            "search": "ours", "seed": 1, "routing": "router", "data": data, "scene": "D"}
     if env:
         cfg["env"] = env
+    if manifest:
+        cfg["data_identity"] = {"training": {"manifest": manifest}}
     (folder / "config.json").write_text(json.dumps(cfg))
     (folder / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
     return folder
@@ -46,7 +48,7 @@ def test_report_sets_calvin_runs_beside_the_look_alike_on_the_same_subset(tmp_pa
     _run(cal / "oracle-neutral", "oracle", "neutral", 4, [_row(i, True) for i in range(4)], env="calvin", data="/cal")
     # look-alike: all 34 tasks x 2 rollouts (ids t*2+j); only the calvin tasks' rollouts count
     rows = [_row(t * 2 + j, TASKS[t] in two, TASKS[t]) for t in range(len(TASKS)) for j in range(2)]
-    _run(look / "hsv-tasks-ours-seed1", "hsv", "tasks", 2, rows)
+    _run(look / "hsv-tasks-ours-seed1", "hsv", "tasks", 2, rows, manifest="e5d0140a" + "0" * 32)
     _run(look / "hsv-neutral-small", "hsv", "neutral", 2, [_row(0, True), _row(1, True)])  # smaller than the subset
     _run(look / "fastsam-tasks", "fastsam", "tasks", 2, rows)  # no calvin_env run of fastsam: not beside
     assert [f.name for f in run_folders(cal, "calvin")] == ["hsv-tasks", "oracle-neutral", "oracle-tasks"]
@@ -65,6 +67,7 @@ def test_report_sets_calvin_runs_beside_the_look_alike_on_the_same_subset(tmp_pa
     text = out.read_text()
     assert "| A | 20/20 (100.0 %) | 2 | none |" in text and "push_into_drawer 8/10" in text
     assert "lift_pink_block_slider in D x10" in text and "beside, not paired" in text
+    assert "`hsv-tasks-ours-seed1` (data build e5d0140a)" in text and look_hsv["build"] == "e5d0140a"
     assert out.with_suffix(".png").is_file() and json.loads(out.with_suffix(".json").read_text())["beside"]
 
 

@@ -1,7 +1,7 @@
 """python -m policy.tools.calvin_report: results/calvin.md, the project in CALVIN's own simulator.
 
     python -m policy.tools.calvin_report                       # after results/jobs/calvin_d.sh
-    python -m policy.tools.calvin_report --runs runs/calvin --beside runs/eval,runs/shifts --out results/calvin.md
+    python -m policy.tools.calvin_report --runs runs/calvin --beside runs/eval,runs/shifts,runs/scaling/x1 --out results/calvin.md
 
 Three parts: the scripted experts in calvin_env's four scenes (from ``sim.demos.expert_report --env
 calvin``'s JSON), the search policy's three protocols in calvin_env's scene D (every ``policy.eval
@@ -9,7 +9,8 @@ calvin``'s JSON), the search policy's three protocols in calvin_env's scene D (e
 tests between its segmenters), and beside them the look-alike's scene D on the same subset: for each
 segmenter run in calvin_env, the look-alike run of that segmenter (ignoring its options: hsv in
 calvin_env reads its own thresholds), search preset and seed under ``--beside``, its tasks protocol
-counted on the tasks the calvin_env run started. Runs in two simulators are not paired (other
+counted on the tasks the calvin_env run started (runs/scaling/x1 holds the look-alike's oracle tasks run at 3 per
+task; each beside run is named with its data build). Runs in two simulators are not paired (other
 scenes, renderer, robot and demonstrations): the two sides stand beside each other with their
 intervals, no test between them.
 """
@@ -41,6 +42,12 @@ def run_folders(root: Path, env: str) -> list[Path]:
         return []
     cfgs = {f: config(f) for f in sorted(root.iterdir()) if (f / "config.json").is_file()}
     return [f for f, c in cfgs.items() if c.get("env", "calvin-like") == env and c.get("policy", "search") == "search"]
+
+
+def build_of(folder: Path) -> str | None:
+    """The first 8 hex digits of the training manifest a run read (its config's data identity), if recorded."""
+    m = ((config(folder).get("data_identity") or {}).get("training") or {}).get("manifest")
+    return m[:8] if m else None
 
 
 def base(spec: str) -> str:
@@ -150,12 +157,16 @@ def report(runs: Path, beside, experts: Path, subset: dict[str, int], out: Path,
         looks = compare(near, {p: sub[p] for p in {config(f)["protocol"] for f in near}}) if near else []
         cal_tasks = next((s.get("tasks") for s in ours if s["protocol"] == "tasks" and s.get("tasks")), None)
         looks = [restrict_tasks(s, cal_tasks, sub['tasks']) if s["protocol"] == "tasks" and cal_tasks else s for s in looks]
+        builds = {f.name: build_of(f) for f in near}
+        for s in looks:
+            s["build"] = builds.get(s["run"])
         result["beside"] = looks
         text += ["## Beside: the look-alike's scene D on the same subset", ""]
         if looks:
             text += [f"The look-alike runs of the same segmenters (search preset and seed as above; hsv with its own "
                      f"thresholds), counted on the same subset sizes{' and the same tasks' if cal_tasks else ''}: "
-                     + ", ".join(f"`{s['run']}`" for s in looks) + ". Another simulator: beside, not paired.", "",
+                     + ", ".join(f"`{s['run']}`" + (f" (data build {builds[s['run']]})" if builds.get(s["run"]) else "")
+                                 for s in looks) + ". Another simulator: beside, not paired.", "",
                      table(looks, sub).rstrip(), ""]
             both = relabel(ours, "calvin_env") + relabel(looks, "look-alike")
             png = out.with_suffix(".png")
@@ -176,7 +187,7 @@ def report(runs: Path, beside, experts: Path, subset: dict[str, int], out: Path,
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m policy.tools.calvin_report", description=__doc__.split("\n\n")[0])
     ap.add_argument("--runs", default="runs/calvin", help="the calvin_env run folders (default: %(default)s)")
-    ap.add_argument("--beside", default="runs/eval,runs/shifts",
+    ap.add_argument("--beside", default="runs/eval,runs/shifts,runs/scaling/x1",
                     help="comma-separated folders of the look-alike's runs (default: %(default)s)")
     ap.add_argument("--experts", default="results/calvin_experts.json",
                     help="sim.demos.expert_report --env calvin's JSON (default: %(default)s)")
