@@ -41,6 +41,12 @@ class Policy(ABC):
         return {}
 
 
+class NoDemonstration(LookupError):
+    """Raised by a policy's ``reset`` when its data set holds no demonstration it could follow for the
+    subtask (e.g. no window of the task with a block of the live block's size): the protocol ends the
+    subtask as failed, kind ``FailureKind.NO_DEMONSTRATION``, and the run goes on."""
+
+
 class FailureKind(str, Enum):
     """Why a rollout's subtask failed; stored in each episode row as ``failure_kind``."""
 
@@ -49,6 +55,7 @@ class FailureKind(str, Enum):
     GAVE_UP = "gave up (stuck)"    # the policy gave the subtask up
     INVALID_ACTION = "invalid action"  # the robot refused an action
     TIMEOUT = "timeout"            # not done within the step limit
+    NO_DEMONSTRATION = "no demonstration"  # the data set holds none the policy could follow (NoDemonstration)
 
     @classmethod
     def of_row(cls, row: dict[str, Any]) -> "FailureKind | None":

@@ -181,6 +181,7 @@ def run_episode(env, policy, ep: Episode, routes: dict[str, str], max_steps: int
     """Roll one episode out: reset, then per subtask route, and let the policy (a policy.base.Policy)
     act until the task is done, the policy gives up or the steps run out."""
     from policy.base import FailureKind as K
+    from policy.base import NoDemonstration
 
     t0 = time.perf_counter()
     out = Rollout(ep.id, list(ep.tasks), list(ep.instructions), [routes[i] for i in ep.instructions])
@@ -197,7 +198,14 @@ def run_episode(env, policy, ep: Episode, routes: dict[str, str], max_steps: int
             out.failure_kind = K.ROUTING.value
             break
         kind = (lambda k: K.ROUTING.value if routed != task else k.value)  # a misrouted subtask fails by routing
-        policy.reset(routed, obs, instruction)
+        try:
+            policy.reset(routed, obs, instruction)
+        except NoDemonstration as e:  # nothing in the data set to follow: this subtask fails, the run goes on
+            wrong = f" (routed to {routed})" if routed != task else ""
+            out.failure = f"subtask {j + 1} ({task}){wrong}: {e}"
+            out.failure_kind = kind(K.NO_DEMONSTRATION)
+            out.steps.append(0)
+            break
         done = False
         for step in range(max_steps):
             action, mode = policy.act(obs)

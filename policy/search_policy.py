@@ -164,7 +164,9 @@ class SearchPolicy(Policy):
                 win.append(np.full(len(offsets), i))
                 off.append(offsets)
             if not rows:
-                raise LookupError(f"the index has no demonstration of task {task!r} (block {block!r}) to search")
+                from policy.base import NoDemonstration
+
+                raise NoDemonstration(f"the index has no demonstration of task {task!r} (block {block!r}) to search")
             r = np.concatenate(rows)
             ix = self.index
             sb, gb = np.ascontiguousarray(ix.static_bits[r]), np.ascontiguousarray(ix.gripper_bits[r])

@@ -43,8 +43,23 @@ def test_protocols_drive_any_policy_and_type_its_failures():
         r = run_episode(env, Still(), ep, {"open the drawer": "unknown"}, 3)
         assert r.failure_kind == FailureKind.ROUTING.value and r.steps == []
         assert FailureKind.of_row(r.as_dict()) is FailureKind.ROUTING
+        # a policy with nothing to follow for the subtask (its reset raises NoDemonstration) fails it, no crash
+        r = run_episode(env, NoData(), ep, {"open the drawer": "open_drawer"}, 5)
+        assert not r.success and r.failure_kind == FailureKind.NO_DEMONSTRATION.value and r.steps == [0]
+        assert "subtask 1 (open_drawer): nothing for open_drawer" in r.failure
+        assert FailureKind.of_row(r.as_dict()) is FailureKind.NO_DEMONSTRATION
+        two = Episode(1, ("open_drawer", "close_drawer"), ("open the drawer", "close the drawer"), {"symbolic": 0})
+        r = run_episode(env, NoData(), two, {"open the drawer": "close_drawer", "close the drawer": "close_drawer"}, 5)
+        assert r.failure_kind == FailureKind.ROUTING.value and "(routed to close_drawer)" in r.failure
     finally:
         env.close()
+
+
+class NoData(Still):
+    def reset(self, task, obs, instruction=""):
+        from policy.base import NoDemonstration
+
+        raise NoDemonstration(f"nothing for {task}")
 
 
 @pytest.mark.parametrize("failure, kind", [

@@ -132,7 +132,9 @@ def test_fraction_keeps_at_least_one_window_per_task_and_scene_deterministically
     assert pol.candidate_windows("open_drawer", None) == [0, 1]
     c = pol.candidates("open_drawer", None)
     assert c.offset.tolist() == [0, 4, 8] * 2  # stride 4 within 12 frames
-    with pytest.raises(LookupError, match="no demonstration"):
+    from policy.base import NoDemonstration
+
+    with pytest.raises(NoDemonstration, match="no demonstration"):  # the protocol fails the subtask on it
         pol.candidates("turn_on_led", None)
 
 
