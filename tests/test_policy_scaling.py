@@ -140,3 +140,18 @@ def test_the_gap_between_presets_is_paired_per_size_and_worded_only_when_complet
     assert "runs incomplete, no verdict yet; gap so far" in gap_words(g)
     (g,) = preset_gaps({}, [1, 2], ["hsv"], ["ours", "paper"], {"tasks": n})
     assert g["sizes"] == [] and gap_words(g).endswith("no verdict yet.")
+
+
+def test_the_papers_own_figures_stand_beside_its_preset_at_the_largest_size():
+    from policy.tools.scaling import published_lines
+
+    run = {"episodes": 102, "rate": 0.5, "ci95": [0.4, 0.6]}
+    res = {"sizes": {"1": {"windows": 421, "runs": {"hsv-paper": {"tasks": run}}},
+                     "2": {"windows": 842, "runs": {"hsv-paper": {"tasks": {**run, "rate": 0.55}, "neutral": run},
+                                                    "hsv-ours": {"tasks": run}}},
+                     "4": {"windows": 1684, "runs": {"hsv-paper": {"tasks": {"episodes": 0}}}}}}
+    (blank, line) = published_lines(res)
+    assert "61.4 % (tasks) and 57.2 % (neutral)" in line and "at 2x (842 windows)" in line
+    assert "hsv tasks 55.0 % [40, 60]; hsv neutral 50.0 % [40, 60]." in line and "not comparable" in line
+    assert published_lines({"sizes": {"1": {"windows": 1, "runs": {"hsv-ours": {"tasks": run}}}}}) == []
+

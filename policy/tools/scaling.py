@@ -289,6 +289,32 @@ def gap_words(g: dict) -> str:
     return (head + verdict + f". Gap (`{g['ref']}` - `{g['other']}`, paired 95 % interval): {span}; " + change + ".")
 
 
+def published_lines(res: dict) -> list[str]:
+    """The paper's own figures on CALVIN beside its preset's here at the largest size that ran it: for
+    orientation only (another benchmark, teleoperated data, about 17.9 k windows), no test between them."""
+    from policy.tools.report import PAPER
+
+    sizes = [k for k in res["sizes"] if any(r.get("episodes") for w, runs in res["sizes"][k]["runs"].items()
+                                            if w.endswith("-paper") for r in runs.values())]
+    if not sizes:
+        return []
+    k = sizes[-1]
+    e = res["sizes"][k]
+    cells = []
+    for w, runs in e["runs"].items():
+        if not w.endswith("-paper"):
+            continue
+        for protocol in PAPER:
+            r = runs.get(protocol)
+            if r and r["episodes"]:
+                lo, hi = r["ci95"]
+                cells.append(f"{w.removesuffix('-paper')} {protocol} {100 * r['rate']:.1f} % [{100 * lo:.0f}, {100 * hi:.0f}]")
+    return ["", f"For orientation only (not comparable: CALVIN is another simulator with teleoperated play data and "
+                f"about 17.9 k annotated windows): the paper reports {100 * PAPER['tasks']:.1f} % (tasks) and "
+                f"{100 * PAPER['neutral']:.1f} % (neutral) on CALVIN ABC->D; its preset here at {k}x "
+                f"({e['windows']} windows): " + "; ".join(cells) + "."]
+
+
 def markdown(res: dict, args, command: str) -> str:
     sizes = list(res["sizes"])
     who = list(dict.fromkeys(w for e in res["sizes"].values() for w in e["runs"]))
@@ -316,6 +342,7 @@ def markdown(res: dict, args, command: str) -> str:
               "size (every size runs the same start states), with a paired bootstrap 95 % interval; an interval "
               "that reaches 0 is a gap these episodes cannot measure, not proof of none.", ""]
         L += [f"- {gap_words(g)}" for g in res["gaps"]]
+    L += published_lines(res)
     L += ["", "Costs (search wall time over the runs of the first preset, one process per core):", "",
           "| segmenter | cost | " + " | ".join(f"{k}x" for k in sizes) + " |", "|---|---|" + "---|" * len(sizes)]
     for seg in args.segmenters:
