@@ -45,7 +45,10 @@ def test_report_sets_calvin_runs_beside_the_look_alike_on_the_same_subset(tmp_pa
          env="calvin", tasks=two, data="/cal")
     _run(cal / "hsv-tasks", "hsv:params=x.json", "tasks", 3, [_row(i, i == 0, two[i // 3]) for i in range(6)],
          env="calvin", tasks=two, data="/cal")
-    _run(cal / "oracle-neutral", "oracle", "neutral", 4, [_row(i, True) for i in range(4)], env="calvin", data="/cal")
+    nodemo = {"failure": "subtask 1 (lift_pink_block_slider): the index has no demonstration", "routed": ["lift_pink_block_slider"],
+              "failure_kind": "no demonstration", "tasks": ["lift_pink_block_slider"]}
+    _run(cal / "oracle-neutral", "oracle", "neutral", 4, [_row(0, True), {**_row(1, False), **nodemo}, _row(2, True),
+                                                          {**_row(3, False), **nodemo}], env="calvin", data="/cal")
     # look-alike: all 34 tasks x 2 rollouts (ids t*2+j); only the calvin tasks' rollouts count
     rows = [_row(t * 2 + j, TASKS[t] in two, TASKS[t]) for t in range(len(TASKS)) for j in range(2)]
     _run(look / "hsv-tasks-ours-seed1", "hsv", "tasks", 2, rows, manifest="e5d0140a" + "0" * 32)
@@ -67,6 +70,8 @@ def test_report_sets_calvin_runs_beside_the_look_alike_on_the_same_subset(tmp_pa
     text = out.read_text()
     assert "| A | 20/20 (100.0 %) | 2 | none |" in text and "push_into_drawer 8/10" in text
     assert "lift_pink_block_slider in D x10" in text and "beside, not paired" in text
+    # of the subset's 3 neutral episodes one ends at a task with no demonstration (the 4th is outside it)
+    assert "`oracle-neutral`: 1 of 3 episodes end at a subtask with no demonstration to follow (lift_pink_block_slider x1)" in text
     assert "`hsv-tasks-ours-seed1` (data build e5d0140a)" in text and look_hsv["build"] == "e5d0140a"
     assert out.with_suffix(".png").is_file() and json.loads(out.with_suffix(".json").read_text())["beside"]
 

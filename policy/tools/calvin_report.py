@@ -50,6 +50,32 @@ def build_of(folder: Path) -> str | None:
     return m[:8] if m else None
 
 
+def no_demonstration_lines(folders: list[Path], summaries: list[dict]) -> list[str]:
+    """For each run with subtasks failed for want of a demonstration (failure kind ``no demonstration``:
+    no A-C window of the task with a block of the live block's size), how many of its subset's
+    episodes and which tasks: a limit of the data set, counted as failures in the table above."""
+    from collections import Counter
+
+    from policy.base import FailureKind
+
+    by_run = {s["run"]: s for s in summaries}
+    out = []
+    for f in folders:
+        s = by_run.get(f.name)
+        if s is None:
+            continue
+        _, rows = load_run(f)
+        hit = Counter(r["tasks"][r["completed"]] for r in rows if r["id"] in s["_outcomes"]
+                      and FailureKind.of_row(r) is FailureKind.NO_DEMONSTRATION)
+        if hit:
+            out.append(f"- `{s['run']}`: {sum(hit.values())} of {s['episodes']} episodes end at a subtask with no "
+                       "demonstration to follow (" + ", ".join(f"{t} x{n}" for t, n in sorted(hit.items())) + ")")
+    if not out:
+        return []
+    return ["Failed for want of a demonstration (counted as failures above): no A-C window of the task holds a "
+            "block of the size the live block has in D, so the search has nothing to follow.", "", *out, ""]
+
+
 def base(spec: str) -> str:
     return spec.split(":")[0]
 
@@ -150,6 +176,7 @@ def report(runs: Path, beside, experts: Path, subset: dict[str, int], out: Path,
         text += [f"Each run on the same episodes: {', '.join(parts[p] for p in sub)}, seed "
                  f"{', '.join(map(str, seeds))}; 95 % intervals in brackets.", "",
                  table(ours, sub).rstrip(), ""]
+        text += no_demonstration_lines(calvin, ours)
         if pairs:
             text += ["Paired tests between calvin_env's runs (b - a; exact McNemar, Holm over each protocol's "
                      "pairs):", "", pairs_table(pairs).rstrip(), ""]
