@@ -198,10 +198,10 @@ def run_episode(env, policy, ep: Episode, routes: dict[str, str], max_steps: int
             out.failure_kind = K.ROUTING.value
             break
         kind = (lambda k: K.ROUTING.value if routed != task else k.value)  # a misrouted subtask fails by routing
+        wrong = f" (routed to {routed})" if routed != task else ""
         try:
             policy.reset(routed, obs, instruction)
         except NoDemonstration as e:  # nothing in the data set to follow: this subtask fails, the run goes on
-            wrong = f" (routed to {routed})" if routed != task else ""
             out.failure = f"subtask {j + 1} ({task}){wrong}: {e}"
             out.failure_kind = kind(K.NO_DEMONSTRATION)
             out.steps.append(0)
@@ -226,7 +226,6 @@ def run_episode(env, policy, ep: Episode, routes: dict[str, str], max_steps: int
                 out.steps.append(step + 1)
                 break
             if getattr(policy, "gave_up", None):
-                wrong = f" (routed to {routed})" if routed != task else ""
                 out.failure = f"subtask {j + 1} ({task}){wrong}: {policy.gave_up} at step {step + 1}"
                 out.failure_kind = kind(K.GAVE_UP)
                 break
@@ -238,7 +237,6 @@ def run_episode(env, policy, ep: Episode, routes: dict[str, str], max_steps: int
         traces.append(policy.trace)
         if not done:
             if out.failure is None:
-                wrong = f" (routed to {routed})" if routed != task else ""
                 out.failure = f"subtask {j + 1} ({task}){wrong}: not done in {max_steps} steps"
                 out.failure_kind = kind(K.TIMEOUT)
             out.steps.append(max_steps if out.failure.endswith("steps") else len(policy.trace))

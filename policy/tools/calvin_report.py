@@ -186,13 +186,13 @@ def report(runs: Path, beside, experts: Path, subset: dict[str, int], out: Path,
         looks = [restrict_tasks(s, cal_tasks, sub['tasks']) if s["protocol"] == "tasks" and cal_tasks else s for s in looks]
         builds = {f.name: build_of(f) for f in near}
         for s in looks:
-            s["build"] = builds.get(s["run"])
+            s["build"] = builds[s["run"]]
         result["beside"] = looks
         text += ["## Beside: the look-alike's scene D on the same subset", ""]
         if looks:
             text += [f"The look-alike runs of the same segmenters (search preset and seed as above; hsv with its own "
                      f"thresholds), counted on the same subset sizes{' and the same tasks' if cal_tasks else ''}: "
-                     + ", ".join(f"`{s['run']}`" + (f" (data build {builds[s['run']]})" if builds.get(s["run"]) else "")
+                     + ", ".join(f"`{s['run']}`" + (f" (data build {s['build']})" if s["build"] else "")
                                  for s in looks) + ". Another simulator: beside, not paired.", "",
                      table(looks, sub).rstrip(), ""]
             both = relabel(ours, "calvin_env") + relabel(looks, "look-alike")

@@ -226,33 +226,28 @@ def preset_gaps(outcomes: dict[tuple[int, str, str], dict[int, bool]], sizes: li
     for seg in segmenters:
         for other in presets[1:]:
             for protocol, n in planned.items():
-                a_of = lambda k: outcomes.get((k, f"{seg}-{ref}", protocol), {})  # noqa: E731
-                b_of = lambda k: outcomes.get((k, f"{seg}-{other}", protocol), {})  # noqa: E731
+                a_of = {k: outcomes.get((k, f"{seg}-{ref}", protocol), {}) for k in sizes}
+                b_of = {k: outcomes.get((k, f"{seg}-{other}", protocol), {}) for k in sizes}
                 rows = []
                 for k in sizes:
-                    a, b = a_of(k), b_of(k)
-                    ids = sorted(set(a) & set(b))
-                    if not ids:
+                    m = mcnemar(a_of[k], b_of[k])  # both pair the dicts on their shared episode ids
+                    if not m["n"]:
                         continue
-                    bs = paired_bootstrap([a[i] for i in ids], [b[i] for i in ids])
-                    m = mcnemar([a[i] for i in ids], [b[i] for i in ids])
-                    rows.append({"size": k, "paired": len(ids), "ref": sum(a[i] for i in ids) / len(ids),
-                                 "other": sum(b[i] for i in ids) / len(ids), "gap": bs["diff"], "ci95": bs["ci95"],
+                    bs = paired_bootstrap(a_of[k], b_of[k])
+                    rows.append({"size": k, "paired": m["n"], "ref": (m["both"] + m["only_a"]) / m["n"],
+                                 "other": (m["both"] + m["only_b"]) / m["n"], "gap": bs["diff"], "ci95": bs["ci95"],
                                  "p": m["p"]})
                 for r, q in zip(rows, adjust([r["p"] for r in rows])):
                     r["p_holm"] = q
                 g = {"segmenter": seg, "ref": ref, "other": other, "protocol": protocol, "sizes": rows}
                 complete = len(rows) == len(sizes) >= 2 and all(
-                    len(a_of(k)) == n and len(b_of(k)) == n for k in sizes)
+                    len(a_of[k]) == n and len(b_of[k]) == n for k in sizes)
                 if complete:
                     first, last = rows[0], rows[-1]
-                    lo, hi = first["ci95"]
-                    b0, b1 = b_of(first["size"]), b_of(last["size"])
-                    ids = sorted(set(b0) & set(b1))
-                    own = mcnemar([b0[i] for i in ids], [b1[i] for i in ids])
-                    g["own_change"] = {"from": first["size"], "to": last["size"], "paired": len(ids),
-                                       "diff": (own["only_b"] - own["only_a"]) / len(ids), "p": own["p"]}
-                    if lo <= 0:
+                    own = mcnemar(b_of[first["size"]], b_of[last["size"]])
+                    g["own_change"] = {"from": first["size"], "to": last["size"], "paired": own["n"],
+                                       "diff": (own["only_b"] - own["only_a"]) / own["n"], "p": own["p"]}
+                    if first["ci95"][0] <= 0:
                         g["verdict"] = "no gap"
                     elif last["ci95"][0] <= 0:
                         g["verdict"] = "closes"
