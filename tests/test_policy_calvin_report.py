@@ -9,10 +9,10 @@ from sim.tasks import TASKS
 from tests.cli_helpers import exit_code
 
 
-def _run(folder, segmenter, protocol, n, rows, *, env=None, tasks=None, data="/data", manifest=None):
+def _run(folder, segmenter, protocol, n, rows, *, env=None, tasks=None, data="/data", manifest=None, **extra):
     folder.mkdir(parents=True)
     cfg = {"segmenter": segmenter, "protocol": protocol, "episodes_arg": n, "tasks": tasks, "max_steps": 360,
-           "search": "ours", "seed": 1, "routing": "router", "data": data, "scene": "D"}
+           "search": "ours", "seed": 1, "routing": "router", "data": data, "scene": "D", **extra}
     if env:
         cfg["env"] = env
     if manifest:
@@ -74,6 +74,30 @@ def test_report_sets_calvin_runs_beside_the_look_alike_on_the_same_subset(tmp_pa
     assert "`oracle-neutral`: 1 of 3 episodes end at a subtask with no demonstration to follow (lift_pink_block_slider x1)" in text
     assert "`hsv-tasks-ours-seed1` (data build e5d0140a)" in text and look_hsv["build"] == "e5d0140a"
     assert out.with_suffix(".png").is_file() and json.loads(out.with_suffix(".json").read_text())["beside"]
+
+
+def test_beside_prefers_the_default_builds_run_and_reads_a_null_shift_as_clean(tmp_path, monkeypatch):
+    cal, look = tmp_path / "calvin", tmp_path / "looks"
+    _run(cal / "oracle-neutral", "oracle", "neutral", 3, [_row(i, True) for i in range(3)], env="calvin", data="/cal")
+    _run(cal / "hsv-neutral", "hsv:params=x.json", "neutral", 3, [_row(i, False) for i in range(3)], env="calvin",
+         data="/cal")
+    old, new = "691e493f" + "0" * 32, "e5d0140a" + "0" * 32
+    # hsv: a larger run on the old build and a subset-sized one on the default build (shift recorded as null)
+    _run(look / "eval" / "hsv-big-old", "hsv", "neutral", 5, [_row(i, True) for i in range(5)], manifest=old)
+    _run(look / "x1" / "hsv-new", "hsv", "neutral", 3, [_row(i, i < 2) for i in range(3)], manifest=new, shift=None)
+    _run(look / "x1" / "hsv-new-shifted", "hsv", "neutral", 3, [_row(i, True) for i in range(3)], manifest=new,
+         shift="noise")  # under a shift: never beside
+    # oracle only on the old build: beside too, though hsv's is on another build (not paired with each other)
+    _run(look / "eval" / "oracle-old", "oracle", "neutral", 3, [_row(i, True) for i in range(3)], manifest=old)
+    roots, subset = [look / "eval", look / "x1"], {"neutral": 3}
+    calvin = run_folders(cal, "calvin")
+    assert [f.name for f in beside_folders(calvin, roots, subset)] == ["hsv-big-old", "oracle-old"]
+    assert [f.name for f in beside_folders(calvin, roots, subset, prefer="e5d0140a")] == ["oracle-old", "hsv-new"]
+    monkeypatch.setattr("policy.tools.calvin_report.current_build", lambda: "e5d0140a")  # the default data set's
+    res = report(cal, roots, tmp_path / "none.json", subset, tmp_path / "calvin.md", "cmd")
+    by = {s["segmenter"]: s for s in res["beside"]}
+    assert by["oracle"]["build"] == "691e493f" and by["oracle"]["success_rate"] == 1.0
+    assert by["hsv"]["run"] == "hsv-new" and by["hsv"]["build"] == "e5d0140a" and by["hsv"]["episodes"] == 3
 
 
 def test_report_without_runs_says_what_to_run_and_bad_subset_is_an_error(tmp_path, capsys):

@@ -80,10 +80,23 @@ def base(spec: str) -> str:
     return spec.split(":")[0]
 
 
-def beside_folders(calvin: list[Path], roots, subset: dict[str, int]) -> list[Path]:
+def current_build(data: Path = Path("data/calvin_like")) -> str | None:
+    """The build (first 8 hex digits of the training manifest) of the look-alike's default data set
+    here, or None when it has not been built."""
+    try:
+        from policy.run_config import data_identity
+
+        m = (data_identity(data, ("training",)).get("training") or {}).get("manifest")
+    except (OSError, ValueError):
+        return None
+    return m[:8] if m else None
+
+
+def beside_folders(calvin: list[Path], roots, subset: dict[str, int], prefer: str | None = None) -> list[Path]:
     """For each calvin_env run, a look-alike run in scene D, clean, of its segmenter (base name),
     protocol, search preset and seed with at least the subset's size, under any of ``roots`` (a
-    folder or a list of them); the largest when several."""
+    folder or a list of them); when several, one on data build ``prefer`` (the default data set's
+    build here) before one on an older build, then the largest."""
     from policy.tools.compare import subset_ids
 
     want = set()
@@ -95,15 +108,16 @@ def beside_folders(calvin: list[Path], roots, subset: dict[str, int]) -> list[Pa
     for f in (f for root in roots for f in run_folders(Path(root), "calvin-like")):
         cfg, rows = load_run(f)
         key = (base(cfg["segmenter"]), cfg["protocol"], cfg.get("search"), cfg.get("seed"))
-        if key not in want or cfg.get("scene", "D") != "D" or cfg.get("shift", "clean") != "clean" \
+        if key not in want or (cfg.get("scene") or "D") != "D" or (cfg.get("shift") or "clean") != "clean" \
                 or cfg["protocol"] not in subset:
             continue
         try:
             subset_ids({**cfg, "tasks": None}, subset[cfg["protocol"]])
         except ValueError:  # smaller than the subset
             continue
-        if key not in best or len(rows) > best[key][0]:
-            best[key] = (len(rows), f)
+        rank = (prefer is not None and build_of(f) == prefer, len(rows))
+        if key not in best or rank > best[key][0]:
+            best[key] = (rank, f)
     return [f for _, f in sorted(best.values(), key=lambda x: str(x[1]))]
 
 
@@ -180,8 +194,9 @@ def report(runs: Path, beside, experts: Path, subset: dict[str, int], out: Path,
         if pairs:
             text += ["Paired tests between calvin_env's runs (b - a; exact McNemar, Holm over each protocol's "
                      "pairs):", "", pairs_table(pairs).rstrip(), ""]
-        near = beside_folders(calvin, beside, sub)
-        looks = compare(near, {p: sub[p] for p in {config(f)["protocol"] for f in near}}) if near else []
+        near = beside_folders(calvin, beside, sub, prefer=current_build())
+        # one at a time: beside runs are not paired with each other, and may be on other data builds
+        looks = [s for f in near for s in compare([f], {config(f)["protocol"]: sub[config(f)["protocol"]]})]
         cal_tasks = next((s.get("tasks") for s in ours if s["protocol"] == "tasks" and s.get("tasks")), None)
         looks = [restrict_tasks(s, cal_tasks, sub['tasks']) if s["protocol"] == "tasks" and cal_tasks else s for s in looks]
         builds = {f.name: build_of(f) for f in near}
