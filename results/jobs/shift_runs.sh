@@ -5,7 +5,7 @@
 # segmenter's finished runs are kept (keep.sh) before the next starts, and the report then covers
 # every row after each one.
 #
-#   results/jobs/shift_runs.sh                          # every row, in this order
+#   results/jobs/shift_runs.sh                          # every row, in ORDER
 #   results/jobs/shift_runs.sh fastsam:weights=sim_rand # one
 #
 # Resumable: rerun it (a kept run resumes on the same data build; restore.sh puts them back).
@@ -16,10 +16,13 @@ set -euo pipefail
 cd "$(dirname "$0")/../.."
 . .venv/bin/activate
 WORKERS=${WORKERS:-2} RUNS=${RUNS:-runs/shifts} OUT=${OUT:-results/shifts.md}
+# The report's columns, in this order; ORDER, the order they run in: the rows no build has yet first
+# (hsv before them, as every row is also set against hsv), oracle's and grounded's last
 ALL=(hsv oracle grounded grounded:weights=sim_rand fastsam fastsam:weights=sim_rand)
+ORDER=(hsv fastsam grounded:weights=sim_rand fastsam:weights=sim_rand grounded oracle)
 TASKS_SHIFTS=jpeg,motion_blur,noise
 segs=("$@")
-[ ${#segs[@]} -gt 0 ] || segs=("${ALL[@]}")
+[ ${#segs[@]} -gt 0 ] || segs=("${ORDER[@]}")
 for seg in "${segs[@]}"; do
   echo "== $(date -u +%FT%TZ) shift runs: $seg"
   python -m policy.tools.shift_runs --segmenters "$seg" --tasks-shifts "$TASKS_SHIFTS" --search ours --seed 1 \
