@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from policy.tools.calvin_report import beside_folders, main, report, run_folders
+from policy.tools.calvin_report import beside_folders, main, report, run_folders, segmenters_section
 from sim.tasks import TASKS
 from tests.cli_helpers import exit_code
 
@@ -107,3 +107,35 @@ def test_report_without_runs_says_what_to_run_and_bad_subset_is_an_error(tmp_pat
     assert "results/jobs/calvin_d.sh" in out.read_text()
     assert exit_code(main, ["--subset", "walks=3", "--out", str(out)]) == 2
     assert "unknown protocol 'walks'" in capsys.readouterr().err
+
+
+def _bench(folder, label, block_iou, other_iou, ms, privileged=False):
+    view = lambda: {**{o: {"iou": block_iou} for o in ("red_block", "blue_block", "pink_block")},  # noqa: E731
+                    "button": {"iou": other_iou}, "switch": {"iou": None}}
+    folder.mkdir(exist_ok=True)
+    (folder / f"{label}.json").write_text(json.dumps({
+        "label": label, "privileged": privileged, "command": "python -m segmenters.tools.bench --states demos",
+        "scores": {"A": {}, "A-C": {"static": view(), "gripper": view()}}, "ms_per_image": {"static": ms, "gripper": ms}}))
+
+
+def test_segmenters_section_reads_the_mask_benchmark_and_says_why_learned_ones_have_no_run(tmp_path):
+    folder = tmp_path / "calvin_segmenters"
+    assert "No mask benchmark" in segmenters_section(folder, 1000)[0]  # says the command to run
+    _bench(folder, "hsv", 1.0, 0.9, 0.5)
+    _bench(folder, "oracle (privileged)", 1.0, 1.0, 0.01, privileged=True)
+    _bench(folder, "grounded", 0.9, 0.1, 18.0)
+    _bench(folder, "fastsam", 0.8, 0.0, 90.0)
+    text = "\n".join(segmenters_section(folder, 100_000))
+    assert "| grounded | 0.90 / 0.90 | 0.10 / 0.10 | 18.0 / 18.0 |" in text
+    assert "| hsv | 1.00 / 1.00 | 0.90 / 0.90 | 0.5 / 0.5 |" in text
+    # no run in D: each one's time per step and its index (100000 frames x 36 ms = 1.0 h, x 180 ms = 5.0 h)
+    assert "No run in D for fastsam, grounded" in text and "(fastsam 180 ms, grounded 36 ms" in text
+    assert "(about 5.0 h, 1.0 h on one core)" in text
+    text = "\n".join(segmenters_section(folder, 100_000, {"grounded": ["tasks"], "oracle": ["tasks", "neutral"]}))
+    assert "grounded ran in D on tasks (below)" in text and "No run in D for fastsam " in text
+    assert "(fastsam 180 ms, against" in text
+    # without learned rows nothing is said about them
+    for f in folder.glob("*.json"):
+        if f.stem in ("grounded", "fastsam"):
+            f.unlink()
+    assert "no run" not in "\n".join(segmenters_section(folder, 100_000))

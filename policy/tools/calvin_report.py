@@ -3,8 +3,9 @@
     python -m policy.tools.calvin_report                       # after results/jobs/calvin_d.sh
     python -m policy.tools.calvin_report --runs runs/calvin --beside runs/eval,runs/shifts,runs/scaling/x1 --out results/calvin.md
 
-Three parts: the scripted experts in calvin_env's four scenes (from ``sim.demos.expert_report --env
-calvin``'s JSON), the search policy's three protocols in calvin_env's scene D (every ``policy.eval
+Four parts: the scripted experts in calvin_env's four scenes (from ``sim.demos.expert_report --env
+calvin``'s JSON), every segmenter's masks on calvin_env's A-C frames (``segmenters.tools.bench
+--states demos --data data/calvin_env``'s JSON under results/calvin_segmenters/), the search policy's three protocols in calvin_env's scene D (every ``policy.eval
 --env calvin`` run folder under ``--runs``, on the shared subset: ``policy.tools.compare``, paired
 tests between its segmenters), and beside them the look-alike's scene D on the same subset: for each
 segmenter run in calvin_env, the look-alike run of that segmenter (ignoring its options: hsv in
@@ -155,11 +156,76 @@ def experts_section(path: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
+BLOCKS = ("red_block", "blue_block", "pink_block")
+
+
+def segmenters_section(folder: Path, data_frames: int | None, ran: dict[str, list[str]] | None = None) -> list[str]:
+    """Every segmenter's masks on calvin_env's A-C demonstration frames (``segmenters.tools.bench
+    --states demos --data data/calvin_env``'s per-segmenter JSON under ``folder``): macro IoU over
+    the blocks and over the other objects, per view, and one call's time; and, for the learned
+    segmenters, which protocols they ran in D (``ran``: segmenter base name -> protocols) and what
+    a run costs on this machine where they did not (a mask index over ``data_frames`` frames at
+    their measured time per frame)."""
+    files = sorted(folder.glob("*.json")) if folder.is_dir() else []
+    recs = [r for r in (json.loads(f.read_text()) for f in files) if "A-C" in r.get("scores", {})]
+    if not recs:
+        return [f"No mask benchmark in calvin_env under {folder}: run `python -m segmenters.tools.bench --states demos "
+                "--data data/calvin_env --scenes A,B,C --n 60 --seed 2 --segmenters "
+                "hsv:params=segmenters/hsv_params_calvin.json,oracle,grounded,fastsam --out "
+                f"{folder}.md`.", ""]
+
+    def mean(view: dict, objs) -> str:
+        v = [view[o]["iou"] for o in objs if o in view and view[o]["iou"] is not None]
+        return f"{sum(v) / len(v):.2f}" if v else "-"
+
+    lines = [f"From `{recs[0]['command']}` ([{folder.name}.md]({folder.name}.md), per object): masks on 60 "
+             "demonstration frames of each of calvin_env's A, B and C (not D), re-rendered with calvin_env's ground "
+             "truth. The learned segmenters were trained on the look-alike's renders only and have never seen "
+             "calvin_env's. Mean IoU over objects, static / gripper view:", "",
+             "| segmenter | blocks | button, switch, handles, LED, lightbulb | ms per call, static / gripper |",
+             "|---|---|---|---|"]
+    learned = []
+    for r in sorted(recs, key=lambda r: r["label"]):
+        sc, ms = r["scores"]["A-C"], r.get("ms_per_image") or {}
+        others = sorted({o for v in sc.values() for o in v} - set(BLOCKS))
+        lines.append(f"| {r['label']} | {mean(sc['static'], BLOCKS)} / {mean(sc['gripper'], BLOCKS)} | "
+                     f"{mean(sc['static'], others)} / {mean(sc['gripper'], others)} | "
+                     f"{ms.get('static', float('nan')):.1f} / {ms.get('gripper', float('nan')):.1f} |")
+        if not r.get("privileged") and not r["label"].startswith("hsv"):
+            learned.append((r["label"], ms.get("static", 0.0) + ms.get("gripper", 0.0)))
+    if not learned:
+        return lines + [""]
+    ran = ran or {}
+    did = [(lab, ran[base(lab)]) for lab, _ in learned if base(lab) in ran and "[" not in lab]
+    lines += ["", "The learned segmenters find calvin_env's blocks but mostly miss the objects of the block-free "
+              "tasks, which hsv's thresholds fitted on A-C find."]
+    if did:
+        lines[-1] += " " + "; ".join(f"{lab} ran in D on {', '.join(ps)} (below)" for lab, ps in did) + "."
+    rest = [(lab, t) for lab, t in learned if lab not in {d for d, _ in did}]
+    if rest:
+        cost = ", ".join(f"{lab} {t:.0f} ms" for lab, t in rest)
+        lines[-1] += (" No run in D for " + ", ".join(lab for lab, _ in rest) + " (or for the protocols not named): "
+                      f"each control step segments both live views ({cost}, against about 63 ms for calvin_env's own "
+                      "step with both cameras, results/sim_speed.md)")
+        if data_frames:
+            lines[-1] += (f", and the mask index covers the data set's {data_frames} training frames (about "
+                          + ", ".join(f"{data_frames * t / 3.6e6:.1f} h" for _, t in rest) + " on one core)")
+        lines[-1] += "; a run would measure the renders these models were never trained on more than the search."
+    return lines + [""]
+
+
 def relabel(summaries: list[dict], suffix: str) -> list[dict]:
     return [{**s, "segmenter": f"{s['segmenter']} ({suffix})"} for s in summaries]
 
 
-def report(runs: Path, beside, experts: Path, subset: dict[str, int], out: Path, cmd: str) -> dict[str, Any]:
+def frames_of(data: Path) -> int | None:
+    """How many frames the calvin_env data set's training split (A-C) holds, if built."""
+    n = sum(1 for _ in (data / "training").glob("episode_*.npz")) if (data / "training").is_dir() else 0
+    return n or None
+
+
+def report(runs: Path, beside, experts: Path, subset: dict[str, int], out: Path, cmd: str,
+           segmenters: Path = Path("results/calvin_segmenters")) -> dict[str, Any]:
     from sim.cache import atomic_write_text
 
     calvin = run_folders(runs, "calvin")
@@ -171,6 +237,12 @@ def report(runs: Path, beside, experts: Path, subset: dict[str, int], out: Path,
             "not CALVIN's teleoperated data (517 GB, not available here), so no figure here is comparable with "
             "published CALVIN results (results/README.md \"Published CALVIN figures\").", "",
             "## Scripted experts in calvin_env's scenes A-D", "", experts_section(experts)]
+    ran: dict[str, list[str]] = {}
+    for f in calvin:
+        cfg = config(f)
+        ran.setdefault(base(cfg["segmenter"]), []).append(cfg["protocol"])
+    text += ["## Segmenters' masks in calvin_env (scenes A-C)", "",
+             *segmenters_section(segmenters, frames_of(Path("data/calvin_env")), ran)]
     result: dict[str, Any] = {"command": cmd, "subset": subset, "calvin": [], "beside": [], "pairs": []}
     text += ["## The search policy in calvin_env's scene D (zero-shot)", ""]
     if not calvin:

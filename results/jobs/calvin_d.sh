@@ -11,12 +11,15 @@
 #     on one core when rendered again)
 #   results/jobs/calvin_d.sh                   # both segmenters
 #   results/jobs/calvin_d.sh oracle            # one
+#   PROTOCOLS=tasks:3 results/jobs/calvin_d.sh grounded
+#                                              # a learned segmenter (trained on the look-alike's renders), tasks only
 #
+# PROTOCOLS: the protocols and sizes, PROTOCOL:N (default "tasks:3 neutral:200 chains:100").
 # Then writes results/calvin.md (policy.tools.calvin_report). Resumable: rerun it. Each run's small files are kept under results/runs/calvin/ (keep.sh).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 . .venv/bin/activate
-WORKERS=${WORKERS:-2}
+WORKERS=${WORKERS:-2} PROTOCOLS=${PROTOCOLS:-"tasks:3 neutral:200 chains:100"}
 TASKS=$(python -c "from sim.tasks import TASKS; print(','.join(t for t in TASKS if t != 'lift_pink_block_slider'))")
 # summary.json is written last: without it the data set is partial and collect resumes it
 [ -f data/calvin_env/summary.json ] || python -m sim.demos.collect --env calvin --out data/calvin_env --segmentation --workers "$WORKERS"
@@ -26,10 +29,12 @@ for seg in "${segs[@]}"; do
   case $seg in
     oracle) spec=oracle ;;
     hsv) spec=hsv:params=segmenters/hsv_params_calvin.json ;;
-    *) echo "unknown segmenter $seg; choices: oracle hsv" >&2; exit 2 ;;
+    grounded|fastsam) spec=$seg ;;
+    *) echo "unknown segmenter $seg; choices: oracle hsv grounded fastsam" >&2; exit 2 ;;
   esac
-  for p in tasks:3 neutral:200 chains:100; do
+  for p in $PROTOCOLS; do
     proto=${p%:*} n=${p#*:} extra=()
+    case $proto in tasks|neutral|chains) ;; *) echo "unknown protocol $proto in PROTOCOLS; choices: tasks neutral chains" >&2; exit 2 ;; esac
     [ "$proto" = tasks ] && extra=(--tasks "$TASKS")
     out=runs/calvin/$seg-$proto-ours-seed1
     echo "== $(date -u +%FT%TZ) calvin_env D: $seg $proto $n"
