@@ -204,13 +204,15 @@ def segmenters_section(folder: Path, data_frames: int | None, ran: dict[str, lis
     rest = [(lab, t) for lab, t in learned if lab not in {d for d, _ in did}]
     if rest:
         cost = ", ".join(f"{lab} {t:.0f} ms" for lab, t in rest)
-        lines[-1] += (" No run in D for " + ", ".join(lab for lab, _ in rest) + " (or for the protocols not named): "
-                      f"each control step segments both live views ({cost}, against about 63 ms for calvin_env's own "
-                      "step with both cameras, results/sim_speed.md)")
+        lines[-1] += (" No run in D for " + ", ".join(lab for lab, _ in rest) + (" (nor for the protocols not named)"
+                                                                                 if did else "") +
+                      f": each control step segments both live views ({cost} as measured here, a shared machine, "
+                      "against about 63 ms for calvin_env's own step with both cameras, results/sim_speed.md)")
         if data_frames:
             lines[-1] += (f", and the mask index covers the data set's {data_frames} training frames (about "
                           + ", ".join(f"{data_frames * t / 3.6e6:.1f} h" for _, t in rest) + " on one core)")
-        lines[-1] += "; a run would measure the renders these models were never trained on more than the search."
+        lines[-1] += ("; with masks this far from the ground truth, such a run would say more about the renders "
+                      "these models never saw than about the search.")
     return lines + [""]
 
 
