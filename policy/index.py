@@ -180,7 +180,11 @@ def _worker_segmenter(spec: str):
 def _build_chunk(args) -> int:
     """Worker: segment the windows of one chunk and write them to ``path`` (atomically)."""
     split_dir, spec, scene_of, windows, path, env = args
+    import time
+
     import torch
+
+    t0 = time.perf_counter()
 
     torch.set_num_threads(1)
     split, segmenter = _worker_split(split_dir), _worker_segmenter(spec)
@@ -196,14 +200,27 @@ def _build_chunk(args) -> int:
         world.close()
     arrays = {k: np.concatenate([p[k] for p in parts]) for k in parts[0] if k != "block"}
     arrays["blocks"] = np.array([p["block"] or "" for p in parts])
+    arrays["seconds"] = np.array(time.perf_counter() - t0)  # this chunk's wall time, kept across resumed builds
     with atomic_path(Path(path)) as tmp:
         np.savez(tmp, **arrays)
     return len(windows)
 
 
+def chunk_seconds(chunks: list[Path]) -> dict:
+    """The chunks' own wall times summed (``chunk_seconds``), or None when a chunk predates them, and
+    how many chunks were timed (``chunks_timed`` of ``chunks``)."""
+    times = []
+    for c in chunks:
+        with np.load(c) as z:
+            times.append(float(z["seconds"]) if "seconds" in z.files else None)
+    timed = [t for t in times if t is not None]
+    return {"chunk_seconds": round(sum(timed), 2) if len(timed) == len(times) else None,
+            "chunks_timed": len(timed), "chunks": len(times)}
+
+
 def _assemble(folder: Path, chunks: list[Path], windows, scene_sizes: dict[str, dict[str, str]], meta: dict) -> None:
     parts = [dict(np.load(c)) for c in chunks]
-    arrays = {k: np.concatenate([p[k] for p in parts]) for k in parts[0] if k != "blocks"}
+    arrays = {k: np.concatenate([p[k] for p in parts]) for k in parts[0] if k not in ("blocks", "seconds")}
     blocks = [str(b) or None for p in parts for b in p["blocks"]]
     rows, row = [], 0
     for w, b in zip(windows, blocks):
@@ -351,9 +368,11 @@ def build_index(data_root: str | os.PathLike, segmenter_spec: str, *, tasks=None
     meta = {"version": FORMAT_VERSION, "key": key, "data": str(Path(data_root).resolve()), "segmenter": ident,
             "spec": segmenter_spec, "windows": len(windows), "scenes": indexed, "tasks": None if all_tasks else chosen,
             # the wall time of the call that finished the build, and the windows it segmented (a resumed
-            # build counts only its last part)
+            # build counts only its last part); chunk_seconds: every chunk's own wall time summed, over
+            # every call of a resumed build (one process each)
             "build": {"seconds": round(time.perf_counter() - t0, 2), "workers": workers,
                       "windows_built": sum(len(j[3]) for j in jobs)}}
+    meta["build"].update(chunk_seconds(chunks))
     _assemble(folder, chunks, windows, scene_sizes, meta)
     if full:
         shutil.rmtree(partial, ignore_errors=True)

@@ -75,6 +75,9 @@ def test_index_build_resumes_from_finished_chunks(tiny, tmp_path, monkeypatch):
     ix = build_index(root, "hsv", cache=tmp_path, quiet=True)
     assert len(calls) == 2 and calls[1][4].name != first  # only the missing chunk was built
     assert len(ix) == 2 and not partial.exists()
+    # the build time counts both calls' chunks; the finishing call segmented one window
+    b = ix.meta["build"]
+    assert b["windows_built"] == 1 and b["chunks_timed"] == b["chunks"] == 2 and b["chunk_seconds"] > 0
 
 
 def test_an_index_of_some_tasks_builds_only_theirs_and_the_full_one_reuses_it(tiny, tmp_path, monkeypatch):

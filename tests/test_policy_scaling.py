@@ -155,3 +155,14 @@ def test_the_papers_own_figures_stand_beside_its_preset_at_the_largest_size():
     assert "hsv tasks 55.0 % [40, 60]; hsv neutral 50.0 % [40, 60]." in line and "not comparable" in line
     assert published_lines({"sizes": {"1": {"windows": 1, "runs": {"hsv-ours": {"tasks": run}}}}}) == []
 
+
+
+def test_an_index_build_time_counts_its_resumed_parts_or_says_it_does_not():
+    from policy.tools.scaling import build_cell
+
+    assert build_cell({"seconds": 50.0, "workers": 1, "windows_built": 10, "chunk_seconds": 120.4}, 40) == "120"
+    # older chunks untimed: the finishing call's time and its share of the windows
+    assert build_cell({"seconds": 50.0, "workers": 1, "windows_built": 10, "chunk_seconds": None}, 40) == \
+        "50 for 10 of 40 windows (resumed)"
+    assert build_cell({"seconds": 50.0, "workers": 2, "windows_built": 40}, 40) == "50 (2 workers)"
+    assert build_cell({}, 40) == "-"

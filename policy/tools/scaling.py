@@ -161,7 +161,7 @@ def costs(k: int, seg: str, args) -> dict:
           for r in read_fold(run_folder(Path(args.runs), k, f"{seg}-{args.presets[0]}", protocol))
           for t in r.get("search_ms", [])]
     return {"index_disk_mb": disk / 1e6, "masks_memory_mb": memory / 1e6, "rows": ix.rows,
-            "build": ix.meta.get("build"), "searches": len(ms),
+            "build": ix.meta.get("build"), "index_windows": ix.meta.get("windows"), "searches": len(ms),
             "search_ms_p50": float(np.percentile(ms, 50)) if ms else None,
             "search_ms_p95": float(np.percentile(ms, 95)) if ms else None}
 
@@ -346,10 +346,25 @@ def markdown(res: dict, args, command: str) -> str:
                                 ("masks_memory_mb", "masks in memory (MB)", "{:.0f}")):
             vals = [res["sizes"][k]["costs"].get(seg, {}).get(key) for k in sizes]
             L.append(f"| {seg} | {label} | " + " | ".join("-" if v is None else fmt.format(v) for v in vals) + " |")
-        builds = [(res["sizes"][k]["costs"].get(seg, {}).get("build") or {}) for k in sizes]
-        L.append(f"| {seg} | index build (s, workers) | " + " | ".join(
-            f"{b['seconds']:.0f} ({b['workers']})" if b.get("seconds") and b.get("windows_built") else "-" for b in builds) + " |")
+        cells = [build_cell(c.get("build") or {}, c.get("index_windows"))
+                 for c in (res["sizes"][k]["costs"].get(seg, {}) for k in sizes)]
+        L.append(f"| {seg} | index build (s) | " + " | ".join(cells) + " |")
+    L += ["", "Index build: the segmenting time of every chunk of windows summed (one process each), over every "
+              "call of a resumed build; an index whose older chunks were not timed shows the wall time of the call "
+              "that finished it and how many windows that call segmented."]
     return "\n".join(L) + "\n"
+
+
+def build_cell(b: dict, windows: int | None) -> str:
+    """An index build's time: its chunks' summed time when every chunk was timed, else the finishing
+    call's wall time and the share of windows it segmented."""
+    if b.get("chunk_seconds"):
+        return f"{b['chunk_seconds']:.0f}"
+    if not b.get("seconds") or not b.get("windows_built"):
+        return "-"
+    if windows and b["windows_built"] < windows:
+        return f"{b['seconds']:.0f} for {b['windows_built']} of {windows} windows (resumed)"
+    return f"{b['seconds']:.0f} ({b['workers']} worker{'s' if b['workers'] != 1 else ''})"
 
 
 def chart(res: dict, args, path: Path) -> None:
