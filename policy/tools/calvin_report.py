@@ -211,8 +211,8 @@ def segmenters_section(folder: Path, data_frames: int | None, ran: dict[str, lis
         if data_frames:
             lines[-1] += (f", and the mask index covers the data set's {data_frames} training frames (about "
                           + ", ".join(f"{data_frames * t / 3.6e6:.1f} h" for _, t in rest) + " on one core)")
-        lines[-1] += ("; with masks this far from the ground truth, such a run would say more about the renders "
-                      "these models never saw than about the search.")
+        lines[-1] += ("; they were left out for that cost on this 2-core machine, where the other issues' runs "
+                      "share it.")
     return lines + [""]
 
 
