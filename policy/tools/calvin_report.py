@@ -217,7 +217,8 @@ def segmenters_section(folder: Path, data_frames: int | None, ran: dict[str, lis
 
 
 def relabel(summaries: list[dict], suffix: str) -> list[dict]:
-    return [{**s, "segmenter": f"{s['segmenter']} ({suffix})"} for s in summaries]
+    """The chart's labels: the segmenter's name without its options (hsv's thresholds file), and the simulator."""
+    return [{**s, "segmenter": f"{base(s['segmenter'])} ({suffix})"} for s in summaries]
 
 
 def frames_of(data: Path) -> int | None:

@@ -375,8 +375,9 @@ def chart(summaries: list[dict], subset: dict[str, int], path: Path, title: str 
     ax.set_ylim(0, 100)
     ax.set_title(title or f"single instructions, {where(summaries)}")
     # one legend under the axes (inside, it hid bars once there were five rows)
-    fig.legend(*ax.get_legend_handles_labels(), loc="lower center", ncol=min(len(segs), 5), fontsize=8,
-               frameon=False)
+    ncol = min(len(segs), 3)
+    rows = -(-len(segs) // ncol) if segs else 1
+    fig.legend(*ax.get_legend_handles_labels(), loc="lower center", ncol=ncol, fontsize=8, frameon=False)
     if has_chains:
         ax = axes[0, 1]
         for k, seg in enumerate(segs):
@@ -385,11 +386,12 @@ def chart(summaries: list[dict], subset: dict[str, int], path: Path, title: str 
                 ax.bar(k, s["avg_len"], 0.7, yerr=[[max(0.0, s["avg_len"] - s["avg_len_ci95"][0])],
                                                    [max(0.0, s["avg_len_ci95"][1] - s["avg_len"])]],
                        capsize=3, color=colors[k % len(colors)])
-        ax.set_xticks(range(len(segs)), segs, rotation=30, ha="right", rotation_mode="anchor", fontsize=8)
+        ax.set_xticks([])  # the bars' colours are the legend's
         ax.set_ylabel("average length (95 % CI)")
         ax.set_ylim(0, 5)
         ax.set_title(f"chains of 5 ({subset['chains']})")
-    fig.tight_layout(rect=(0, 0.06, 1, 1))
+    fig.set_size_inches(fig.get_size_inches()[0], 4 + 0.2 * rows)
+    fig.tight_layout(rect=(0, 0.055 * rows + 0.01, 1, 1))
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)
