@@ -185,7 +185,6 @@ def _build_chunk(args) -> int:
     import torch
 
     t0 = time.perf_counter()
-
     torch.set_num_threads(1)
     split, segmenter = _worker_split(split_dir), _worker_segmenter(spec)
     worlds: dict[str, Any] = {}

@@ -131,9 +131,12 @@ def test_segmenters_section_reads_the_mask_benchmark_and_says_why_learned_ones_h
     # no run in D: each one's time per step and its index (100000 frames x 36 ms = 1.0 h, x 180 ms = 5.0 h)
     assert "No run in D for fastsam, grounded:" in text and "(fastsam 180 ms, grounded 36 ms as measured" in text
     assert "(about 5.0 h, 1.0 h on one core)" in text
+    assert "find calvin_env's blocks (IoU at least 0.7 in both views) but mostly miss" in text
     text = "\n".join(segmenters_section(folder, 100_000, {"grounded": ["tasks"], "oracle": ["tasks", "neutral"]}))
     assert "grounded ran in D on tasks (below)" in text and "No run in D for fastsam (nor for the protocols not named)" in text
     assert "(fastsam 180 ms as measured here" in text
+    _bench(folder, "grounded", 0.9, 0.6, 18.0)  # finds the other objects too: no such sentence
+    assert "mostly miss" not in "\n".join(segmenters_section(folder, 100_000))
     # without learned rows nothing is said about them
     for f in folder.glob("*.json"):
         if f.stem in ("grounded", "fastsam"):

@@ -5,7 +5,8 @@
 
 Four parts: the scripted experts in calvin_env's four scenes (from ``sim.demos.expert_report --env
 calvin``'s JSON), every segmenter's masks on calvin_env's A-C frames (``segmenters.tools.bench
---states demos --data data/calvin_env``'s JSON under results/calvin_segmenters/), the search policy's three protocols in calvin_env's scene D (every ``policy.eval
+--states demos --data data/calvin_env``'s JSON under results/calvin_segmenters/), the search
+policy's three protocols in calvin_env's scene D (every ``policy.eval
 --env calvin`` run folder under ``--runs``, on the shared subset: ``policy.tools.compare``, paired
 tests between its segmenters), and beside them the look-alike's scene D on the same subset: for each
 segmenter run in calvin_env, the look-alike run of that segmenter (ignoring its options: hsv in
@@ -184,21 +185,26 @@ def segmenters_section(folder: Path, data_frames: int | None, ran: dict[str, lis
              "calvin_env's. Mean IoU over objects, static / gripper view:", "",
              "| segmenter | blocks | button, switch, handles, LED, lightbulb | ms per call, static / gripper |",
              "|---|---|---|---|"]
-    learned = []
+    learned, split = [], []  # split: per learned segmenter, (blocks, other objects) IoU over both views
     for r in sorted(recs, key=lambda r: r["label"]):
         sc, ms = r["scores"]["A-C"], r.get("ms_per_image") or {}
         others = sorted({o for v in sc.values() for o in v} - set(BLOCKS))
-        lines.append(f"| {r['label']} | {mean(sc['static'], BLOCKS)} / {mean(sc['gripper'], BLOCKS)} | "
-                     f"{mean(sc['static'], others)} / {mean(sc['gripper'], others)} | "
+        cells = [mean(sc[v], objs) for objs in (BLOCKS, others) for v in ("static", "gripper")]
+        lines.append(f"| {r['label']} | {cells[0]} / {cells[1]} | {cells[2]} / {cells[3]} | "
                      f"{ms.get('static', float('nan')):.1f} / {ms.get('gripper', float('nan')):.1f} |")
         if not r.get("privileged") and not r["label"].startswith("hsv"):
             learned.append((r["label"], ms.get("static", 0.0) + ms.get("gripper", 0.0)))
+            if "-" not in cells:
+                split.append((min(map(float, cells[:2])), max(map(float, cells[2:]))))
     if not learned:
         return lines + [""]
     ran = ran or {}
     did = [(lab, ran[base(lab)]) for lab, _ in learned if base(lab) in ran and "[" not in lab]
-    lines += ["", "The learned segmenters find calvin_env's blocks but mostly miss the objects of the block-free "
-              "tasks, which hsv's thresholds fitted on A-C find."]
+    if split and all(b >= 0.7 and o < 0.5 for b, o in split):
+        lines += ["", "The learned segmenters find calvin_env's blocks (IoU at least 0.7 in both views) but mostly "
+                  "miss the objects of the block-free tasks (below 0.5)."]
+    else:
+        lines += ["", "The learned segmenters' masks here are in the table above."]
     if did:
         lines[-1] += " " + "; ".join(f"{lab} ran in D on {', '.join(ps)} (below)" for lab, ps in did) + "."
     rest = [(lab, t) for lab, t in learned if lab not in {d for d, _ in did}]
