@@ -379,6 +379,14 @@ def chart(res: dict, args, path: Path) -> None:
     x = [res["sizes"][k]["windows"] for k in sizes]
     who = list(dict.fromkeys(w for e in res["sizes"].values() for w in e["runs"]))
     fig, axes = plt.subplots(1, 3, figsize=(15, 4))
+    from matplotlib.ticker import NullLocator
+
+    def size_axis(ax) -> None:  # log scale, ticked at the sizes' window counts
+        ax.set_xscale("log")
+        ax.set_xticks(x, [f"{xi}\n({k}x)" for xi, k in zip(x, sizes)])
+        ax.xaxis.set_minor_locator(NullLocator())
+        ax.set_xlim(min(x) / 1.25, max(x) * 1.25)
+        ax.set_xlabel("annotated windows (A-C)")
     for ax, protocol in zip(axes[:2], ("tasks", "neutral")):
         for w in who:
             pts = [(xi, res["sizes"][k]["runs"].get(w, {}).get(protocol)) for xi, k in zip(x, sizes)]
@@ -389,8 +397,7 @@ def chart(res: dict, args, path: Path) -> None:
             ys = [100 * p[1]["rate"] for p in pts]
             err = [[100 * (p[1]["rate"] - p[1]["ci95"][0]) for p in pts], [100 * (p[1]["ci95"][1] - p[1]["rate"]) for p in pts]]
             ax.errorbar(xs, ys, yerr=err, marker="o", capsize=3, label=w)
-        ax.set_xscale("log")
-        ax.set_xlabel("annotated windows (A-C)")
+        size_axis(ax)
         ax.set_ylabel("success %")
         ax.set_title(f"{protocol} protocol, scene D")
         ax.grid(alpha=0.3)
@@ -401,8 +408,7 @@ def chart(res: dict, args, path: Path) -> None:
         pts = [(xi, y) for xi, y in zip(x, ys) if y is not None]
         if pts:
             axes[2].plot([p[0] for p in pts], [p[1] for p in pts], marker="o", label=f"{seg}: search p50")
-    axes[2].set_xscale("log")
-    axes[2].set_xlabel("annotated windows (A-C)")
+    size_axis(axes[2])
     axes[2].set_ylabel("ms per search")
     axes[2].set_title("cost of one search")
     axes[2].grid(alpha=0.3)
