@@ -105,6 +105,17 @@ def data_identity(data, splits: tuple[str, ...] = ("training", "validation")) ->
     return {split: split_identity(Path(data) / split) for split in splits}
 
 
+def data_build(data) -> str | None:
+    """A data set's build as the reports name it: the first 8 hex digits of its training split's
+    manifest; None when it has no training split (not built)."""
+    from pathlib import Path
+
+    if not (Path(data) / "training").is_dir():
+        return None
+    m = (data_identity(data, ("training",)).get("training") or {}).get("manifest")
+    return m[:8] if m else None
+
+
 def same_data(a: dict, b: dict) -> bool | None:
     """Whether two run configs (JSON) were made on the same data set content, on the splits both
     read (a learned policy's neutral run reads none, so it pairs with a search run of any build);

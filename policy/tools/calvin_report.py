@@ -83,15 +83,10 @@ def base(spec: str) -> str:
 
 
 def current_build(data: Path = Path("data/calvin_like")) -> str | None:
-    """The build (first 8 hex digits of the training manifest) of the look-alike's default data set
-    here, or None when it has not been built."""
-    try:
-        from policy.run_config import data_identity
+    """The build of the look-alike's default data set here, or None when it has not been built."""
+    from policy.run_config import data_build
 
-        m = (data_identity(data, ("training",)).get("training") or {}).get("manifest")
-    except (OSError, ValueError):
-        return None
-    return m[:8] if m else None
+    return data_build(data)
 
 
 def beside_folders(calvin: list[Path], roots, subset: dict[str, int], prefer: str | None = None) -> list[Path]:
@@ -277,7 +272,7 @@ def report(runs: Path, beside, experts: Path, subset: dict[str, int], out: Path,
                      "pairs):", "", pairs_table(pairs).rstrip(), ""]
         near = beside_folders(calvin, beside, sub, prefer=current_build())
         # one at a time: beside runs are not paired with each other, and may be on other data builds
-        looks = [s for f in near for s in compare([f], {config(f)["protocol"]: sub[config(f)["protocol"]]})]
+        looks = [s for f in near for p in [config(f)["protocol"]] for s in compare([f], {p: sub[p]})]
         cal_tasks = next((s.get("tasks") for s in ours if s["protocol"] == "tasks" and s.get("tasks")), None)
         looks = [restrict_tasks(s, cal_tasks, sub['tasks']) if s["protocol"] == "tasks" and cal_tasks else s for s in looks]
         builds = {f.name: build_of(f) for f in near}

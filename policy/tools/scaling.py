@@ -167,7 +167,7 @@ def costs(k: int, seg: str, args) -> dict:
 
 
 def collect_results(args, sizes) -> dict:
-    from policy.run_config import data_identity
+    from policy.run_config import data_build
     from policy.stats import wilson
     from policy.validate import read_fold
 
@@ -177,7 +177,7 @@ def collect_results(args, sizes) -> dict:
         data = data_folder(k, args.base)
         if not (data / "training").is_dir():
             continue
-        build = data_identity(data, ("training",))["training"].get("manifest", "")[:8]
+        build = data_build(data) or ""
         entry = {"data": str(data), "build": build, "windows": windows_of(data), "runs": {}, "costs": {}}
         for _, who, protocol, argv in [j for j in jobs(args, [k])]:
             rows = read_fold(Path(argv[argv.index("--out") + 1]))
