@@ -338,7 +338,10 @@ def markdown(res: dict, args, command: str) -> str:
               "that reaches 0 is a gap these episodes cannot measure, not proof of none.", ""]
         L += [f"- {gap_words(g)}" for g in res["gaps"]]
     L += published_lines(res)
-    L += ["", "Costs (search wall time over the runs of the first preset, one process per core):", "",
+    L += ["", "Costs. Search: the wall time of each search inside the runs of the first preset, which ran beside "
+              "other runs (up to two processes per core), so they are not idle-machine figures; the search alone, on "
+              "an idle machine and on replicated data up to 10x, is timed by `policy.tools.bench_search` "
+              "(results/performance.md). Index: its size and build time.", "",
           "| segmenter | cost | " + " | ".join(f"{k}x" for k in sizes) + " |", "|---|---|" + "---|" * len(sizes)]
     for seg in args.segmenters:
         for key, label, fmt in (("search_ms_p50", "search p50 (ms)", "{:.3f}"), ("search_ms_p95", "search p95 (ms)", "{:.3f}"),
