@@ -102,9 +102,11 @@ def test_segmenters_are_paired_with_the_reference_per_shift(tmp_path):
     assert clean["paired"]["only_a"] == 1 and clean["paired"]["p_holm"] == 1.0
     assert {r["shift"] for r in rows} == {"clean", "noise"}  # jpeg has not run; oracle has no runs
     text = versus_markdown(rows, ["hsv", "grounded", "oracle"], "hsv")
-    assert "| noise | +90* (18 / 0) | - |" in text and "| clean | -5 (0 / 1) | - |" in text
+    assert noise["ci95"][0] <= noise["diff"] <= noise["ci95"][1]  # a paired bootstrap interval (BCa, seeded)
+    assert "| noise | +90* [+70, +100] (18 / 0) | - |" in text and "| clean | -5 [-25, +0] (0 / 1) | - |" in text
     assert versus(tmp_path, ["grounded"], {"neutral": ["noise"]}, "hsv") == []
-    assert "| noise | +90* (18 / 0) [20 of 100] |" in versus_markdown(rows, ["hsv", "grounded"], "hsv", {"neutral": 100})
+    assert "| noise | +90* [+70, +100] (18 / 0), 20 of 100 so far |" in versus_markdown(rows, ["hsv", "grounded"], "hsv",
+                                                                                   {"neutral": 100})
 
 
 def test_layout_segmenters_are_paired_with_the_reference_per_layout(tmp_path):
@@ -126,7 +128,7 @@ def test_layout_segmenters_are_paired_with_the_reference_per_layout(tmp_path):
     l1 = rows[0]
     assert l1["diff"] == pytest.approx(0.6) and l1["paired"]["only_b"] == 12 and l1["paired"]["p_holm"] < 0.05
     assert rows[1]["paired"]["only_a"] == 1 and rows[1]["paired"]["p_holm"] == 1.0
-    assert "| layout L1 | +60* (12 / 0) |" in versus_markdown(rows, ["hsv", "oracle"], "hsv")
+    assert "| layout L1 | +60* [+40, +80] (12 / 0) |" in versus_markdown(rows, ["hsv", "oracle"], "hsv")
     assert versus(tmp_path, ["oracle"], {}, "hsv", lays) == []
 
 

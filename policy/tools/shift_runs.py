@@ -189,15 +189,17 @@ def collect(runs: Path, segmenters, protocols: dict[str, list[str]]) -> list[dic
 
 
 def _against(ref: dict[int, bool], res: dict[int, bool], **labels) -> dict | None:
-    """A row of ``res`` against ``ref`` on the episodes both finished (None when they share none)."""
-    from policy.stats import mcnemar
+    """A row of ``res`` against ``ref`` on the episodes both finished (None when they share none): the
+    difference in success, its paired bootstrap interval (95 %, BCa) and the exact McNemar test."""
+    from policy.stats import mcnemar, paired_bootstrap
 
     shared = sorted(set(ref) & set(res))
     if not shared:
         return None
-    test = mcnemar({i: ref[i] for i in shared}, {i: res[i] for i in shared})
+    a, b = {i: ref[i] for i in shared}, {i: res[i] for i in shared}
+    test = mcnemar(a, b)
     diff = (sum(res[i] for i in shared) - sum(ref[i] for i in shared)) / len(shared)
-    return {**labels, "diff": diff, "paired": test}
+    return {**labels, "diff": diff, "ci95": paired_bootstrap(b, a)["ci95"], "paired": test}
 
 
 def _outcomes(path: Path) -> dict[int, bool]:
@@ -262,7 +264,8 @@ def versus_markdown(rows: list[dict], segmenters, reference: str, planned: dict[
             continue
         if not L:
             L += [f"### against {reference}", "", f"Each segmenter's success minus {reference}'s on the same episodes "
-                  "and shift, in points; in brackets the episodes only it solved / only "
+                  "and shift, in points, with its 95 % paired bootstrap interval (BCa) in square brackets; in "
+                  "round brackets the episodes only it solved / only "
                   f"{reference} solved; `*`: exact McNemar p < 0.05 after Holm over the shifts of one segmenter "
                   "and protocol (the layouts, live scenes of their own, a family apart).", ""]
         L += [f"{protocol}:", "", "| shift | " + " | ".join(map(header, others)) + " |", "|---|" + "---|" * len(others)]
@@ -273,8 +276,9 @@ def versus_markdown(rows: list[dict], segmenters, reference: str, planned: dict[
                 short = r is not None and r["paired"]["n"] < (planned or {}).get(protocol, 0)
                 cells.append("-" if r is None else
                              f"{100 * r['diff']:+.0f}{'*' if r['paired']['p_holm'] < 0.05 else ''} "
-                             f"({r['paired']['only_b']} / {r['paired']['only_a']})"
-                             + (f" [{r['paired']['n']} of {planned[protocol]}]" if short else ""))
+                             + (f"[{100 * r['ci95'][0]:+.0f}, {100 * r['ci95'][1]:+.0f}] " if "ci95" in r else "")
+                             + f"({r['paired']['only_b']} / {r['paired']['only_a']})"
+                             + (f", {r['paired']['n']} of {planned[protocol]} so far" if short else ""))
             L.append(f"| {shift} | " + " | ".join(cells) + " |")
         L.append("")
     return "\n".join(L)
