@@ -228,6 +228,16 @@ def other_data(folders, reference: dict | None = None) -> list[tuple[Path, str]]
     return out
 
 
+def data_build(folders) -> str | None:
+    """The training manifest (8 characters) of the data set the first existing run of ``folders`` read."""
+    for f in folders:
+        cfg_path = Path(f) / "config.json"
+        if cfg_path.is_file():
+            m = (json.loads(cfg_path.read_text()).get("data_identity") or {}).get("training", {}).get("manifest")
+            return str(m)[:8] if m else None
+    return None
+
+
 def versus(runs: Path, segmenters, protocols: dict[str, list[str]], reference: str, layouts=()) -> list[dict]:
     """Each segmenter against ``reference`` on the same episodes, per protocol and shift (clean too):
     the difference in success and the exact McNemar test, Holm-corrected over the shifts of one
@@ -284,9 +294,10 @@ def versus_markdown(rows: list[dict], segmenters, reference: str, planned: dict[
     return "\n".join(L)
 
 
-def markdown(rows: list[dict], segmenters, command: str, args, tasks_shifts) -> str:
+def markdown(rows: list[dict], segmenters, command: str, args, tasks_shifts, build: str | None = None) -> str:
     L = ["## The policy under visual shifts", "",
-         f"Made by `{command}`. Scene D, seed {args.seed}, search `{args.search}`; every shift at severity 2. Neutral: "
+         f"Made by `{command}`. Scene D, seed {args.seed}, search `{args.search}`"
+         + (f", data build {build}" if build else "") + "; every shift at severity 2. Neutral: "
          f"{args.neutral} episodes; tasks: {args.tasks_per} per task, on the shifts that hurt masks most "
          f"({', '.join(tasks_shifts)}). A cell: success % (robustness: success under the shift over clean success on "
          "the same episodes); `*` marks a difference from clean significant at 5 % by an exact McNemar test, Holm-"
@@ -439,7 +450,7 @@ def main(argv=None) -> int:
         lay_rows = collect_layouts(runs, layout_segs, layouts) if "neutral" in protocols else []
         if "neutral" in protocols:
             vs_rows += [r for r in versus(runs, layout_segs, {}, args.versus, layouts) if r["segmenter"] in segmenters]
-        text = markdown(rows, segmenters, command.replace(" --report-only", ""), args, tasks_shifts)
+        text = markdown(rows, segmenters, command.replace(" --report-only", ""), args, tasks_shifts, data_build(every))
         ntasks = len(args.tasks.split(",")) if args.tasks else 34
         text += "\n" + versus_markdown(vs_rows, segmenters, args.versus,
                                        {"neutral": args.neutral, "tasks": args.tasks_per * ntasks}) if vs_rows else ""
