@@ -274,7 +274,8 @@ def versus_markdown(rows: list[dict], segmenters, reference: str, planned: dict[
             continue
         if not L:
             L += [f"### against {reference}", "", f"Each segmenter's success minus {reference}'s on the same episodes "
-                  "and shift, in points, with its 95 % paired bootstrap interval (BCa) in square brackets; in "
+                  "and shift, in points, with its 95 % paired bootstrap interval (BCa) in square brackets (one "
+                  "comparison's: not widened for the shifts of a family, so it can exclude 0 without a `*`); in "
                   "round brackets the episodes only it solved / only "
                   f"{reference} solved; `*`: exact McNemar p < 0.05 after Holm over the shifts of one segmenter "
                   "and protocol (the layouts, live scenes of their own, a family apart).", ""]
