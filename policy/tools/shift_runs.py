@@ -224,7 +224,7 @@ def other_data(folders, reference: dict | None = None) -> list[tuple[Path, str]]
             reference = cfg.get("data_identity")
             continue
         if same_data(cfg, {"data_identity": reference}) is False:
-            out.append((Path(f), str(cfg["data_identity"].get("training", {}).get("manifest", "?"))[:8]))
+            out.append((Path(f), _manifest(cfg) or "?"))
     return out
 
 
@@ -233,9 +233,14 @@ def data_build(folders) -> str | None:
     for f in folders:
         cfg_path = Path(f) / "config.json"
         if cfg_path.is_file():
-            m = (json.loads(cfg_path.read_text()).get("data_identity") or {}).get("training", {}).get("manifest")
-            return str(m)[:8] if m else None
+            return _manifest(json.loads(cfg_path.read_text()))
     return None
+
+
+def _manifest(cfg: dict) -> str | None:
+    """A run config's training manifest, its first 8 characters (None when it names none)."""
+    m = ((cfg.get("data_identity") or {}).get("training") or {}).get("manifest")
+    return str(m)[:8] if m else None
 
 
 def versus(runs: Path, segmenters, protocols: dict[str, list[str]], reference: str, layouts=()) -> list[dict]:
