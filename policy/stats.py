@@ -4,6 +4,7 @@
 - ``mean_ci(values)``: the 95 % t interval of a mean (scipy), for chains' average length;
 - ``mcnemar(a, b)``: the exact McNemar test of two paired success lists (statsmodels);
 - ``paired_bootstrap(x, y)``: a paired bootstrap interval (BCa) of mean(x) - mean(y) (scipy);
+- ``paired_ratio_bootstrap(x, y)``: the same of mean(x) / mean(y), a robustness (scipy);
 - ``adjust(pvalues)``: p-values corrected for the number of comparisons (Holm, statsmodels).
 
 The libraries are imported when first called, so importing this module costs nothing.
@@ -80,14 +81,41 @@ def paired_bootstrap(x: Sequence[float] | Mapping[Any, float], y: Sequence[float
     diff = float(a.mean() - b.mean()) if len(a) else 0.0
     if len(a) < 2 or np.all(a - b == (a - b)[0]):
         return {"n": int(len(a)), "diff": diff, "ci95": [diff, diff], "method": "degenerate"}
-    import warnings
-
-    from scipy import stats
 
     def stat(u, v, axis=-1):
         return np.mean(u, axis=axis) - np.mean(v, axis=axis)
 
-    out = None
+    ci, method = _bootstrap(a, b, stat, seed, resamples, confidence)
+    return {"n": int(len(a)), "diff": diff, "ci95": ci or [diff, diff], "method": method}
+
+
+def paired_ratio_bootstrap(x: Sequence[float] | Mapping[Any, float], y: Sequence[float] | Mapping[Any, float], *,
+                           seed: int = 0, resamples: int = 9999, confidence: float = CONFIDENCE) -> dict[str, Any] | None:
+    """mean(x) / mean(y) over paired samples (a robustness: success under a shift over clean success on the
+    same episodes), with its paired bootstrap interval at ``confidence`` (scipy, BCa; percentile when BCa is
+    undefined): ``{"n", "ratio", "ci95", "method"}``; None when mean(y) is 0 (no ratio)."""
+    a, b = _paired(x, y)
+    a, b = a.astype(float), b.astype(float)
+    if not len(a) or b.mean() == 0:
+        return None
+    ratio = float(a.mean() / b.mean())
+    if len(a) < 2 or np.array_equal(a, b):
+        return {"n": int(len(a)), "ratio": ratio, "ci95": [ratio, ratio], "method": "degenerate"}
+
+    def stat(u, v, axis=-1):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.mean(u, axis=axis) / np.mean(v, axis=axis)
+
+    ci, method = _bootstrap(a, b, stat, seed, resamples, confidence)
+    return {"n": int(len(a)), "ratio": ratio, "ci95": ci or [ratio, ratio], "method": method}
+
+
+def _bootstrap(a, b, stat, seed, resamples, confidence) -> tuple[list[float] | None, str]:
+    """scipy's paired bootstrap interval of ``stat``: BCa, else percentile, else (None, "degenerate")."""
+    import warnings
+
+    from scipy import stats
+
     for method in ("BCa", "percentile"):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -95,9 +123,8 @@ def paired_bootstrap(x: Sequence[float] | Mapping[Any, float], y: Sequence[float
                                   confidence_level=confidence, method=method, rng=np.random.default_rng(seed))
         lo, hi = float(res.confidence_interval.low), float(res.confidence_interval.high)
         if np.isfinite(lo) and np.isfinite(hi):
-            out = {"n": int(len(a)), "diff": diff, "ci95": [lo, hi], "method": method}
-            break
-    return out or {"n": int(len(a)), "diff": diff, "ci95": [diff, diff], "method": "degenerate"}
+            return [lo, hi], method
+    return None, "degenerate"
 
 
 def adjust(pvalues: Sequence[float], method: str = "holm") -> list[float]:

@@ -79,8 +79,10 @@ def test_layouts_are_paired_with_d_clean_by_episode(tmp_path):
     l1 = rows[0]
     assert l1["layout"] == "L1" and l1["rate"] == 0.1 and l1["paired"]["only_a"] == 8 and l1["paired"]["only_b"] == 1
     assert l1["robustness"] == pytest.approx(0.1 / 0.8) and rows[1]["episodes"] == 0
+    lo, hi = l1["robustness_ci95"]
+    assert 0 <= lo < l1["robustness"] < hi  # its paired bootstrap interval holds it
     text = layouts_markdown(rows, ["hsv"], SimpleNamespace(layouts="sim/layouts/*.json", neutral=10))
-    assert "| L1 | 10 (x0.12" in text and "| L2 | - |" in text
+    assert f"| L1 | 10 (x0.12* [{lo:.2f}, {hi:.2f}])" in text and "| L2 | - |" in text
 
 
 def test_segmenters_are_paired_with_the_reference_per_shift(tmp_path):

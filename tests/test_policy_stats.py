@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from policy.stats import adjust, mcnemar, mean_ci, paired_bootstrap, wilson
+from policy.stats import adjust, mcnemar, mean_ci, paired_bootstrap, paired_ratio_bootstrap, wilson
 
 
 def test_wilson_matches_the_textbook_values():
@@ -39,6 +39,19 @@ def test_paired_bootstrap_interval_holds_the_difference_and_is_reproducible():
     wide = paired_bootstrap(x, y, seed=3, confidence=0.99)["ci95"]
     assert wide[0] <= lo and wide[1] >= hi
     assert paired_bootstrap([1, 2], [0, 1])["method"] == "degenerate"  # a constant difference
+
+
+def test_paired_ratio_bootstrap_interval_holds_the_robustness():
+    rng = np.random.default_rng(1)
+    clean = rng.random(100) < 0.9
+    shifted = clean & (rng.random(100) < 0.7)  # the shift loses about a third of clean's successes
+    r = paired_ratio_bootstrap(shifted, clean, seed=2)
+    lo, hi = r["ci95"]
+    assert r["ratio"] == pytest.approx(shifted.mean() / clean.mean()) and lo < r["ratio"] < hi < 1
+    assert paired_ratio_bootstrap(shifted, clean, seed=2) == r  # same seed, same interval
+    assert paired_ratio_bootstrap([True, False], [False, False]) is None  # clean solved nothing: no ratio
+    same = paired_ratio_bootstrap(clean, clean)
+    assert same["ratio"] == 1.0 and same["ci95"] == [1.0, 1.0] and same["method"] == "degenerate"
 
 
 def test_holm_and_mean_interval():

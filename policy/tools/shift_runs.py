@@ -107,16 +107,16 @@ def outcome_row(res: dict[int, bool], **labels) -> dict:
 
 
 def pair_with_clean(row: dict, res: dict[int, bool], base: dict[int, bool]) -> bool:
-    """Add to ``row`` the exact McNemar test against clean and the robustness, on the episodes both
-    finished; False when they share none."""
-    from policy.stats import mcnemar
+    """Add to ``row`` the exact McNemar test against clean and the robustness with its 95 % paired
+    bootstrap interval (``robustness_ci95``), on the episodes both finished; False when they share none."""
+    from policy.stats import mcnemar, paired_ratio_bootstrap
 
     shared = sorted(set(res) & set(base))
     if not shared:
         return False
-    b = sum(base[i] for i in shared) / len(shared)
-    row.update(paired=mcnemar({i: base[i] for i in shared}, {i: res[i] for i in shared}),
-               robustness=(sum(res[i] for i in shared) / len(shared)) / b if b else None)
+    a, b = {i: base[i] for i in shared}, {i: res[i] for i in shared}
+    ratio = paired_ratio_bootstrap(b, a)
+    row.update(paired=mcnemar(a, b), robustness=ratio and ratio["ratio"], robustness_ci95=ratio and ratio["ci95"])
     return True
 
 
@@ -150,7 +150,9 @@ def cell(r: dict | None, planned: int) -> str:
         return "-"
     c = f"{100 * r['rate']:.0f}"
     if r.get("robustness") is not None:
-        c += f" (x{r['robustness']:.2f}{'*' if r['paired']['p_holm'] < 0.05 else ''})"
+        ci = r.get("robustness_ci95")
+        c += (f" (x{r['robustness']:.2f}{'*' if r['paired']['p_holm'] < 0.05 else ''}"
+              + (f" [{ci[0]:.2f}, {ci[1]:.2f}]" if ci and ci[0] < ci[1] else "") + ")")
     if r["episodes"] < planned:
         c += f" [{r['episodes']} of {planned}]"
     return c
@@ -306,7 +308,9 @@ def markdown(rows: list[dict], segmenters, command: str, args, tasks_shifts, bui
          + (f", data build {build}" if build else "") + "; every shift at severity 2. Neutral: "
          f"{args.neutral} episodes; tasks: {args.tasks_per} per task, on the shifts that hurt masks most "
          f"({', '.join(tasks_shifts)}). A cell: success % (robustness: success under the shift over clean success on "
-         "the same episodes); `*` marks a difference from clean significant at 5 % by an exact McNemar test, Holm-"
+         "the same episodes, with its 95 % paired bootstrap interval in square brackets, none where every episode "
+         "ended alike; the interval is one comparison's, not widened for the shifts of a family, so it can exclude 1 "
+         "without a `*`); `*` marks a difference from clean significant at 5 % by an exact McNemar test, Holm-"
          "corrected over the shifts of one segmenter and protocol. A run still going shows how many episodes it holds.", ""]
     for protocol in ("neutral", "tasks"):
         prot = [r for r in rows if r["protocol"] == protocol]
