@@ -111,12 +111,10 @@ def pair_with_clean(row: dict, res: dict[int, bool], base: dict[int, bool]) -> b
     bootstrap interval (``robustness_ci95``), on the episodes both finished; False when they share none."""
     from policy.stats import mcnemar, paired_ratio_bootstrap
 
-    shared = sorted(set(res) & set(base))
-    if not shared:
+    if not set(res) & set(base):
         return False
-    a, b = {i: base[i] for i in shared}, {i: res[i] for i in shared}
-    ratio = paired_ratio_bootstrap(b, a)
-    row.update(paired=mcnemar(a, b), robustness=ratio and ratio["ratio"], robustness_ci95=ratio and ratio["ci95"])
+    ratio = paired_ratio_bootstrap(res, base)  # both pair the dicts on their shared episode ids
+    row.update(paired=mcnemar(base, res), robustness=ratio and ratio["ratio"], robustness_ci95=ratio and ratio["ci95"])
     return True
 
 
@@ -195,13 +193,10 @@ def _against(ref: dict[int, bool], res: dict[int, bool], **labels) -> dict | Non
     difference in success, its paired bootstrap interval (95 %, BCa) and the exact McNemar test."""
     from policy.stats import mcnemar, paired_bootstrap
 
-    shared = sorted(set(ref) & set(res))
-    if not shared:
+    if not set(ref) & set(res):
         return None
-    a, b = {i: ref[i] for i in shared}, {i: res[i] for i in shared}
-    test = mcnemar(a, b)
-    diff = (sum(res[i] for i in shared) - sum(ref[i] for i in shared)) / len(shared)
-    return {**labels, "diff": diff, "ci95": paired_bootstrap(b, a)["ci95"], "paired": test}
+    bs = paired_bootstrap(res, ref)  # both pair the dicts on their shared episode ids
+    return {**labels, "diff": bs["diff"], "ci95": bs["ci95"], "paired": mcnemar(ref, res)}
 
 
 def _outcomes(path: Path) -> dict[int, bool]:
