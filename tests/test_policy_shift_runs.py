@@ -112,6 +112,31 @@ def test_segmenters_are_paired_with_the_reference_per_shift(tmp_path):
                                                                                    {"neutral": 100})
 
 
+def test_variants_are_paired_with_their_defaults(tmp_path):
+    from policy.tools.shift_runs import default_of, folder, variants, variants_markdown, versus
+
+    def write(seg, shift, wins):
+        path = folder(tmp_path, seg, "neutral", shift)
+        path.mkdir(parents=True)
+        (path / "episodes.jsonl").write_text("".join(json.dumps({"id": i, "success": w}) + "\n" for i, w in enumerate(wins)))
+
+    sim_rand = "grounded:weights=sim_rand"
+    assert default_of(sim_rand) == "grounded" and default_of("hsv") == "hsv"
+    assert variants(["hsv", "grounded", sim_rand, "fastsam:weights=sim_rand"]) == [(sim_rand, "grounded")]
+    write("grounded", "clean", [True] * 20)
+    write("grounded", "noise", [False] * 16 + [True] * 4)  # the old weights break under noise ...
+    write(sim_rand, "clean", [True] * 20)
+    write(sim_rand, "noise", [True] * 19 + [False])  # ... the retrained ones hold up
+    pairs = variants(["hsv", "grounded", sim_rand])
+    rows = [r for v, d in pairs for r in versus(tmp_path, [d, v], {"neutral": ["noise"]}, d)]
+    noise = next(r for r in rows if r["shift"] == "noise")
+    assert noise["reference"] == "grounded" and noise["diff"] == pytest.approx(0.75)
+    assert noise["paired"]["only_b"] == 16 and noise["paired"]["only_a"] == 1 and noise["paired"]["p_holm"] < 0.05
+    text = variants_markdown(rows, pairs, {"neutral": 20})
+    assert "| shift | grounded [weights=sim_rand] − grounded |" in text
+    assert "| noise | +75* [" in text and "(16 / 1) |" in text and "| clean | +0 [+0, +0] (0 / 0) |" in text
+
+
 def test_layout_segmenters_are_paired_with_the_reference_per_layout(tmp_path):
     from policy.tools.shift_runs import layout_folder, versus, versus_markdown
 

@@ -14,7 +14,9 @@ each shift is compared with clean by an exact McNemar test on the episodes both 
 Holm's correction over the shifts of one segmenter and protocol. Robustness is success under the
 shift over clean success. Each segmenter is also paired with ``--versus`` (default hsv) under the
 same shift on the same episodes (the difference in success, exact McNemar, Holm over the shifts), so
-the report says where one holds up and the other breaks, and whether that is significant. Name the
+the report says where one holds up and the other breaks, and whether that is significant; a variant
+(a spec with options, such as ``grounded:weights=sim_rand``) is paired the same way with its default
+(``grounded``, the old weights) when both are among ``--segmenters``. Name the
 tasks runs' shifts with ``--tasks-shifts`` once rows are added to masks.json later, so the worst three
 do not move under runs already made.
 
@@ -268,24 +270,53 @@ def versus(runs: Path, segmenters, protocols: dict[str, list[str]], reference: s
 def versus_markdown(rows: list[dict], segmenters, reference: str, planned: dict[str, int] | None = None) -> str:
     """Per protocol a table of success differences from ``reference`` in points (``*``: Holm p < 0.05);
     a pair still short of its ``planned`` episodes shows how many it shares."""
-    others = [s for s in segmenters if s != reference]
+    intro = (f"Each segmenter's success minus {reference}'s on the same episodes and shift, in points, with its 95 % "
+             "paired bootstrap interval (BCa) in square brackets (one comparison's: not widened for the shifts of a "
+             "family, so it can exclude 0 without a `*`); in round brackets the episodes only it solved / only "
+             f"{reference} solved; `*`: exact McNemar p < 0.05 after Holm over the shifts of one segmenter and "
+             "protocol (the layouts, live scenes of their own, a family apart).")
+    columns = [(s, reference, header(s)) for s in segmenters if s != reference]
+    return _diff_tables(rows, columns, f"### against {reference}", intro, planned)
+
+
+def default_of(spec: str) -> str:
+    """The spec a variant's options are left off: ``grounded:weights=sim_rand`` -> ``grounded`` (itself if none)."""
+    from segmenters.registry import parse_spec
+
+    return parse_spec(spec)[0]
+
+
+def variants(segmenters) -> list[tuple[str, str]]:
+    """(variant, its default) for every segmenter given with options whose default is given too."""
+    return [(s, d) for s in segmenters if (d := default_of(s)) != s and d in segmenters]
+
+
+def variants_markdown(rows: list[dict], pairs, planned: dict[str, int] | None = None) -> str:
+    """The table of each variant (retrained weights, say) against its default on the same episodes and shift."""
+    intro = ("Each variant's success minus its default's (the segmenter without options: the old weights of a "
+             "retrained one) on the same episodes and shift, in points, as in the table above: its paired bootstrap "
+             "interval, the episodes only the variant / only the default solved, `*` after Holm over the shifts "
+             "of one pair and protocol.")
+    columns = [(v, d, f"{header(v)} − {header(d)}") for v, d in pairs]
+    return _diff_tables(rows, columns, "### variants against their defaults", intro, planned)
+
+
+def _diff_tables(rows: list[dict], columns, title: str, intro: str, planned: dict[str, int] | None) -> str:
+    """Per protocol a table of ``versus`` rows, one column per (segmenter, reference, title)."""
     L = []
     for protocol in ("neutral", "tasks"):
         prot = [r for r in rows if r["protocol"] == protocol]
         if not prot:
             continue
         if not L:
-            L += [f"### against {reference}", "", f"Each segmenter's success minus {reference}'s on the same episodes "
-                  "and shift, in points, with its 95 % paired bootstrap interval (BCa) in square brackets (one "
-                  "comparison's: not widened for the shifts of a family, so it can exclude 0 without a `*`); in "
-                  "round brackets the episodes only it solved / only "
-                  f"{reference} solved; `*`: exact McNemar p < 0.05 after Holm over the shifts of one segmenter "
-                  "and protocol (the layouts, live scenes of their own, a family apart).", ""]
-        L += [f"{protocol}:", "", "| shift | " + " | ".join(map(header, others)) + " |", "|---|" + "---|" * len(others)]
+            L += [title, "", intro, ""]
+        L += [f"{protocol}:", "", "| shift | " + " | ".join(t for _, _, t in columns) + " |",
+              "|---|" + "---|" * len(columns)]
         for shift in dict.fromkeys(r["shift"] for r in prot):
             cells = []
-            for seg in others:
-                r = next((x for x in prot if x["segmenter"] == seg and x["shift"] == shift), None)
+            for seg, ref, _ in columns:
+                r = next((x for x in prot if x["segmenter"] == seg and x["reference"] == ref and x["shift"] == shift),
+                         None)
                 short = r is not None and r["paired"]["n"] < (planned or {}).get(protocol, 0)
                 cells.append("-" if r is None else
                              f"{100 * r['diff']:+.0f}{'*' if r['paired']['p_holm'] < 0.05 else ''} "
@@ -457,14 +488,18 @@ def main(argv=None) -> int:
             vs_rows += [r for r in versus(runs, layout_segs, {}, args.versus, layouts) if r["segmenter"] in segmenters]
         text = markdown(rows, segmenters, command.replace(" --report-only", ""), args, tasks_shifts, data_build(every))
         ntasks = len(args.tasks.split(",")) if args.tasks else 34
-        text += "\n" + versus_markdown(vs_rows, segmenters, args.versus,
-                                       {"neutral": args.neutral, "tasks": args.tasks_per * ntasks}) if vs_rows else ""
+        planned = {"neutral": args.neutral, "tasks": args.tasks_per * ntasks}
+        text += "\n" + versus_markdown(vs_rows, segmenters, args.versus, planned) if vs_rows else ""
+        pairs = variants(segmenters)
+        var_rows = [r for v, d in pairs for r in versus(runs, [d, v], by_protocol, d)]
+        text += "\n" + variants_markdown(var_rows, pairs, planned) if var_rows else ""
         insert_between_markers(out, text + "\n" + layouts_markdown(lay_rows, layout_segs, args), BEGIN, END,
                                title="# Visual shifts\n")
         stem = out.with_suffix("")
         stem.mkdir(parents=True, exist_ok=True)
         atomic_write_text(stem / "policy.json", json.dumps({"command": command, "tasks_shifts": tasks_shifts,
-                                                            "rows": rows, "versus": vs_rows, "layouts": lay_rows},
+                                                            "rows": rows, "versus": vs_rows,
+                                                            "variants": var_rows, "layouts": lay_rows},
                                                            indent=1) + "\n")
         heatmap(rows, segmenters, stem / "policy_heatmap.png")
 
