@@ -51,7 +51,7 @@ def test_runs_pair_each_shift_with_clean_and_write_the_report(tiny, tmp_path, mo
     text = out.read_text()
     assert "## The policy under visual shifts" in text and "| noise |" in text
     assert f"data build {cfg['data_identity']['training']['manifest'][:8]};" in text  # the build the runs read
-    assert (tmp_path / "shifts" / "policy_heatmap.png").is_file()
+    assert (tmp_path / "shifts" / "policy_heatmap.png").is_file() and "](shifts/policy_heatmap.png)" in text
     assert shift_runs.main([*argv, "--report-only"]) == 0
 
 

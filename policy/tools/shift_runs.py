@@ -26,7 +26,7 @@ neutral protocol, for ``--layout-segmenters`` (default hsv,oracle). Their episod
 symbolic start states and instructions by id), so each layout is paired with D clean as a shift is.
 
 Writes the policy section of ``--out`` (default results/shifts.md, between its markers),
-``<out stem>/policy.json`` and a heat map ``<out stem>/policy_heatmap.png``.
+``<out stem>/policy.json`` and a heat map of success and robustness ``<out stem>/policy_heatmap.png``.
 """
 
 from __future__ import annotations
@@ -328,7 +328,8 @@ def _diff_tables(rows: list[dict], columns, title: str, intro: str, planned: dic
     return "\n".join(L)
 
 
-def markdown(rows: list[dict], segmenters, command: str, args, tasks_shifts, build: str | None = None) -> str:
+def markdown(rows: list[dict], segmenters, command: str, args, tasks_shifts, build: str | None = None,
+             heatmap_link: str | None = None) -> str:
     L = ["## The policy under visual shifts", "",
          f"Made by `{command}`. Scene D, seed {args.seed}, search `{args.search}`"
          + (f", data build {build}" if build else "") + "; every shift at severity 2. Neutral: "
@@ -352,10 +353,15 @@ def markdown(rows: list[dict], segmenters, command: str, args, tasks_shifts, bui
                 cells.append(cell(r, args.neutral if protocol == "neutral" else args.tasks_per * ntasks))
             L.append(f"| {shift} | " + " | ".join(cells) + " |")
         L.append("")
+    if heatmap_link and rows:  # the chart draws the neutral protocol, or tasks where no neutral run is
+        L += [f"![success and robustness per segmenter and shift]({heatmap_link})", ""]
     return "\n".join(L)
 
 
-def heatmap(rows: list[dict], segmenters, path: Path) -> None:
+def heatmap(rows: list[dict], segmenters, path: Path, planned: dict[str, int] | None = None) -> None:
+    """Two panels per segmenter and shift: success (clean included), and robustness (success under
+    the shift over clean success), so a ratio above 1 that comes from a low clean run shows as such.
+    A run still short of its ``planned`` episodes shows how many it holds under its value."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -365,24 +371,35 @@ def heatmap(rows: list[dict], segmenters, path: Path) -> None:
     from sim.cache import atomic_path
 
     protocol = "neutral" if any(r["protocol"] == "neutral" for r in rows) else "tasks"
-    prot = [r for r in rows if r["protocol"] == protocol and r["shift"] != "clean"]
-    shifts = list(dict.fromkeys(r["shift"] for r in prot))
+    prot = [r for r in rows if r["protocol"] == protocol]
+    shifts = list(dict.fromkeys(r["shift"] for r in prot if r["shift"] != "clean"))
     if not shifts:
         return
-    grid = np.full((len(shifts), len(segmenters)), np.nan)
+    success = np.full((len(shifts) + 1, len(segmenters)), np.nan)
+    robust = np.full((len(shifts), len(segmenters)), np.nan)
+    short = {}
     for r in prot:
-        if r.get("robustness") is not None:
-            grid[shifts.index(r["shift"]), segmenters.index(r["segmenter"])] = r["robustness"]
-    fig, ax = plt.subplots(figsize=(1.6 + 1.3 * len(segmenters), 0.9 + 0.38 * len(shifts)))
-    im = ax.imshow(grid, cmap="RdYlGn", vmin=0, vmax=1.2, aspect="auto")
-    ax.set_xticks(range(len(segmenters)), [header(x).replace(" [", "\n[") for x in segmenters], fontsize=8)
-    ax.set_yticks(range(len(shifts)), [f"{s}:2" for s in shifts])
-    for i in range(len(shifts)):
-        for j in range(len(segmenters)):
-            if np.isfinite(grid[i, j]):
-                ax.text(j, i, f"{grid[i, j]:.2f}", ha="center", va="center", fontsize=7)
-    fig.colorbar(im, ax=ax, label="success under shift / clean")
-    ax.set_title(f"{protocol} protocol, scene D: robustness of the policy", fontsize=9)
+        j = segmenters.index(r["segmenter"])
+        i = 0 if r["shift"] == "clean" else shifts.index(r["shift"]) + 1
+        if r.get("rate") is not None:
+            success[i, j] = 100 * r["rate"]
+        if r["episodes"] < (planned or {}).get(protocol, 0):
+            short[i, j] = f"\n{r['episodes']} of {planned[protocol]}"
+        if i and r.get("robustness") is not None:
+            robust[i - 1, j] = r["robustness"]
+    fig, axes = plt.subplots(1, 2, figsize=(2.4 + 2.6 * len(segmenters), 1.2 + 0.38 * len(shifts)))
+    panels = ((success, ["clean"] + [f"{s}:2" for s in shifts], 100, "{:.0f}", "success %"),
+              (robust, [f"{s}:2" for s in shifts], 1.2, "{:.2f}", "success under shift / clean"))
+    for k, (ax, (grid, labels, vmax, fmt, label)) in enumerate(zip(axes, panels)):
+        im = ax.imshow(grid, cmap="RdYlGn", vmin=0, vmax=vmax, aspect="auto")
+        ax.set_xticks(range(len(segmenters)), [header(x).replace(" [", "\n[") for x in segmenters], fontsize=7)
+        ax.set_yticks(range(len(labels)), labels, fontsize=8)
+        for i, j in zip(*np.nonzero(np.isfinite(grid))):
+            note = short.get((i + k, j), "")  # the robustness panel has no clean row
+            ax.text(j, i, fmt.format(grid[i, j]) + note, ha="center", va="center", fontsize=7 if not note else 6)
+        fig.colorbar(im, ax=ax, label=label)
+    axes[0].set_title(f"{protocol} protocol, scene D: success", fontsize=9)
+    axes[1].set_title("robustness (against clean on the same episodes)", fontsize=9)
     fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110)
@@ -486,7 +503,9 @@ def main(argv=None) -> int:
         lay_rows = collect_layouts(runs, layout_segs, layouts) if "neutral" in protocols else []
         if "neutral" in protocols:
             vs_rows += [r for r in versus(runs, layout_segs, {}, args.versus, layouts) if r["segmenter"] in segmenters]
-        text = markdown(rows, segmenters, command.replace(" --report-only", ""), args, tasks_shifts, data_build(every))
+        stem = out.with_suffix("")
+        text = markdown(rows, segmenters, command.replace(" --report-only", ""), args, tasks_shifts, data_build(every),
+                        f"{stem.name}/policy_heatmap.png")
         ntasks = len(args.tasks.split(",")) if args.tasks else 34
         planned = {"neutral": args.neutral, "tasks": args.tasks_per * ntasks}
         text += "\n" + versus_markdown(vs_rows, segmenters, args.versus, planned) if vs_rows else ""
@@ -495,13 +514,12 @@ def main(argv=None) -> int:
         text += "\n" + variants_markdown(var_rows, pairs, planned) if var_rows else ""
         insert_between_markers(out, text + "\n" + layouts_markdown(lay_rows, layout_segs, args), BEGIN, END,
                                title="# Visual shifts\n")
-        stem = out.with_suffix("")
         stem.mkdir(parents=True, exist_ok=True)
         atomic_write_text(stem / "policy.json", json.dumps({"command": command, "tasks_shifts": tasks_shifts,
                                                             "rows": rows, "versus": vs_rows,
                                                             "variants": var_rows, "layouts": lay_rows},
                                                            indent=1) + "\n")
-        heatmap(rows, segmenters, stem / "policy_heatmap.png")
+        heatmap(rows, segmenters, stem / "policy_heatmap.png", planned)
 
     if not args.report_only:
         from policy import eval as ev
