@@ -328,8 +328,8 @@ def _diff_tables(rows: list[dict], columns, title: str, intro: str, planned: dic
     return "\n".join(L)
 
 
-def markdown(rows: list[dict], segmenters, command: str, args, tasks_shifts, build: str | None = None,
-             heatmap_link: str | None = None) -> str:
+def markdown(rows: list[dict], segmenters, command: str, args, tasks_shifts, planned: dict[str, int],
+             build: str | None = None, heatmap_link: str | None = None) -> str:
     L = ["## The policy under visual shifts", "",
          f"Made by `{command}`. Scene D, seed {args.seed}, search `{args.search}`"
          + (f", data build {build}" if build else "") + "; every shift at severity 2. Neutral: "
@@ -349,8 +349,7 @@ def markdown(rows: list[dict], segmenters, command: str, args, tasks_shifts, bui
             cells = []
             for seg in segmenters:
                 r = next((x for x in prot if x["segmenter"] == seg and x["shift"] == shift), None)
-                ntasks = len(args.tasks.split(",")) if args.tasks else 34
-                cells.append(cell(r, args.neutral if protocol == "neutral" else args.tasks_per * ntasks))
+                cells.append(cell(r, planned[protocol]))
             L.append(f"| {shift} | " + " | ".join(cells) + " |")
         L.append("")
     if heatmap_link and rows:  # the chart draws the neutral protocol, or tasks where no neutral run is
@@ -504,10 +503,10 @@ def main(argv=None) -> int:
         if "neutral" in protocols:
             vs_rows += [r for r in versus(runs, layout_segs, {}, args.versus, layouts) if r["segmenter"] in segmenters]
         stem = out.with_suffix("")
-        text = markdown(rows, segmenters, command.replace(" --report-only", ""), args, tasks_shifts, data_build(every),
-                        f"{stem.name}/policy_heatmap.png")
         ntasks = len(args.tasks.split(",")) if args.tasks else 34
         planned = {"neutral": args.neutral, "tasks": args.tasks_per * ntasks}
+        text = markdown(rows, segmenters, command.replace(" --report-only", ""), args, tasks_shifts, planned,
+                        data_build(every), f"{stem.name}/policy_heatmap.png")
         text += "\n" + versus_markdown(vs_rows, segmenters, args.versus, planned) if vs_rows else ""
         pairs = variants(segmenters)
         var_rows = [r for v, d in pairs for r in versus(runs, [d, v], by_protocol, d)]
