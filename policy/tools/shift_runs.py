@@ -503,7 +503,8 @@ def main(argv=None) -> int:
         if "neutral" in protocols:
             vs_rows += [r for r in versus(runs, layout_segs, {}, args.versus, layouts) if r["segmenter"] in segmenters]
         stem = out.with_suffix("")
-        ntasks = len(args.tasks.split(",")) if args.tasks else 34
+        from sim.tasks import TASKS
+        ntasks = len(args.tasks.split(",")) if args.tasks else len(TASKS)
         planned = {"neutral": args.neutral, "tasks": args.tasks_per * ntasks}
         text = markdown(rows, segmenters, command.replace(" --report-only", ""), args, tasks_shifts, planned,
                         data_build(every), f"{stem.name}/policy_heatmap.png")
