@@ -391,16 +391,6 @@ def main(argv=None) -> int:
         from policy.index import with_block_variants
 
         needed = with_block_variants(sorted({t for t in routes.values() if t != "unknown"}) or list(tasks))
-    try:
-        if learned:
-            index, searched = None, policy_identity["scenes"]
-        else:
-            # searching some of the training scenes: only their windows are segmented
-            index = build_index(data, args.segmenter, tasks=needed, workers=args.workers, executor=args.executor,
-                                address=args.address, scenes=search_scenes or None)
-            searched = searched_scenes(index, scene, search_scenes, search_live=args.search_live_scene)
-    except ValueError as e:
-        return _fail(str(e))
     from dataclasses import replace
 
     from policy.run_config import data_identity, read_splits, same_data
@@ -417,9 +407,6 @@ def main(argv=None) -> int:
             return _fail(f"{out} was run on other data: the data set at {data} does not hold the frames it was "
                          "made on (data_identity differs; a data set rebuilt on another machine can differ). "
                          "Give another --out, or the --data it was made on")
-    out.mkdir(parents=True, exist_ok=True)
-    if not cfg_path.is_file():
-        atomic_write_text(cfg_path, json.dumps(config, indent=1) + "\n")
     results = out / RESULT_FILE
     done = {r["id"]: r for r in read_rows(results)}
     stale = rerouted(done.values(), routes)
@@ -435,10 +422,29 @@ def main(argv=None) -> int:
     if args.limit is not None:
         ordered = ordered[:args.limit]
     todo = [e for e in ordered if e.id not in done]
+    try:
+        if learned:
+            index, searched = None, policy_identity["scenes"]
+        elif todo:
+            # searching some of the training scenes: only their windows are segmented
+            index = build_index(data, args.segmenter, tasks=needed, workers=args.workers, executor=args.executor,
+                                address=args.address, scenes=search_scenes or None)
+            searched = searched_scenes(index, scene, search_scenes, search_live=args.search_live_scene)
+        else:  # a finished run is only re-read (its summary, its report): its index is neither built nor loaded
+            index, searched = None, ()
+    except ValueError as e:
+        return _fail(str(e))
+    out.mkdir(parents=True, exist_ok=True)
+    if not cfg_path.is_file():
+        atomic_write_text(cfg_path, json.dumps(config, indent=1) + "\n")
     label = f"lcbc ({args.execution})" if learned else segmenter.label()
-    what = (f"policy lcbc, weights {args.weights} (trained on scenes {', '.join(searched)})" if learned else
-            f"segmenter {label}, index {index.folder.name} ({len(index)} windows, {index.rows} frames), "
-            f"searching scenes {', '.join(searched)}")
+    if learned:
+        what = f"policy lcbc, weights {args.weights} (trained on scenes {', '.join(searched)})"
+    elif index is not None:
+        what = (f"segmenter {label}, index {index.folder.name} ({len(index)} windows, {index.rows} frames), "
+                f"searching scenes {', '.join(searched)}")
+    else:
+        what = f"segmenter {label}, nothing left to run"
     limit = f" (this time up to the first {len(ordered)})" if args.limit is not None else ""
     print(f"{args.protocol} in scene {scene}: {len(eps)} episodes{limit}, {len(done)} already done; {what}",
           file=sys.stderr)

@@ -176,6 +176,18 @@ def test_eval_cli_streams_resumes_and_summarises(tiny, tmp_path, monkeypatch, ca
     again = [json.loads(x) for x in (out / ev.RESULT_FILE).read_text().splitlines()]
     assert again == rows
     assert (out / "summary.json").read_text() == summary  # nothing ran: wall time and command stay as they were
+    # a finished run is only re-read: its index is neither built nor loaded (a bare machine's cache is empty)
+    import policy.index as pi
+
+    def no_index(*a, **k):
+        raise AssertionError("a finished run built its index")
+
+    with monkeypatch.context() as m:
+        m.setattr(pi, "build_index", no_index)
+        capsys.readouterr()
+        assert _run(root, out, "--videos", "1", "--workers", "1") == 0
+        assert "2 already done; segmenter hsv, nothing left to run" in capsys.readouterr().err
+    assert (out / "summary.json").read_text() == summary
     # a summary that is behind its episodes (killed before the last one was written) is rewritten
     stale = json.loads(summary) | {"episodes": 1}
     (out / "summary.json").write_text(json.dumps(stale))
