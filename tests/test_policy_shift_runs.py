@@ -55,6 +55,26 @@ def test_runs_pair_each_shift_with_clean_and_write_the_report(tiny, tmp_path, mo
     assert shift_runs.main([*argv, "--report-only"]) == 0
 
 
+def test_heatmap_draws_both_protocols_with_significance_and_partial_runs(tmp_path):
+    """Neutral above tasks; a protocol with shift rows adds a band of its own."""
+    import imageio.v3 as iio
+
+    from policy.tools.shift_runs import heatmap
+
+    def row(protocol, shift, rate, episodes=100, p=0.5):
+        return {"segmenter": "hsv", "protocol": protocol, "shift": shift, "rate": rate, "episodes": episodes,
+                "robustness": None if shift == "clean" else rate / 0.9, "paired": {"p_holm": p}}
+
+    neutral = [row("neutral", "clean", 0.9), row("neutral", "noise", 0.6, p=0.01)]
+    heatmap(neutral, ["hsv"], tmp_path / "one.png", {"neutral": 100})
+    both = neutral + [row("tasks", "clean", 0.9, 102), row("tasks", "jpeg", 0.5, 40)]
+    heatmap(both, ["hsv"], tmp_path / "two.png", {"neutral": 100, "tasks": 102})
+    one, two = iio.imread(tmp_path / "one.png"), iio.imread(tmp_path / "two.png")
+    assert two.shape[0] > one.shape[0] and two.shape[1] == one.shape[1]
+    heatmap([row("neutral", "clean", 0.9)], ["hsv"], tmp_path / "none.png")  # no shift run yet: no picture
+    assert not (tmp_path / "none.png").exists()
+
+
 def test_bad_shift_names_are_clear_errors(capsys):
     from policy.tools import shift_runs
 

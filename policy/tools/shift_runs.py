@@ -26,7 +26,8 @@ neutral protocol, for ``--layout-segmenters`` (default hsv,oracle). Their episod
 symbolic start states and instructions by id), so each layout is paired with D clean as a shift is.
 
 Writes the policy section of ``--out`` (default results/shifts.md, between its markers),
-``<out stem>/policy.json`` and a heat map of success and robustness ``<out stem>/policy_heatmap.png``.
+``<out stem>/policy.json`` and a heat map of success and robustness per protocol
+``<out stem>/policy_heatmap.png``.
 """
 
 from __future__ import annotations
@@ -358,9 +359,10 @@ def markdown(rows: list[dict], segmenters, command: str, args, tasks_shifts, pla
 
 
 def heatmap(rows: list[dict], segmenters, path: Path, planned: dict[str, int] | None = None) -> None:
-    """Two panels per segmenter and shift: success (clean included), and robustness (success under
-    the shift over clean success), so a ratio above 1 that comes from a low clean run shows as such.
-    A run still short of its ``planned`` episodes shows how many it holds under its value."""
+    """Per protocol (neutral above tasks), two panels per segmenter and shift: success (clean
+    included), and robustness (success under the shift over clean success, ``*`` where the change
+    from clean is significant after Holm), so a ratio above 1 that comes from a low clean run shows
+    as such. A run still short of its ``planned`` episodes shows how many it holds under its value."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -369,36 +371,49 @@ def heatmap(rows: list[dict], segmenters, path: Path, planned: dict[str, int] | 
 
     from sim.cache import atomic_path
 
-    protocol = "neutral" if any(r["protocol"] == "neutral" for r in rows) else "tasks"
-    prot = [r for r in rows if r["protocol"] == protocol]
-    shifts = list(dict.fromkeys(r["shift"] for r in prot if r["shift"] != "clean"))
-    if not shifts:
+    grids = []
+    for protocol in ("neutral", "tasks"):
+        prot = [r for r in rows if r["protocol"] == protocol]
+        shifts = list(dict.fromkeys(r["shift"] for r in prot if r["shift"] != "clean"))
+        if not shifts:
+            continue
+        success = np.full((len(shifts) + 1, len(segmenters)), np.nan)
+        robust = np.full((len(shifts), len(segmenters)), np.nan)
+        notes: dict[tuple[int, int, int], str] = {}  # (panel, row, column): what is written under the value
+        for r in prot:
+            j = segmenters.index(r["segmenter"])
+            i = 0 if r["shift"] == "clean" else shifts.index(r["shift"]) + 1
+            if r.get("rate") is not None:
+                success[i, j] = 100 * r["rate"]
+            if r["episodes"] < (planned or {}).get(protocol, 0):
+                notes[0, i, j] = f"\n{r['episodes']} of {planned[protocol]}"
+            if i and r.get("robustness") is not None:
+                robust[i - 1, j] = r["robustness"]
+                if (r.get("paired") or {}).get("p_holm", 1) < 0.05:
+                    notes[1, i - 1, j] = "*"
+                if (0, i, j) in notes:
+                    notes[1, i - 1, j] = notes.get((1, i - 1, j), "") + notes[0, i, j]
+        grids.append((protocol, shifts, success, robust, notes))
+    if not grids:
         return
-    success = np.full((len(shifts) + 1, len(segmenters)), np.nan)
-    robust = np.full((len(shifts), len(segmenters)), np.nan)
-    short = {}
-    for r in prot:
-        j = segmenters.index(r["segmenter"])
-        i = 0 if r["shift"] == "clean" else shifts.index(r["shift"]) + 1
-        if r.get("rate") is not None:
-            success[i, j] = 100 * r["rate"]
-        if r["episodes"] < (planned or {}).get(protocol, 0):
-            short[i, j] = f"\n{r['episodes']} of {planned[protocol]}"
-        if i and r.get("robustness") is not None:
-            robust[i - 1, j] = r["robustness"]
-    fig, axes = plt.subplots(1, 2, figsize=(2.4 + 2.6 * len(segmenters), 1.2 + 0.38 * len(shifts)))
-    panels = ((success, ["clean"] + [f"{s}:2" for s in shifts], 100, "{:.0f}", "success %"),
-              (robust, [f"{s}:2" for s in shifts], 1.2, "{:.2f}", "success under shift / clean"))
-    for k, (ax, (grid, labels, vmax, fmt, label)) in enumerate(zip(axes, panels)):
-        im = ax.imshow(grid, cmap="RdYlGn", vmin=0, vmax=vmax, aspect="auto")
-        ax.set_xticks(range(len(segmenters)), [header(x).replace(" [", "\n[") for x in segmenters], fontsize=7)
-        ax.set_yticks(range(len(labels)), labels, fontsize=8)
-        for i, j in zip(*np.nonzero(np.isfinite(grid))):
-            note = short.get((i + k, j), "")  # the robustness panel has no clean row
-            ax.text(j, i, fmt.format(grid[i, j]) + note, ha="center", va="center", fontsize=7 if not note else 6)
-        fig.colorbar(im, ax=ax, label=label)
-    axes[0].set_title(f"{protocol} protocol, scene D: success", fontsize=9)
-    axes[1].set_title("robustness (against clean on the same episodes)", fontsize=9)
+    heights = [len(g[1]) + 1 for g in grids]
+    fig, axes = plt.subplots(len(grids), 2, figsize=(2.4 + 2.6 * len(segmenters), 1.0 + 0.38 * sum(heights)),
+                             gridspec_kw={"height_ratios": heights}, squeeze=False)
+    for row_axes, (protocol, shifts, success, robust, notes) in zip(axes, grids):
+        panels = ((success, ["clean"] + [f"{s}:2" for s in shifts], 100, "{:.0f}", "success %"),
+                  (robust, [f"{s}:2" for s in shifts], 1.2, "{:.2f}", "under shift / clean"))
+        for k, (ax, (grid, labels, vmax, fmt, label)) in enumerate(zip(row_axes, panels)):
+            im = ax.imshow(grid, cmap="RdYlGn", vmin=0, vmax=vmax, aspect="auto")
+            ax.set_xticks(range(len(segmenters)), [header(x).replace(" [", "\n[") for x in segmenters], fontsize=7)
+            ax.set_yticks(range(len(labels)), labels, fontsize=8)
+            for i, j in zip(*np.nonzero(np.isfinite(grid))):
+                note = notes.get((k, i, j), "")
+                ax.text(j, i, fmt.format(grid[i, j]) + note, ha="center", va="center",
+                        fontsize=6 if "\n" in note else 7)
+            fig.colorbar(im, ax=ax, label=label)
+        row_axes[0].set_title(f"{protocol} protocol, scene D: success", fontsize=9)
+        row_axes[1].set_title(f"{protocol}: robustness against clean on the same episodes (* significant, Holm)",
+                              fontsize=9)
     fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110)
