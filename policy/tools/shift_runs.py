@@ -121,6 +121,11 @@ def pair_with_clean(row: dict, res: dict[int, bool], base: dict[int, bool]) -> b
     return True
 
 
+def _star(row: dict) -> str:
+    """``*`` where a paired comparison is significant at 5 % after Holm, else nothing."""
+    return "*" if row["paired"]["p_holm"] < 0.05 else ""
+
+
 def holm(group: list[dict]) -> None:
     """Holm-corrected p-values of a group of paired rows (the shifts of one segmenter and protocol)."""
     from policy.stats import adjust
@@ -152,7 +157,7 @@ def cell(r: dict | None, planned: int) -> str:
     c = f"{100 * r['rate']:.0f}"
     if r.get("robustness") is not None:
         ci = r.get("robustness_ci95")
-        c += (f" (x{r['robustness']:.2f}{'*' if r['paired']['p_holm'] < 0.05 else ''}"
+        c += (f" (x{r['robustness']:.2f}{_star(r)}"
               + (f" [{ci[0]:.2f}, {ci[1]:.2f}]" if ci and ci[0] < ci[1] else "") + ")")
     if r["episodes"] < planned:
         c += f" [{r['episodes']} of {planned}]"
@@ -320,7 +325,7 @@ def _diff_tables(rows: list[dict], columns, title: str, intro: str, planned: dic
                          None)
                 short = r is not None and r["paired"]["n"] < (planned or {}).get(protocol, 0)
                 cells.append("-" if r is None else
-                             f"{100 * r['diff']:+.0f}{'*' if r['paired']['p_holm'] < 0.05 else ''} "
+                             f"{100 * r['diff']:+.0f}{_star(r)} "
                              + (f"[{100 * r['ci95'][0]:+.0f}, {100 * r['ci95'][1]:+.0f}] " if "ci95" in r else "")
                              + f"({r['paired']['only_b']} / {r['paired']['only_a']})"
                              + (f", {r['paired']['n']} of {planned[protocol]} so far" if short else ""))
@@ -389,10 +394,7 @@ def heatmap(rows: list[dict], segmenters, path: Path, planned: dict[str, int] | 
                 notes[0, i, j] = f"\n{r['episodes']} of {planned[protocol]}"
             if i and r.get("robustness") is not None:
                 robust[i - 1, j] = r["robustness"]
-                if (r.get("paired") or {}).get("p_holm", 1) < 0.05:
-                    notes[1, i - 1, j] = "*"
-                if (0, i, j) in notes:
-                    notes[1, i - 1, j] = notes.get((1, i - 1, j), "") + notes[0, i, j]
+                notes[1, i - 1, j] = _star(r) + notes.get((0, i, j), "")
         grids.append((protocol, shifts, success, robust, notes))
     if not grids:
         return
