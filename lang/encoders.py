@@ -64,7 +64,8 @@ def resolve_encoder(name_or_path: str | os.PathLike) -> tuple[str, Path]:
         raise EncoderError(f"encoder path {path.resolve()} is not a folder; give a sentence-transformers model folder")
     if not ((path / "modules.json").is_file() or (path / "config.json").is_file()):
         raise EncoderError(
-            f"encoder folder {path.resolve()} is not a sentence-transformers model: it has neither modules.json nor config.json"
+            f"encoder folder {path.resolve()} is not a sentence-transformers model: "
+            "it has neither modules.json nor config.json"
         )
     return path.name, path.resolve()
 
@@ -143,5 +144,7 @@ def load_encoder(name_or_path: str | os.PathLike = DEFAULT_ENCODER, *, num_threa
     try:
         model = SentenceTransformer(str(path), device="cpu", local_files_only=True)
     except Exception as exc:  # noqa: BLE001 - re-raised with the folder named
-        raise EncoderError(f"could not load a sentence-transformers model from {path}: {type(exc).__name__}: {exc}") from exc
+        raise EncoderError(
+            f"could not load a sentence-transformers model from {path}: {type(exc).__name__}: {exc}"
+        ) from exc
     return TextEncoder(name=name, path=path, model=model)

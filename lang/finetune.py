@@ -318,7 +318,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--scale", type=float, default=d.scale, help="mnrl losses: softmax scale (1 / temperature)")
     a = p.parse_args(argv)
     try:
-        cfg = FinetuneConfig(a.loss, a.epochs, a.lr, a.batch_size, a.margin, a.warmup_ratio, a.seed, a.negatives, a.scale)
+        cfg = FinetuneConfig(a.loss, a.epochs, a.lr, a.batch_size, a.margin, a.warmup_ratio, a.seed, a.negatives,
+                             a.scale)
         instructions = load_instructions(a.instructions, min_per_task=2)
         info = finetune(instructions, a.out, encoder=a.encoder, config=cfg, progress=True)
     except (ValueError, ImportError) as exc:

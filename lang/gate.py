@@ -91,9 +91,9 @@ def calibrate_threshold(in_scores: np.ndarray, ood_scores: np.ndarray, rule: str
     cost = frr + far
     best = np.flatnonzero(np.isclose(cost, cost.min()))
     i = best[np.argmax(gaps[best])]
-    return {"threshold": float(cands[i]), "rule": rule, "in_domain_rejected": float(frr[i]), "ood_accepted": float(far[i]),
-            "gap": float(gaps[i]), "in_domain_min": float(in_scores.min()), "ood_max": float(ood_scores.max()),
-            "n_in_domain": int(len(in_scores)), "n_ood": int(len(ood_scores))}
+    return {"threshold": float(cands[i]), "rule": rule, "in_domain_rejected": float(frr[i]),
+            "ood_accepted": float(far[i]), "gap": float(gaps[i]), "in_domain_min": float(in_scores.min()),
+            "ood_max": float(ood_scores.max()), "n_in_domain": int(len(in_scores)), "n_ood": int(len(ood_scores))}
 
 
 @dataclass

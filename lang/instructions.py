@@ -61,7 +61,8 @@ def validate(
         if not isinstance(task, str) or not task.strip():
             raise InstructionSetError(f"{source}: task names must be non-empty strings, got {task!r}")
         if not isinstance(phrasings, list):
-            raise InstructionSetError(f"{source}: task {task!r}: expected a list of phrasings, got {type(phrasings).__name__}")
+            raise InstructionSetError(f"{source}: task {task!r}: expected a list of phrasings, "
+                                      f"got {type(phrasings).__name__}")
         if len(phrasings) < min_per_task:
             raise InstructionSetError(
                 f"{source}: task {task!r} has {len(phrasings)} phrasings; at least {min_per_task} are required"
@@ -80,7 +81,8 @@ def validate(
         missing = sorted(set(expected) - set(out))
         extra = sorted(set(out) - set(expected))
         if missing or extra:
-            raise InstructionSetError(f"{source}: task names differ from the expected ones; missing: {missing}, unknown: {extra}")
+            raise InstructionSetError(f"{source}: task names differ from the expected ones; missing: {missing}, "
+                                      f"unknown: {extra}")
     return out
 
 
@@ -123,8 +125,9 @@ def load_ood_kinds(path: str | Path = OOD_PATH) -> tuple[list[str], list[str]]:
     path = Path(path)
     data = _read_json(path, "out-of-domain file")
     ok = isinstance(data, list) and data and all(
-        (isinstance(s, str) and s.strip()) or (isinstance(s, dict) and isinstance(s.get("text"), str) and s["text"].strip()
-                                               and isinstance(s.get("kind", ""), str)) for s in data)
+        (isinstance(s, str) and s.strip())
+        or (isinstance(s, dict) and isinstance(s.get("text"), str) and s["text"].strip()
+            and isinstance(s.get("kind", ""), str)) for s in data)
     if not ok:
         raise InstructionSetError(f"{path}: expected a non-empty JSON list of non-empty strings "
                                   "or of {\"text\": ..., \"kind\": ...} objects")

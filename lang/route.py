@@ -55,7 +55,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="fine-tuned encoder (default)")
     g.add_argument("--raw", dest="finetune", action="store_false", help="the encoder as shipped, not fine-tuned")
     p.add_argument("--train", default=str(TRAIN_PATH), help="train instruction file the router is fitted on")
-    p.add_argument("--cache-dir", default=None, help="router cache (default $SEARCH_POLICY_CACHE or ~/.cache/search-policy)")
+    p.add_argument("--cache-dir", default=None,
+                   help="router cache (default $SEARCH_POLICY_CACHE or ~/.cache/search-policy)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--rebuild", action="store_true", help="refit the router even if it is cached")
     p.add_argument("--details", action="store_true", help="also print the cluster's task and centroid cosine")

@@ -101,22 +101,22 @@ PRESETS: dict[str, SearchConfig] = {
 
 
 def parse_search(spec: str) -> SearchConfig:
-    """``paper``, ``full``, ``ours``, ``ours_dev``, or one of them with options: ``full:alpha=0.99,block_match=colour``."""
-    name, _, rest = spec.partition(":")
+    """``paper``, ``full``, ``ours``, ``ours_dev``, or one of them with options:
+    ``full:alpha=0.99,block_match=colour``."""
+    from sim.specs import parse_bool, parse_spec
+
+    name, given = parse_spec(spec, "search preset")
     if name not in PRESETS:
         raise ValueError(f"unknown search preset {name!r}; choose one of: {', '.join(PRESETS)}")
     base = PRESETS[name]
     options: dict[str, Any] = {}
     types = {f.name: f.type for f in fields(SearchConfig)}
-    for item in filter(None, (x.strip() for x in rest.split(","))):
-        key, eq, value = item.partition("=")
-        if not eq or key not in types:
-            raise ValueError(f"bad search option {item!r}; give key=value with a key from: {', '.join(types)}")
+    for key, value in given.items():
+        if key not in types:
+            raise ValueError(f"bad search option '{key}={value}'; give key=value with a key from: {', '.join(types)}")
         default = getattr(base, key)
         if isinstance(default, bool):
-            if value.lower() not in ("true", "false", "1", "0"):
-                raise ValueError(f"search option {key}={value!r} must be true or false")
-            options[key] = value.lower() in ("true", "1")
+            options[key] = parse_bool(value, f"search option {key}")
         elif isinstance(default, (int, float)):
             try:
                 options[key] = type(default)(value)

@@ -65,7 +65,8 @@ def make_policy(kind: str = "search", *, index: str | Path | Any = None, segment
     if kind == "lcbc":
         from policy.lcbc.policy import DEFAULT_WEIGHTS, LCBCPolicy
 
-        return LCBCPolicy.load(weights or DEFAULT_WEIGHTS, live_scene=scene, allow_live=search_live, execution=execution)
+        return LCBCPolicy.load(weights or DEFAULT_WEIGHTS, live_scene=scene, allow_live=search_live,
+                               execution=execution)
     if index is None:
         raise ValueError("the search policy needs an index (a mask-index folder or a MaskIndex)")
     from policy.config import SearchConfig, parse_search

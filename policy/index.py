@@ -31,10 +31,10 @@ import numpy as np
 
 from policy.similarity import pack, popcount
 from sim.cache import atomic_path, file_digest
+from sim.defaults import BLOCK_COLORS
 
 FORMAT_VERSION = 1
 CHUNK_WINDOWS = 8
-BLOCK_COLORS = ("red", "blue", "pink")
 KEYS = ("rgb_static", "rgb_gripper", "actions", "rel_actions", "robot_obs", "scene_obs")
 
 
@@ -167,14 +167,22 @@ def _worker_split(split_dir: str):
     return CalvinSplit(split_dir)
 
 
-@functools.lru_cache(maxsize=2)
+_SEGMENTERS: dict[str, Any] = {}  # this process's segmenters by spec, during a build
+
+
 def _worker_segmenter(spec: str):
     """One segmenter per worker process and spec, kept across its chunks: a learned one loads its
     weights and compiles its runtime once, not once per chunk (a window's masks do not depend on
-    what the segmenter saw before; the chunks of one build already shared it)."""
-    from segmenters.registry import from_spec
+    what the segmenter saw before; the chunks of one build already shared it). A build in this
+    process uses the segmenter its caller parsed."""
+    if spec not in _SEGMENTERS:
+        from segmenters.registry import from_spec
 
-    return from_spec(spec)
+        _SEGMENTERS[spec] = from_spec(spec)
+    return _SEGMENTERS[spec]
+
+
+_worker_segmenter.cache_clear = _SEGMENTERS.clear  # type: ignore[attr-defined]
 
 
 def _build_chunk(args) -> int:
@@ -267,7 +275,7 @@ def with_block_variants(tasks) -> list[str]:
 
 def build_index(data_root: str | os.PathLike, segmenter_spec: str, *, tasks=None, scenes=None, workers: int = 1,
                 cache: Path | None = None, quiet: bool = False, executor: str = "local",
-                address: str | None = None) -> "MaskIndex":
+                address: str | None = None, segmenter=None) -> "MaskIndex":
     """Load the index of ``data_root``'s training split for ``segmenter_spec``, building it if needed.
 
     ``tasks``: index only these tasks' windows (a run that evaluates a few tasks waits only for
@@ -288,7 +296,7 @@ def build_index(data_root: str | os.PathLike, segmenter_spec: str, *, tasks=None
     split_dir = Path(data_root) / "training"
     env = dataset_env(split_dir)
     split = CalvinSplit(split_dir)
-    segmenter = from_spec(segmenter_spec)
+    segmenter = segmenter if segmenter is not None else from_spec(segmenter_spec)
     ident = segmenter_identity(segmenter)
     key = index_key(split_dir, ident)
     root = Path(cache) if cache else cache_dir() / "index"
@@ -357,6 +365,7 @@ def build_index(data_root: str | os.PathLike, segmenter_spec: str, *, tasks=None
     from sim.executor import parallel_map
 
     t0 = time.perf_counter()
+    _SEGMENTERS[segmenter_spec] = segmenter  # chunks built in this process use the caller's segmenter
     try:
         for n in parallel_map(_build_chunk, jobs, workers=workers, executor=executor, address=address):
             bar.update(n)

@@ -23,9 +23,7 @@ from typing import Any
 
 import numpy as np
 
-PROTOCOLS = ("tasks", "neutral", "chains")
-DEFAULT_EPISODES = {"tasks": 10, "neutral": 1000, "chains": 1000}  # tasks: per task
-LIVE_SCENE = "D"  # the default live scene: the unseen one
+LIVE_SCENE = "D"  # the default live scene: the unseen one (sim.defaults.TEST_SCENE)
 TIMING_FIELDS = ("seconds", "search_ms")  # of an episode row: wall times, which differ between runs of one episode
 SPLITS = ("validation", "training")
 
@@ -48,12 +46,6 @@ class Episode:
 def _rng(*parts) -> np.random.Generator:
     digest = hashlib.sha256("/".join(map(str, parts)).encode()).digest()
     return np.random.default_rng(int.from_bytes(digest[:8], "little"))
-
-
-def check_protocol(name: str) -> str:
-    if name not in PROTOCOLS:
-        raise ValueError(f"unknown protocol {name!r}; choose one of: {', '.join(PROTOCOLS)}")
-    return name
 
 
 def scene_name(scene) -> str:
@@ -92,61 +84,176 @@ def live_windows(data_root, scene: str, task: str | None = None) -> list[tuple[s
     return out
 
 
+# ----------------------------------------------------------------------------------------- protocols
+@dataclass(frozen=True)
+class Protocol:
+    """One evaluation protocol: which episodes a run of N holds, in which order they run, what they
+    read and what a report shows of them. Registered by name (``register_protocol``); eval, compare
+    and the reports read these fields instead of comparing protocol names.
+
+    name              its name (``--protocol``)
+    default_episodes  N when a run gives none
+    subtasks          instructions per episode (1: success is the metric; more: also the average
+                      number completed in a row and the rate of each length)
+    per_task          N counts rollouts per task (the tasks protocol): a run holds N x tasks episodes,
+                      ids task-major (``task * N + rollout``), played rollout by rollout
+    splits            the data-set splits its start states read (the tasks protocol starts from the
+                      live scene's demonstrations), beside the policy's own
+    title             its heading in reports, e.g. "tasks" or "chains"
+    unit              what one of N is in a table heading ("rollouts per task", "episodes", "chains")
+    make              (protocol, n, seed, data_root, instructions, tasks, scene) -> [Episode]
+    """
+
+    name: str
+    default_episodes: int
+    make: Any = field(repr=False, compare=False)
+    subtasks: int = 1
+    per_task: bool = False
+    splits: tuple[str, ...] = ()
+    title: str = ""
+    unit: str = "episodes"
+
+    @property
+    def chained(self) -> bool:
+        """Whether an episode is a chain of subtasks (its report shows lengths, not only success)."""
+        return self.subtasks > 1
+
+    def planned(self, n: int, tasks=None) -> int:
+        """How many episodes a run of ``n`` holds."""
+        if self.per_task:
+            from sim.tasks import TASKS
+
+            return n * len(tasks or TASKS)
+        return n
+
+    def run_order(self, n: int):
+        """The order a run plays its episodes in, as a sort key on them: a per-task protocol goes rollout
+        by rollout, so that a run stopped early holds as many rollouts of every task; the others go by id.
+        The order changes no episode, only which are done first."""
+        if self.per_task:
+            return lambda e: (e.id % n, e.id // n)
+        return lambda e: e.id
+
+    def subset_ids(self, n: int, k: int, tasks=None) -> set[int]:
+        """The ids of the episodes a run of ``n`` shares with every other run of the protocol and seed:
+        the first ``k`` rollouts of each task (per task) or the first ``k`` episodes."""
+        if k > n:
+            raise ValueError(f"{n} {self.unit}, fewer than the subset's {k}")
+        if self.per_task:
+            from sim.tasks import TASKS
+
+            return {t * n + j for t in range(len(tasks or TASKS)) for j in range(k)}
+        return set(range(k))
+
+    def episodes(self, n: int, seed: int, data_root, instructions: dict[str, list[str]], tasks=None,
+                 scene: str = LIVE_SCENE) -> list[Episode]:
+        if n < 1:
+            raise ValueError(f"episodes must be >= 1, got {n}")
+        return self.make(self, n, seed, data_root, instructions, tasks, scene_name(scene))
+
+
+def _phrase(instructions: dict[str, list[str]], task: str, rng: np.random.Generator) -> str:
+    return str(rng.choice(instructions[task]))
+
+
+def _task_episodes(protocol: Protocol, n, seed, data_root, instructions, tasks, scene) -> list[Episode]:
+    """Each task x ``n`` rollouts, each from a demonstration of that task in the live scene."""
+    import sys
+
+    from sim.dataset import CalvinSplit
+    from sim.tasks import TASKS
+
+    out: list[Episode] = []
+    splits: dict[str, CalvinSplit] = {}
+    for task in tasks or TASKS:
+        wins = live_windows(data_root, scene, task)
+        if not wins:
+            raise ValueError(f"the data set {data_root} has no scene-{scene} demonstration of {task!r} to start "
+                             "from; build it with recordings of every task in that scene, or leave the task out "
+                             "with --tasks (the others)")
+        if len(wins) < n:
+            print(f"warning: {task} has {len(wins)} scene-{scene} demonstrations for {n} "
+                  "rollouts: start states repeat (build a data set with more of them)", file=sys.stderr)
+        rng = _rng(seed, protocol.name, task) if scene == LIVE_SCENE else _rng(seed, protocol.name, task, scene)
+        order = rng.permutation(len(wins))
+        for k in range(n):  # n demonstrations; with fewer than n, each is reused in turn
+            split, w = wins[int(order[k % len(wins)])]
+            sp = splits.get(split) or splits.setdefault(split, CalvinSplit(f"{data_root}/{split}"))
+            f = sp.frame(w.start, ("robot_obs", "scene_obs"))
+            out.append(Episode(len(out), (task,), (_phrase(instructions, task, rng),),
+                               {"robot_obs": f["robot_obs"], "scene_obs": f["scene_obs"]}, seed,
+                               f"{split} frame {w.start}"))
+    return out
+
+
+def _chain_episodes(protocol: Protocol, n, seed, data_root, instructions, tasks, scene) -> list[Episode]:
+    """``n`` CALVIN-style chains from symbolic start states, cut to the protocol's ``subtasks``."""
+    from sim.chains import chains
+
+    out: list[Episode] = []
+    for c in chains(n=n, seed=seed):
+        rng = _rng(seed, protocol.name, c.index)
+        ts = tuple(c.tasks[:protocol.subtasks])
+        out.append(Episode(len(out), ts, tuple(_phrase(instructions, t, rng) for t in ts),
+                           {"symbolic": c.state_index}, seed * 100_003 + c.index,
+                           f"symbolic state {c.state_index} ({c.state_name})"))
+    return out
+
+
+_PROTOCOLS: dict[str, Protocol] = {}
+
+
+def register_protocol(protocol: Protocol, *, replace: bool = False) -> Protocol:
+    """Make ``protocol`` runnable by name (``policy.eval --protocol NAME``, experiment files, compare)."""
+    if not protocol.name or not protocol.name.replace("_", "").isalnum():
+        raise ValueError(f"protocol name {protocol.name!r} must be letters, digits and underscores")
+    if protocol.name in _PROTOCOLS and not replace:
+        raise ValueError(f"protocol {protocol.name!r} is already registered; pass replace=True")
+    _PROTOCOLS[protocol.name] = protocol
+    return protocol
+
+
+def unregister_protocol(name: str) -> None:
+    """Forget ``name`` (tests that register a toy protocol)."""
+    _PROTOCOLS.pop(name, None)
+
+
+def list_protocols() -> list[str]:
+    """The registered protocol names, in registration order."""
+    return list(_PROTOCOLS)
+
+
+def get_protocol(name: str) -> Protocol:
+    """The protocol registered as ``name``; an unknown name is a ValueError listing the choices."""
+    if name not in _PROTOCOLS:
+        raise ValueError(f"unknown protocol {name!r}; choose one of: {', '.join(_PROTOCOLS)}")
+    return _PROTOCOLS[name]
+
+
+register_protocol(Protocol("tasks", 10, _task_episodes, per_task=True, splits=("training", "validation"),
+                           title="tasks", unit="rollouts per task"))
+register_protocol(Protocol("neutral", 1000, _chain_episodes, title="neutral", unit="episodes"))
+register_protocol(Protocol("chains", 1000, _chain_episodes, subtasks=5, title="chains", unit="chains"))
+
+#: the built-in protocols' names and default sizes (list_protocols() has every registered one)
+PROTOCOLS = ("tasks", "neutral", "chains")
+DEFAULT_EPISODES = {name: _PROTOCOLS[name].default_episodes for name in PROTOCOLS}  # tasks: per task
+
+
+def check_protocol(name: str) -> str:
+    return get_protocol(name).name
+
+
 def run_order(protocol: str, n: int):
-    """The order a run plays its episodes in, as a sort key on them: the tasks protocol (ids task-major,
-    ``task * n + rollout``) goes rollout by rollout, so that a run stopped early holds as many rollouts of
-    every task; the other protocols go by id. The order changes no episode, only which are done first."""
-    if protocol == "tasks":
-        return lambda e: (e.id % n, e.id // n)
-    return lambda e: e.id
+    """``get_protocol(protocol).run_order(n)``."""
+    return get_protocol(protocol).run_order(n)
 
 
 def episodes(protocol: str, n: int, seed: int, data_root, test_instructions: dict[str, list[str]],
              tasks: tuple[str, ...] | None = None, scene: str = LIVE_SCENE) -> list[Episode]:
-    """The episodes of a run, deterministic in (protocol, n, seed, scene); ``tasks`` filters the task
+    """The episodes of a run, deterministic in (protocol, n, seed, scene); ``tasks`` filters a per-task
     protocol. ``test_instructions`` gives the phrasings drawn (held-out ones for reported runs)."""
-    from sim.tasks import TASKS
-
-    check_protocol(protocol)
-    if n < 1:
-        raise ValueError(f"episodes must be >= 1, got {n}")
-    scene = scene_name(scene)
-    phr = lambda task, rng: str(rng.choice(test_instructions[task]))  # noqa: E731
-    out: list[Episode] = []
-    if protocol == "tasks":
-        from sim.dataset import CalvinSplit
-
-        splits: dict[str, CalvinSplit] = {}
-        for task in tasks or TASKS:
-            wins = live_windows(data_root, scene, task)
-            if not wins:
-                raise ValueError(f"the data set {data_root} has no scene-{scene} demonstration of {task!r} to start "
-                                 "from; build it with recordings of every task in that scene, or leave the task out "
-                                 "with --tasks (the others)")
-            if len(wins) < n:
-                import sys
-
-                print(f"warning: {task} has {len(wins)} scene-{scene} demonstrations for {n} "
-                      "rollouts: start states repeat (build a data set with more of them)", file=sys.stderr)
-            rng = _rng(seed, "tasks", task) if scene == LIVE_SCENE else _rng(seed, "tasks", task, scene)
-            order = rng.permutation(len(wins))
-            for k in range(n):  # n demonstrations; with fewer than n, each is reused in turn
-                split, w = wins[int(order[k % len(wins)])]
-                sp = splits.get(split) or splits.setdefault(split, CalvinSplit(f"{data_root}/{split}"))
-                f = sp.frame(w.start, ("robot_obs", "scene_obs"))
-                out.append(Episode(len(out), (task,), (phr(task, rng),), {"robot_obs": f["robot_obs"],
-                                   "scene_obs": f["scene_obs"]}, seed, f"{split} frame {w.start}"))
-        return out
-    from sim.chains import chains
-
-    length = 1 if protocol == "neutral" else 5
-    for c in chains(n=n, seed=seed):
-        rng = _rng(seed, protocol, c.index)
-        ts = tuple(c.tasks[:length])
-        out.append(Episode(len(out), ts, tuple(phr(t, rng) for t in ts), {"symbolic": c.state_index}, seed * 100_003 + c.index,
-                           f"symbolic state {c.state_index} ({c.state_name})"))
-    return out
-
+    return get_protocol(protocol).episodes(n, seed, data_root, test_instructions, tasks, scene)
 
 # ----------------------------------------------------------------------------------------- rollout
 @dataclass
@@ -197,7 +304,10 @@ def run_episode(env, policy, ep: Episode, routes: dict[str, str], max_steps: int
             out.failure = f"instruction {instruction!r} not understood (routed to unknown)"
             out.failure_kind = K.ROUTING.value
             break
-        kind = (lambda k: K.ROUTING.value if routed != task else k.value)  # a misrouted subtask fails by routing
+
+        def kind(k, routed=routed, task=task) -> str:  # a misrouted subtask fails by routing
+            return K.ROUTING.value if routed != task else k.value
+
         wrong = f" (routed to {routed})" if routed != task else ""
         try:
             policy.reset(routed, obs, instruction)

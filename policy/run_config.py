@@ -65,7 +65,8 @@ class RunConfig:
 
         names = {f.name for f in fields(cls)}
         known = {k: v for k, v in d.items() if k in names}
-        if isinstance(known.get("search_config"), dict) and known["search_config"]:  # options added since: their defaults are the old behaviour
+        # search options added since: their defaults are the old behaviour
+        if isinstance(known.get("search_config"), dict) and known["search_config"]:
             known["search_config"] = {**SearchConfig().as_dict(), **known["search_config"]}
         required = {"segmenter", "segmenter_identity", "protocol", "episodes_arg", "max_steps", "search",
                     "search_config", "seed", "routing", "data"}

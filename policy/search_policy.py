@@ -68,7 +68,8 @@ def is_grasping(robot_obs: np.ndarray) -> bool:
     return bool(robot_obs[LAST_GRIPPER] < 0 and robot_obs[WIDTH] > GRASP_WIDTH)
 
 
-def searched_scenes(index: MaskIndex, live_scene: str, search_scenes=None, *, search_live: bool = False) -> tuple[str, ...]:
+def searched_scenes(index: MaskIndex, live_scene: str, search_scenes=None, *,
+                    search_live: bool = False) -> tuple[str, ...]:
     """The scenes whose windows are searched: ``search_scenes`` (default: every indexed scene but the
     live one; with ``search_live``, an ablation, every indexed scene). The live scene's own windows
     are refused (zero-shot) unless ``search_live``."""
@@ -171,8 +172,8 @@ class SearchPolicy(Policy):
             ix = self.index
             sb, gb = np.ascontiguousarray(ix.static_bits[r]), np.ascontiguousarray(ix.gripper_bits[r])
             sa, ga = np.asarray(ix.static_area[r]), np.asarray(ix.gripper_area[r])
-            self._cands[key] = Candidates(r, np.concatenate(win), np.concatenate(off), sb, sa, gb, ga, spans(sb), spans(gb),
-                                          AreaOrder(ga, sa))
+            self._cands[key] = Candidates(r, np.concatenate(win), np.concatenate(off), sb, sa, gb, ga, spans(sb),
+                                          spans(gb), AreaOrder(ga, sa))
         return self._cands[key]
 
     # --------------------------------------------------------------------- episode
@@ -222,8 +223,8 @@ class SearchPolicy(Policy):
         t0 = time.perf_counter()
         # per trajectory the best offset, then the best trajectory: one argmax (branch and bound, exact)
         best, score = best_match(gb, ga, sb, sa, c.gripper_bits, c.gripper_area, c.static_bits, c.static_area,
-                                 self.config.alpha, cand_gripper_spans=c.gripper_spans, cand_static_spans=c.static_spans,
-                                 order=c.order)
+                                 self.config.alpha, cand_gripper_spans=c.gripper_spans,
+                                 cand_static_spans=c.static_spans, order=c.order)
         self.search_ms.append(round(1000 * (time.perf_counter() - t0), 4))
         return Match(int(c.window[best]), int(c.offset[best]), score)
 

@@ -125,7 +125,8 @@ def upper_bound(gripper_area: int, static_area: int, cand_gripper_areas: np.ndar
     if gripper_area == 0:
         return b_static
     b_gripper = (_band_bound(gripper, gripper_area, cand_gripper_spans, cand_gripper_areas)
-                 if gripper is not None and cand_gripper_spans is not None else _bound(gripper_area, cand_gripper_areas))
+                 if gripper is not None and cand_gripper_spans is not None
+                 else _bound(gripper_area, cand_gripper_areas))
     return alpha * b_gripper + (1.0 - alpha) * b_static
 
 

@@ -90,7 +90,8 @@ def paired_bootstrap(x: Sequence[float] | Mapping[Any, float], y: Sequence[float
 
 
 def paired_ratio_bootstrap(x: Sequence[float] | Mapping[Any, float], y: Sequence[float] | Mapping[Any, float], *,
-                           seed: int = 0, resamples: int = 9999, confidence: float = CONFIDENCE) -> dict[str, Any] | None:
+                           seed: int = 0, resamples: int = 9999,
+                           confidence: float = CONFIDENCE) -> dict[str, Any] | None:
     """mean(x) / mean(y) over paired samples (a robustness: success under a shift over clean success on the
     same episodes), with its paired bootstrap interval at ``confidence`` (scipy, BCa; percentile when BCa is
     undefined): ``{"n", "ratio", "ci95", "method"}``; None when mean(y) is 0 (no ratio)."""

@@ -9,8 +9,14 @@ from policy.stats import wilson
 
 
 def is_learned(record: dict[str, Any]) -> bool:
-    """Whether a run's config or summary is a learned policy's (its ``policy`` other than the default search)."""
-    return record.get("policy", "search") != "search"
+    """Whether a run's config or summary is a learned policy's: its ``policy`` kind (policy.policies) says so;
+    a kind not registered here (a run of a policy registered elsewhere) searches nothing either."""
+    from policy.policies import get_policy_kind
+
+    try:
+        return get_policy_kind(record.get("policy", "search")).learned
+    except ValueError:
+        return True
 
 
 def _task_order(tasks) -> list[str]:
@@ -56,17 +62,30 @@ def summarize(rows: Iterable[dict[str, Any]], meta: dict[str, Any]) -> dict[str,
         "searches_per_episode": sum(r["searches"] for r in rows) / n if n else None,
         "switches_per_episode": sum(r["switches"] for r in rows) / n if n else None,
     }
-    if meta.get("protocol") == "chains":
-        rates = [sum(r["completed"] >= k for r in rows) / n if n else 0.0 for k in range(1, 6)]
+    subtasks = _subtasks(meta.get("protocol"), rows)
+    if subtasks > 1:  # a chained protocol: the share of episodes with at least k subtasks done in a row
+        rates = [sum(r["completed"] >= k for r in rows) / n if n else 0.0 for k in range(1, subtasks + 1)]
         out["rates"] = rates
         out["rates_ci95"] = [list(wilson(round(x * n), n)) for x in rates]
         out["avg_len"] = sum(rates)
     return out
 
 
+def _subtasks(protocol: str | None, rows: list[dict[str, Any]]) -> int:
+    """Subtasks per episode of ``protocol`` (policy.protocols' registry); a name it does not know (a run
+    of a protocol registered elsewhere) is read off the rows."""
+    from policy.protocols import get_protocol
+
+    try:
+        return get_protocol(protocol).subtasks
+    except ValueError:
+        return max((len(r["tasks"]) for r in rows), default=1)
+
+
 def markdown(s: dict[str, Any]) -> str:
     lo, hi = s["success_ci95"]
-    partial = "" if s.get("complete", True) else f" (PARTIAL: {s['episodes']} of {s['planned_episodes']} episodes so far)"
+    partial = ("" if s.get("complete", True)
+               else f" (PARTIAL: {s['episodes']} of {s['planned_episodes']} episodes so far)")
     lines = [f"# {s['protocol']} protocol, segmenter {s['segmenter']}{partial}", "",
              f"Command: `{s.get('command', '')}`", "",
              f"- episodes: {s['episodes']} (seed {s['seed']}, search `{s['search']}`, max {s['max_steps']} steps "

@@ -60,9 +60,9 @@ class Option:
             text = value.strip().lower()
             try:
                 if t is bool:
-                    if text not in ("1", "0", "true", "false", "yes", "no"):
-                        raise ValueError(text)
-                    value = text in ("1", "true", "yes")
+                    from sim.specs import parse_bool
+
+                    value = parse_bool(text)
                 else:
                     value = t(text)
             except ValueError:

@@ -207,7 +207,8 @@ class FastSAMSegmenter(Segmenter):
     options = (
         Option("weights", str, SHIPPED, "a shipped name: 'sim' (segmenters/weights/fastsam_sim.pt), 'sim_rand' "
                                         "(trained with domain randomisation), or a path to a FastSAM "
-                                        "checkpoint (FastSAM-s.pt, FastSAM-x.pt, or one from segmenters.tools.fastsam_train)"),
+                                        "checkpoint (FastSAM-s.pt, FastSAM-x.pt, or one from "
+                                        "segmenters.tools.fastsam_train)"),
         Option("scorer", str, "auto", "prompt scorer JSON; 'auto': <weights stem>.scorer.json beside the weights if "
                                       "there, else the shipped one"),
         Option("prompt", str, "object", "text to prompt with: the query object's phrase ('the red block') or the "
@@ -261,9 +262,11 @@ class FastSAMSegmenter(Segmenter):
 
             check_runtime(s["runtime"], "fastsam")
             if s["device"] != "cpu":
-                raise ValueError(f"fastsam: runtime={s['runtime']} runs on the CPU; device={s['device']} needs runtime=torch")
+                raise ValueError(f"fastsam: runtime={s['runtime']} runs on the CPU; device={s['device']} "
+                                 "needs runtime=torch")
         if s["precision"] != "f32" and s["runtime"] != "openvino":
-            raise ValueError(f"fastsam: precision={s['precision']} applies to runtime=openvino only (runtime={s['runtime']})")
+            raise ValueError(f"fastsam: precision={s['precision']} applies to runtime=openvino only "
+                             f"(runtime={s['runtime']})")
         self._exported: dict[str, Any] = {}
         self._cache: OrderedDict = OrderedDict()
         self._encoder = None

@@ -38,7 +38,8 @@ PHRASES: dict[str, tuple[str, ...]] = {
     "blue_block": ("the blue block", "blue block", "the blue cube", "a blue block"),
     "pink_block": ("the pink block", "pink block", "the pink cube", "a pink block"),
     "drawer_handle": ("the drawer handle", "the handle of the drawer", "drawer handle", "the drawer's grip"),
-    "slider_handle": ("the slider handle", "the handle of the sliding door", "slider handle", "the sliding door's grip"),
+    "slider_handle": ("the slider handle", "the handle of the sliding door", "slider handle",
+                      "the sliding door's grip"),
     "button": ("the button", "the push button", "button", "the white button"),
     "switch": ("the switch", "the light switch", "switch", "the lever of the lightbulb"),
     "led": ("the led", "the LED light", "led", "the small lamp"),
@@ -157,7 +158,7 @@ class PromptScorer:
 
     # ------------------------------------------------------------------- files
     def to_dict(self) -> dict:
-        r = lambda a: np.round(np.asarray(a, np.float64), 6).tolist()
+        r = lambda a: np.round(np.asarray(a, np.float64), 6).tolist()  # noqa: E731
         return {"format": FORMAT, "classes": list(CLASSES), "phrases": {o: PHRASES[o][0] for o in OBJECTS},
                 "n_features": N_FEATURES, "mean": r(self.mean), "std": r(self.std),
                 "layers": [{"w": r(w), "b": r(b)} for w, b in self.layers], "text": r(self.text),
@@ -183,7 +184,7 @@ class PromptScorer:
                 raise ValueError(f"format {d.get('format')}, classes {d.get('classes')}, "
                                  f"{d.get('n_features')} features; this code reads format {FORMAT}, "
                                  f"classes {list(CLASSES)}, {N_FEATURES} features")
-            a = lambda v: np.asarray(v, np.float32)
+            a = lambda v: np.asarray(v, np.float32)  # noqa: E731
             return PromptScorer(mean=a(d["mean"]), std=a(d["std"]),
                                 layers=[(a(L["w"]), a(L["b"])) for L in d["layers"]], text=a(d["text"]),
                                 null=a(d["null"]), scale=float(d["scale"]),
@@ -304,7 +305,7 @@ def calibrate(scorer: PromptScorer, frames: Sequence[tuple[str, np.ndarray, np.n
     result = {}
     for view, rs in rows.items():
         obj, p, v, present = (np.array(x) for x in zip(*rs))
-        score = lambda t: np.where(p >= t, np.where(present, v, 0.0), np.where(present, 0.0, 1.0))
+        score = lambda t: np.where(p >= t, np.where(present, v, 0.0), np.where(present, 0.0, 1.0))  # noqa: E731
         table = {t: float(score(t).mean()) for t in _GRID}
         t = max(table, key=table.get)
         scorer.thresholds[view] = t

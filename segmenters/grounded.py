@@ -227,7 +227,7 @@ class GroundedSegmenter(Segmenter):
         if s["backend"] != "sim" and s["unseen"] != "nearest":
             raise ValueError(f"grounded: unseen={s['unseen']!r} is for backend 'sim' (gdino reads the phrase itself)")
         if s["backend"] != "sim" and (s["runtime"] not in (DEFAULT_RUNTIME, "torch") or s["precision"] != "f32"):
-            raise ValueError(f"grounded: runtime / precision are for backend 'sim' (gdino runs on torch)")
+            raise ValueError("grounded: runtime / precision are for backend 'sim' (gdino runs on torch)")
         if s["imgsz"] < 0:
             raise ValueError(f"grounded: imgsz={s['imgsz']} must be 0 (the processor's) or positive")
         if s["box_mask"] != "auto":

@@ -261,7 +261,8 @@ class SimGroundingBackend:
         self.unseen = unseen
         self.runtime = check_runtime(runtime, "grounded")
         if precision not in PRECISIONS or (precision != "f32" and runtime != "openvino"):
-            raise ValueError(f"grounded: precision={precision!r} must be one of {', '.join(PRECISIONS)}, and other than "
+            raise ValueError(f"grounded: precision={precision!r} must be one of {', '.join(PRECISIONS)}, "
+                             "and other than "
                              f"f32 only with runtime=openvino (runtime={runtime})")
         if runtime != "torch" and device != "cpu":
             raise ValueError(f"grounded: runtime={runtime} runs on the CPU; device={device} needs runtime=torch")

@@ -145,7 +145,8 @@ class Preprocess:
         wb, median = d.get("white_balance", "none"), d.get("median", 0)
         if wb not in WHITE_BALANCES:
             raise ValueError(f"{where}.white_balance: unknown {wb!r}; choose one of: {', '.join(WHITE_BALANCES)}")
-        if not (isinstance(median, int) and not isinstance(median, bool) and (median == 0 or (median >= 3 and median % 2))):
+        if not (isinstance(median, int) and not isinstance(median, bool)
+                and (median == 0 or (median >= 3 and median % 2))):
             raise ValueError(f"{where}.median: {median!r} must be 0 or an odd aperture >= 3")
         ref = d.get("reference") or {}
         if wb != "none" and set(ref) != set(VIEWS):
@@ -171,7 +172,8 @@ class Preprocess:
         if self.white_balance != "none":
             ref = np.array(dict(self.reference)[view], np.float32)
             mean = np.maximum(out.reshape(-1, 3).mean(axis=0, dtype=np.float64), 1.0).astype(np.float32)
-            gain = ref / mean if self.white_balance == "gray_world" else np.full(3, ref.mean() / mean.mean(), np.float32)
+            gain = (ref / mean if self.white_balance == "gray_world"
+                    else np.full(3, ref.mean() / mean.mean(), np.float32))
             out = np.clip(out.astype(np.float32) * gain, 0, 255).astype(np.uint8)
         return out
 

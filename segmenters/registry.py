@@ -54,15 +54,11 @@ def get_segmenter(name: str, **options: Any) -> Segmenter:
 
 
 def parse_spec(spec: str) -> tuple[str, dict[str, str]]:
-    """``"hsv"`` or ``"hsv:positional=false:params=my.json"`` -> (name, {option: text})."""
-    name, *pairs = spec.strip().split(":")
-    options = {}
-    for pair in pairs:
-        key, eq, value = pair.partition("=")
-        if not eq or not key:
-            raise ValueError(f"bad segmenter spec {spec!r}: expected NAME[:OPTION=VALUE]..., got {pair!r}")
-        options[key.strip()] = value.strip()
-    return name.strip(), options
+    """``"hsv"`` or ``"hsv:positional=false,params=my.json"`` -> (name, {option: text}) (sim.specs' grammar;
+    the ``:`` between options of earlier specs, ``hsv:positional=false:params=my.json``, reads the same)."""
+    from sim.specs import parse_spec as parse
+
+    return parse(spec, "segmenter spec")
 
 
 def from_spec(spec: str) -> Segmenter:

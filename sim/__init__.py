@@ -6,8 +6,10 @@ Gymnasium ids ``CalvinLike-<scene>-v0`` are registered for the built-in scenes; 
 
 from __future__ import annotations
 
-BUILTIN_SCENES = ("A", "B", "C", "D")
-MAX_EPISODE_STEPS = 360
+from sim.defaults import STEP_LIMIT, TEST_SCENE, TRAINING_SCENES
+
+BUILTIN_SCENES = (*TRAINING_SCENES, TEST_SCENE)
+MAX_EPISODE_STEPS = STEP_LIMIT
 
 
 def _register() -> None:

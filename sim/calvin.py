@@ -14,7 +14,8 @@ CALVIN's data collection) and its scene config; the configs are read from calvin
 ``conf/`` folder. The observations are ours: rgb_static, rgb_gripper, robot_obs (15) and
 scene_obs (24), as CALVIN defines them (depth on request), except that the blocks' poses always come
 in our order (red, blue, pink: sim.state), where calvin_env follows its scene config's (scene A lists
-pink, blue, red; C blue, red, pink); stored states given to reset are read in our order too. Actions as CALVIN defines them:
+pink, blue, red; C blue, red, pink); stored states given to reset are read in our order too. \
+Actions as CALVIN defines them:
 relative (scaled TCP deltas in [-1, 1], euler, gripper) or absolute (TCP xyz, euler xyz, gripper),
 and ``mixed`` ({"mode": "absolute" | "relative", "action": 7 numbers}) as our env takes them. The
 judge is CALVIN's own task oracle (``calvin_env.envs.tasks.Tasks`` with its
@@ -45,12 +46,13 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from sim.defaults import BLOCK_COLORS
 
 SCENES = {"A": "calvin_scene_A", "B": "calvin_scene_B", "C": "calvin_scene_C", "D": "calvin_scene_D"}
 MODES = ("absolute", "relative")
 ROBOT = ("robot/panda.yaml", "robot/panda_longer_finger.yaml")  # CALVIN's data-collection robot
 TASKS_CONFIG = "tasks/new_playtable_tasks.yaml"
-COLORS = ("red", "blue", "pink")  # our scene_obs order of the blocks (sim.state), in every scene
+COLORS = BLOCK_COLORS  # our scene_obs order of the blocks (sim.state), in every scene
 # CALVIN's table links and objects -> our part names (sim.parts)
 HANDLE_MAX_SATURATION = 40  # OpenCV HSV: the handle bars' grey is below 10, the links' wood above 60
 LINK_PARTS = {"base_link": "desk", "plank_link": "desk", "drawer_link": "drawer_handle", "slide_link": "slider_handle",
@@ -143,7 +145,8 @@ def _import_quietly():
     import warnings
 
     logging.getLogger("calvin_env").setLevel(logging.WARNING)
-    with warnings.catch_warnings(), contextlib.redirect_stderr(io.StringIO()), contextlib.redirect_stdout(io.StringIO()):
+    with (warnings.catch_warnings(), contextlib.redirect_stderr(io.StringIO()),
+          contextlib.redirect_stdout(io.StringIO())):
         warnings.simplefilter("ignore")
         import calvin_env.envs.play_table_env as pte
     return pte
@@ -205,9 +208,9 @@ class CalvinEnv(gym.Env):
         robot, scene_cfg, cameras, tasks = configs(scene)
         self.name, self.action_mode, self.depth, self.segmentation = scene, action_mode, depth, segmentation
         self._keeper = _keep_segmentation() if segmentation else None
-        self.env = pte.PlayTableSimEnv(robot_cfg=robot, seed=seed, use_vr=False, bullet_time_step=240.0, cameras=cameras,
-                                       show_gui=False, scene_cfg=scene_cfg, use_scene_info=True, use_egl=False,
-                                       control_freq=30)
+        self.env = pte.PlayTableSimEnv(robot_cfg=robot, seed=seed, use_vr=False, bullet_time_step=240.0,
+                                       cameras=cameras, show_gui=False, scene_cfg=scene_cfg, use_scene_info=True,
+                                       use_egl=False, control_freq=30)
         self.tasks = hydra.utils.instantiate(tasks)
         self.scene_cfg = scene_cfg
         self.perm = block_permutation(o.name for o in self.env.scene.movable_objects)
@@ -306,7 +309,8 @@ class CalvinEnv(gym.Env):
         if kind == "stored":
             self.env.reset(robot_obs=np.asarray(value[0], float), scene_obs=to_calvin(value[1], self.perm))
         elif kind == "symbolic":
-            self.env.reset(robot_obs=None, scene_obs=to_calvin(self.symbolic_scene_obs(value, self.np_random), self.perm))
+            self.env.reset(robot_obs=None,
+                           scene_obs=to_calvin(self.symbolic_scene_obs(value, self.np_random), self.perm))
         else:
             self.env.reset()
         self._start = self.env.get_info()

@@ -214,7 +214,8 @@ class CalvinSplit:
             raise FileNotFoundError(f"no data-set split at {str(self.dir)!r}")
         ann_path = self.dir / "lang_annotations" / "auto_lang_ann.npy"
         if not ann_path.is_file():
-            raise FileNotFoundError(f"{str(self.dir)!r} has no lang_annotations/auto_lang_ann.npy: not a CALVIN-layout split")
+            raise FileNotFoundError(f"{str(self.dir)!r} has no lang_annotations/auto_lang_ann.npy: "
+                                    "not a CALVIN-layout split")
         ann = np.load(ann_path, allow_pickle=True).item()
         self.ep_start_end_ids = np.load(self.dir / "ep_start_end_ids.npy", allow_pickle=True).reshape(-1, 2)
         info = self.dir / "scene_info.npy"

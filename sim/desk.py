@@ -213,7 +213,8 @@ def build_desk(client, scene: SceneSpec, visible: frozenset[str] = ALL_PARTS) ->
     p.setJointMotorControl2(desk, DESK_LINKS["button"], p.POSITION_CONTROL, targetPosition=0.0,
                             force=BUTTON_SPRING_FORCE, maxVelocity=0.1)
     p.changeDynamics(desk, -1, lateralFriction=0.7)
-    limits = {"drawer": scene.drawer_range, "slider": scene.slider_range, "button": BUTTON_RANGE, "switch": SWITCH_RANGE}
+    limits = {"drawer": scene.drawer_range, "slider": scene.slider_range, "button": BUTTON_RANGE,
+              "switch": SWITCH_RANGE}
     for name, upper in limits.items():
         p.changeDynamics(desk, DESK_LINKS[name], jointLowerLimit=0.0, jointUpperLimit=upper)
 

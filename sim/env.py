@@ -84,12 +84,14 @@ class CalvinLikeEnv(gym.Env):
         if action_mode not in ENV_ACTION_MODES:
             raise ValueError(f"unknown action mode {action_mode!r}; choose one of: {', '.join(ENV_ACTION_MODES)}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"unknown render mode {render_mode!r}; choose one of: {', '.join(self.metadata['render_modes'])}")
+            raise ValueError(f"unknown render mode {render_mode!r}; "
+                             f"choose one of: {', '.join(self.metadata['render_modes'])}")
         self.world = DeskWorld(scene, shift)  # shift: sim.shift_spec (textures, light, camera pose; images below)
         self.shift = self.world.shift
         self._shift_rng = np.random.default_rng(0)
         self.scene = self.world.scene
-        self.action_mode, self.depth, self.segmentation, self.render_mode = action_mode, depth, segmentation, render_mode
+        self.action_mode, self.depth, self.segmentation, self.render_mode = (action_mode, depth, segmentation,
+                                                                             render_mode)
         obs = {
             "rgb_static": spaces.Box(0, 255, (STATIC.height, STATIC.width, 3), np.uint8),
             "rgb_gripper": spaces.Box(0, 255, (GRIPPER.height, GRIPPER.width, 3), np.uint8),

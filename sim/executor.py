@@ -40,7 +40,8 @@ def check_executor(name: str, address: str | None = None) -> None:
         try:
             import ray  # noqa: F401
         except ImportError as e:
-            raise ValueError('--executor ray needs Ray: pip install "ray>=2.9" (or the extra: pip install -e ".[ray]")') from e
+            raise ValueError('--executor ray needs Ray: pip install "ray>=2.9" '
+                             '(or the extra: pip install -e ".[ray]")') from e
 
 
 def _noop(*_: Any) -> None:
@@ -109,7 +110,8 @@ def _ray_map(fn, jobs, workers, address, initializer, initargs, ordered) -> Iter
     started = not ray.is_initialized()
     if started:
         kwargs: dict[str, Any] = dict(include_dashboard=False, logging_level=logging.ERROR, log_to_driver=False,
-                                      runtime_env={"env_vars": {"OMP_NUM_THREADS": "1", "RAY_USAGE_STATS_ENABLED": "0"}})
+                                      runtime_env={"env_vars": {"OMP_NUM_THREADS": "1",
+                                                                "RAY_USAGE_STATS_ENABLED": "0"}})
         if address:
             ray.init(address=address, **kwargs)
         else:  # a local Ray with as many CPUs as workers

@@ -131,7 +131,8 @@ def _distractor(rng: np.random.Generator, size, scene) -> dict[str, Any]:
             break
     rgb = colorsys.hsv_to_rgb(float(rng.random()), float(rng.uniform(0.3, 1.0)), float(rng.uniform(0.3, 1.0)))
     if rng.random() < 0.5:
-        shape = {"shape": "box", "size": [float(rng.uniform(*size)) for _ in range(3)], "yaw": float(rng.uniform(0, 90))}
+        shape = {"shape": "box", "size": [float(rng.uniform(*size)) for _ in range(3)],
+                 "yaw": float(rng.uniform(0, 90))}
     else:
         shape = {"shape": "cylinder", "size": [float(rng.uniform(*size)) / 2, float(rng.uniform(*size)) * 1.5]}
     return {**shape, "rgba": [*map(float, rgb), 1.0], "position": [float(x), float(y)]}
@@ -154,7 +155,8 @@ def _check(d: Mapping[str, Any], where: str) -> dict[str, dict[str, Any]]:
         for k, v in fam.items():
             if k in SCALARS:
                 if not isinstance(v, (int, float)) or v < 0 or (k.endswith("p") and v > 1):
-                    raise ValueError(f"{where}.{name}.{k}: expected a number" + (" in [0, 1]" if k.endswith("p") else " >= 0")
+                    raise ValueError(f"{where}.{name}.{k}: expected a number"
+                                     + (" in [0, 1]" if k.endswith("p") else " >= 0")
                                      + f", got {v!r}")
             elif not (isinstance(v, (list, tuple)) and len(v) == 2 and all(isinstance(x, (int, float)) for x in v)
                       and v[0] <= v[1]):

@@ -15,12 +15,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
 
+from sim.defaults import BLOCK_COLORS, TEST_SCENE, TRAINING_SCENES
+
 BLOCK_SIZES: dict[str, tuple[float, float, float]] = {
     "small": (0.04, 0.04, 0.04),
     "middle": (0.056, 0.04, 0.04),
     "big": (0.08, 0.04, 0.04),
 }
-COLORS = ("red", "blue", "pink")
+COLORS = BLOCK_COLORS
 BUILTIN_DIR = Path(__file__).with_name("scenes")
 
 
@@ -74,7 +76,8 @@ def _require(d: dict, keys, where: str) -> None:
 
 
 def _rgb(v, where: str) -> tuple[float, float, float]:
-    if not (isinstance(v, (list, tuple)) and len(v) == 3 and all(isinstance(c, (int, float)) and 0 <= c <= 1 for c in v)):
+    if not (isinstance(v, (list, tuple)) and len(v) == 3
+            and all(isinstance(c, (int, float)) and 0 <= c <= 1 for c in v)):
         raise ValueError(f"{where}: expected 3 numbers in [0, 1], got {v!r}")
     return tuple(float(c) for c in v)
 
@@ -119,8 +122,10 @@ def scene_from_dict(d: dict, source: str = "<dict>") -> SceneSpec:
         drawer_range=float(d.get("drawer_range", 0.22)),
         block_sizes=dict(sizes),
         desk_texture=desk,
-        drawer_texture=Texture.from_dict(d["drawer_texture"], f"{source}: drawer_texture") if "drawer_texture" in d else desk,
-        slider_texture=Texture.from_dict(d["slider_texture"], f"{source}: slider_texture") if "slider_texture" in d else desk,
+        drawer_texture=(Texture.from_dict(d["drawer_texture"], f"{source}: drawer_texture")
+                        if "drawer_texture" in d else desk),
+        slider_texture=(Texture.from_dict(d["slider_texture"], f"{source}: slider_texture")
+                        if "slider_texture" in d else desk),
         table_box=(_range(box["x"], f"{source}: table_box.x"), _range(box["y"], f"{source}: table_box.y")),
         table_slots=tuple((float(s[0]), float(s[1])) for s in slots),
         source=source,
@@ -153,7 +158,8 @@ def load_scene(name_or_path: str | os.PathLike) -> SceneSpec:
     else:
         path = next((d / f"{text}.json" for d in _search_dirs() if (d / f"{text}.json").is_file()), None)
         if path is None:
-            raise ValueError(f"unknown scene {text!r}; choose one of: {', '.join(list_scenes())} (or a path to a .json file)")
+            raise ValueError(f"unknown scene {text!r}; choose one of: {', '.join(list_scenes())} "
+                             "(or a path to a .json file)")
     try:
         data = json.loads(path.read_text())
     except json.JSONDecodeError as e:
@@ -162,8 +168,8 @@ def load_scene(name_or_path: str | os.PathLike) -> SceneSpec:
 
 
 # ------------------------------------------------------------------------------ the held-out scene
-HELD_OUT_SCENES = ("D",)  # the zero-shot test scene: never rendered for tuning, training or choosing
-TRAIN_SCENES = ("A", "B", "C")
+HELD_OUT_SCENES = (TEST_SCENE,)  # the zero-shot test scene: never rendered for tuning, training or choosing
+TRAIN_SCENES = TRAINING_SCENES
 
 
 def training_scenes(scenes: str | Sequence[str]) -> list[str]:

@@ -82,14 +82,16 @@ class Shift:
         light = self.settings.get("light") or {}
         out = {}
         for k, v in light.items():
-            out[LIGHT_KEYS[k]] = (int(bool(v)) if k == "shadow" else list(v) if isinstance(v, (list, tuple)) else float(v))
+            out[LIGHT_KEYS[k]] = (int(bool(v)) if k == "shadow"
+                                  else list(v) if isinstance(v, (list, tuple)) else float(v))
         return out
 
     @property
     def shadows(self) -> bool:
         return bool((self.settings.get("light") or {}).get("shadow", False))
 
-    def static_pose(self, eye: np.ndarray, target: np.ndarray, up: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def static_pose(self, eye: np.ndarray, target: np.ndarray,
+                    up: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The static camera's (eye, target, up) with the shift's pose offset."""
         cam = self.settings.get("camera") or {}
         eye = np.asarray(eye, float) + np.asarray(cam.get("eye", (0, 0, 0)), float)
@@ -183,7 +185,8 @@ def _check_severity(d: Mapping[str, Any], where: str) -> dict[str, Any]:
     if bad:
         raise ValueError(f"{where}.light: unknown key(s) {', '.join(bad)}; valid: {', '.join(LIGHT_KEYS)}")
     for key in ("white_balance",):
-        if key in d and not (isinstance(d[key], list) and len(d[key]) == 3 and all(isinstance(v, (int, float)) and v > 0 for v in d[key])):
+        if key in d and not (isinstance(d[key], list) and len(d[key]) == 3
+                             and all(isinstance(v, (int, float)) and v > 0 for v in d[key])):
             raise ValueError(f"{where}.{key}: expected 3 positive numbers, got {d[key]!r}")
     for key in ("gain", "noise_std"):
         if key in d and not (isinstance(d[key], (int, float)) and d[key] >= 0):
@@ -192,9 +195,10 @@ def _check_severity(d: Mapping[str, Any], where: str) -> dict[str, Any]:
         raise ValueError(f"{where}.jpeg_quality: expected an integer in 1..100, got {d['jpeg_quality']!r}")
     if "blur" in d:
         b = d["blur"]
-        if not (isinstance(b, Mapping) and b.get("kind") in BLUR_KINDS and isinstance(b.get("size"), int) and b["size"] >= 1):
-            raise ValueError(f"{where}.blur: expected {{\"kind\": one of {', '.join(BLUR_KINDS)}, \"size\": pixels >= 1}}, "
-                             f"got {b!r}")
+        if not (isinstance(b, Mapping) and b.get("kind") in BLUR_KINDS and isinstance(b.get("size"), int)
+                and b["size"] >= 1):
+            raise ValueError(f"{where}.blur: expected {{\"kind\": one of {', '.join(BLUR_KINDS)}, "
+                             f"\"size\": pixels >= 1}}, got {b!r}")
     cam = d.get("camera", {})
     bad = sorted(set(cam) - {"eye", "target", "roll"})
     if bad:
@@ -204,9 +208,11 @@ def _check_severity(d: Mapping[str, Any], where: str) -> dict[str, Any]:
         if not isinstance(obj, Mapping) or obj.get("shape") not in ("box", "cylinder"):
             raise ValueError(f"{w}: expected an object with shape box or cylinder, got {obj!r}")
         n = 3 if obj["shape"] == "box" else 2
-        if not (isinstance(obj.get("size"), list) and len(obj["size"]) == n and all(isinstance(v, (int, float)) and v > 0 for v in obj["size"])):
+        if not (isinstance(obj.get("size"), list) and len(obj["size"]) == n
+                and all(isinstance(v, (int, float)) and v > 0 for v in obj["size"])):
             raise ValueError(f"{w}.size: expected {n} positive numbers for a {obj['shape']}, got {obj.get('size')!r}")
-        if not (isinstance(obj.get("rgba"), list) and len(obj["rgba"]) == 4 and all(isinstance(v, (int, float)) and 0 <= v <= 1 for v in obj["rgba"])):
+        if not (isinstance(obj.get("rgba"), list) and len(obj["rgba"]) == 4
+                and all(isinstance(v, (int, float)) and 0 <= v <= 1 for v in obj["rgba"])):
             raise ValueError(f"{w}.rgba: expected 4 numbers in [0, 1], got {obj.get('rgba')!r}")
         if not (isinstance(obj.get("position"), list) and len(obj["position"]) == 2):
             raise ValueError(f"{w}.position: expected [x, y] on the table, got {obj.get('position')!r}")
@@ -237,14 +243,17 @@ def load_shift(spec: "str | Shift | None") -> Shift:
         return spec
     if spec is None or str(spec).strip() in ("", CLEAN):
         return Shift()
-    text = str(spec).strip()
-    name, severity = text, DEFAULT_SEVERITY
-    head, sep, tail = text.rpartition(":")
-    if sep:
-        if tail not in SEVERITIES:
-            raise ValueError(f"bad shift {spec!r}: severity {tail!r}; choose one of: {', '.join(SEVERITIES)} "
-                             f"(NAME alone is severity {DEFAULT_SEVERITY})")
-        name, severity = head, tail
+    from sim.specs import parse_spec
+
+    name, options = parse_spec(str(spec).strip(), "shift", positional="severity")  # noise:1 is noise:severity=1
+    bad = sorted(set(options) - {"severity"})
+    if bad:
+        raise ValueError(f"bad shift {spec!r}: unknown option(s) {', '.join(bad)}; a shift takes severity "
+                         f"(NAME:severity=1, or NAME:1)")
+    severity = options.get("severity", DEFAULT_SEVERITY)
+    if severity not in SEVERITIES:
+        raise ValueError(f"bad shift {spec!r}: severity {severity!r}; choose one of: {', '.join(SEVERITIES)} "
+                         f"(NAME alone is severity {DEFAULT_SEVERITY})")
     path = _find(name)
     try:
         data = json.loads(path.read_text())

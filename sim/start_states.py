@@ -96,7 +96,8 @@ def _footprint_radius(scene: SceneSpec, color: str) -> float:
     return float(np.hypot(sx, sy) / 2)
 
 
-def surface_box(scene: SceneSpec, surface: str, drawer_q: float) -> tuple[tuple[float, float], tuple[float, float], float]:
+def surface_box(scene: SceneSpec, surface: str,
+                drawer_q: float) -> tuple[tuple[float, float], tuple[float, float], float]:
     """(x range, y range, surface z) of ``surface``: the table's box for block centres, the inner walls of
     a compartment or the drawer (a block must keep its footprint radius from those)."""
     if surface == "table":
@@ -138,7 +139,8 @@ def random_scene_obs(scene: SceneSpec, rng: np.random.Generator, surface_weights
             r = _footprint_radius(scene, color)
             if surface != "table":  # keep the whole block inside the compartment or drawer
                 x0, x1, y0, y1 = x0 + r, x1 - r, y0 + r, y1 - r
-            pose = [rng.uniform(x0, x1), rng.uniform(y0, y1), _block_z(scene, color, z), 0.0, 0.0, rng.uniform(-np.pi, np.pi)]
+            pose = [rng.uniform(x0, x1), rng.uniform(y0, y1), _block_z(scene, color, z), 0.0, 0.0,
+                    rng.uniform(-np.pi, np.pi)]
             placed.append((color, pose, r))
         if all(np.hypot(a[1][0] - b[1][0], a[1][1] - b[1][1]) > a[2] + b[2] + 0.005
                for a, b in itertools.combinations(placed, 2)):

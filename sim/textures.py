@@ -19,7 +19,8 @@ def wood_image(tex: Texture, size: int = SIZE) -> np.ndarray:
     rng = np.random.default_rng(tex.seed)
     y, x = np.mgrid[0:size, 0:size] / size
     # low-frequency noise from a few random sinusoids
-    warp = sum(rng.uniform(0.02, 0.06) * np.sin(2 * np.pi * (rng.uniform(0.5, 2) * x + rng.uniform(0.5, 3) * y) + rng.uniform(0, 6.3))
+    warp = sum(rng.uniform(0.02, 0.06)
+               * np.sin(2 * np.pi * (rng.uniform(0.5, 2) * x + rng.uniform(0.5, 3) * y) + rng.uniform(0, 6.3))
                for _ in range(4))
     cx, cy = rng.uniform(-1.5, -0.5), rng.uniform(0.2, 0.8)
     radius = np.sqrt(((x - cx) * 0.35) ** 2 + (y - cy) ** 2) + warp

@@ -247,7 +247,8 @@ class DeskWorld:
             if abs(pos[0]) > 3 or abs(pos[1]) > 3 or not -0.5 < pos[2] < 3:
                 raise PhysicsBlowUp(f"{color} block flung to {np.round(pos, 2).tolist()}")
             if np.linalg.norm(lin) > 20 or np.linalg.norm(ang) > 200:
-                raise PhysicsBlowUp(f"{color} block moving at {np.linalg.norm(lin):.1f} m/s, {np.linalg.norm(ang):.0f} rad/s")
+                raise PhysicsBlowUp(f"{color} block moving at {np.linalg.norm(lin):.1f} m/s, "
+                                    f"{np.linalg.norm(ang):.0f} rad/s")
         if not np.all(np.isfinite(self.robot.arm_joints())):
             raise PhysicsBlowUp("robot joint state is not finite")
 
@@ -282,7 +283,8 @@ class DeskWorld:
         for color, uid in self.blocks.items():
             for c in self.p.getContactPoints(bodyA=uid):
                 if c[8] < -tolerance and c[2] != uid:
-                    other = "desk:" + DESK_LINK_SURFACE[c[4]] if c[2] == self.desk else self._body_name.get(c[2], str(c[2]))
+                    other = ("desk:" + DESK_LINK_SURFACE[c[4]] if c[2] == self.desk
+                             else self._body_name.get(c[2], str(c[2])))
                     out.append((f"{color}_block", other, float(c[8])))
         return out
 

@@ -122,7 +122,8 @@ def test_block_poses_come_in_our_order_in_every_scene():
         obs = w.scene_obs()
         obs[S.block_slice("red")][:2] = [0.1, -0.1]
         w.set_state(None, obs)
-        assert np.allclose(w.p.getBasePositionAndOrientation(w.block_uid("red"), physicsClientId=w.cid)[0][:2], [0.1, -0.1], atol=1e-3)
+        assert np.allclose(w.p.getBasePositionAndOrientation(w.block_uid("red"), physicsClientId=w.cid)[0][:2],
+                           [0.1, -0.1], atol=1e-3)
         o, _ = env.reset(seed=0, options={"symbolic": 0})  # red and blue on the table, pink in the left compartment
         box = env.scene_cfg.surfaces["slider_left"]
         assert box[0][0] <= o["scene_obs"][S.block_slice("pink")][0] <= box[1][0]

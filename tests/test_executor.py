@@ -10,6 +10,7 @@ import pytest
 from policy.protocols import TIMING_FIELDS
 
 from sim.executor import check_executor, parallel_map
+from policy import run_folder as rf
 
 
 def _square(x: int) -> int:
@@ -82,13 +83,13 @@ def test_eval_on_ray_gives_the_local_per_episode_results(tiny, tmp_path, monkeyp
               "--max-steps", "25", "--routing", "task", "--search", "ours"]
     assert ev.main([*common, "--out", str(tmp_path / "local"), "--workers", "1"]) == 0
     assert ev.main([*common, "--out", str(tmp_path / "ray"), "--workers", "2", "--executor", "ray"]) == 0
-    local, remote = _rows(tmp_path / "local" / ev.RESULT_FILE), _rows(tmp_path / "ray" / ev.RESULT_FILE)
+    local, remote = _rows(tmp_path / "local" / rf.RESULT_FILE), _rows(tmp_path / "ray" / rf.RESULT_FILE)
     assert sorted(local) == [0, 1] and local == remote
     # a run started on one executor resumes on the other: the executor is not a setting of the results
-    (tmp_path / "ray" / ev.RESULT_FILE).write_text(
-        (tmp_path / "ray" / ev.RESULT_FILE).read_text().splitlines()[0] + "\n")
+    (tmp_path / "ray" / rf.RESULT_FILE).write_text(
+        (tmp_path / "ray" / rf.RESULT_FILE).read_text().splitlines()[0] + "\n")
     assert ev.main([*common, "--out", str(tmp_path / "ray"), "--workers", "1"]) == 0
-    assert _rows(tmp_path / "ray" / ev.RESULT_FILE) == local
+    assert _rows(tmp_path / "ray" / rf.RESULT_FILE) == local
 
 
 @pytest.mark.slow

@@ -56,7 +56,8 @@ def test_select_build_and_crossval_never_open_test_json(tmp_path, monkeypatch):
     from lang.instructions import TRAIN_PATH
 
     train = json.loads(TRAIN_PATH.read_text())
-    small = {t: train[t] for t in ("open_drawer", "turn_on_led", "lift_red_block_table")}  # lang.tools.select needs >= 10 each
+    # lang.tools.select needs >= 10 each
+    small = {t: train[t] for t in ("open_drawer", "turn_on_led", "lift_red_block_table")}
     tiny = tmp_path / "small.json"
     tiny.write_text(json.dumps(small))
     quick = FinetuneConfig(loss="batch_all_triplet", lr=1e-3, epochs=1, batch_size=8, seed=0)

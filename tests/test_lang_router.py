@@ -71,9 +71,11 @@ def test_get_router_calibrates_a_gate_that_rejects_unrelated_instructions(minilm
     cal = router.info["gate_calibration"]
     from lang.instructions import OOD_TRAIN_PATH, load_ood
 
-    assert cal["threshold"] == router.threshold and cal["n_in_domain"] == 12 and cal["n_ood"] == len(load_ood(OOD_TRAIN_PATH))
+    assert (cal["threshold"] == router.threshold and cal["n_in_domain"] == 12
+            and cal["n_ood"] == len(load_ood(OOD_TRAIN_PATH)))
     # the default rule rejects no in-domain calibration phrasing
-    assert cal["rule"] == "no_false_reject" and cal["in_domain_rejected"] == 0.0 and router.threshold < cal["in_domain_min"]
+    assert (cal["rule"] == "no_false_reject" and cal["in_domain_rejected"] == 0.0
+            and router.threshold < cal["in_domain_min"])
     texts, labels = flatten(TINY)
     assert [t for t, _ in router.route_batch(texts)] == labels
     task, conf = router.route("make me a sandwich")
@@ -131,8 +133,10 @@ def test_cache_dir_defaults_to_the_environment_variable(tmp_path, monkeypatch):
 
 
 def test_same_seed_same_router(minilm, tmp_path):
-    a = get_router(minilm, finetune=False, instructions=TINY, settings=RAW, cache_dir=tmp_path / "a", log=lambda m: None)
-    b = get_router(minilm, finetune=False, instructions=TINY, settings=RAW, cache_dir=tmp_path / "b", log=lambda m: None)
+    a = get_router(minilm, finetune=False, instructions=TINY, settings=RAW, cache_dir=tmp_path / "a",
+                   log=lambda m: None)
+    b = get_router(minilm, finetune=False, instructions=TINY, settings=RAW, cache_dir=tmp_path / "b",
+                   log=lambda m: None)
     np.testing.assert_array_equal(a.centroids, b.centroids)
     assert a.threshold == b.threshold and a.cluster_to_task.tolist() == b.cluster_to_task.tolist()
     probes = ["pull the drawer", "switch on the led", "lift the red cube", "play some music"]

@@ -56,8 +56,8 @@ def test_rollout_report_states_each_goal_and_rewrites_from_its_json(tmp_path):
         return {"segmenter": name, "episodes": 1, "steps": 10, "one_process": {
             "steps_per_s": steps_per_s, "steps_per_cpu_s": steps_per_s, "ms_per_step": ms}}
 
-    payload = {"command": "python -m policy.tools.bench_rollout", "machine": "x", "load_at_start": 1.0, "search": "ours",
-               "scene": "D", "max_steps": 5, "tasks": None,
+    payload = {"command": "python -m policy.tools.bench_rollout", "machine": "x", "load_at_start": 1.0,
+               "search": "ours", "scene": "D", "max_steps": 5, "tasks": None,
                "results": [res("hsv", 55.0, 1.0), res("fastsam", 9.6, 88.0), res("grounded", 26.0, 23.0)]}
     js, md = tmp_path / "rollout.json", tmp_path / "performance.md"
     js.write_text(json.dumps(payload))
@@ -133,7 +133,8 @@ def test_index_report_says_how_far_a_build_is_from_the_goal(tmp_path):
     text = bench_index.markdown({"command": "c", "machine": "m", "load_at_start": 0.5, "data": "d",
                                  "goal_seconds": 1200.0, "rows": [row]}, tmp_path / "index_build.json")
     assert "| fastsam * | 421 | 40000 | 2 | 60.0 min (3600 s) | 11.1 | 1.0 MiB | not met |" in text
-    assert "fastsam: 60.0 min, 3.0x the goal of 20 min: not met. At 11.1 frames/s on 2 workers, meeting it takes 33.3" in text
+    assert ("fastsam: 60.0 min, 3.0x the goal of 20 min: not met. "
+            "At 11.1 frames/s on 2 workers, meeting it takes 33.3") in text
 
 
 def test_every_benchmark_names_the_cpu_it_ran_on():

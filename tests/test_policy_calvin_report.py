@@ -45,8 +45,9 @@ def test_report_sets_calvin_runs_beside_the_look_alike_on_the_same_subset(tmp_pa
          env="calvin", tasks=two, data="/cal")
     _run(cal / "hsv-tasks", "hsv:params=x.json", "tasks", 3, [_row(i, i == 0, two[i // 3]) for i in range(6)],
          env="calvin", tasks=two, data="/cal")
-    nodemo = {"failure": "subtask 1 (lift_pink_block_slider): the index has no demonstration", "routed": ["lift_pink_block_slider"],
-              "failure_kind": "no demonstration", "tasks": ["lift_pink_block_slider"]}
+    nodemo = {"failure": "subtask 1 (lift_pink_block_slider): the index has no demonstration",
+              "routed": ["lift_pink_block_slider"], "failure_kind": "no demonstration",
+              "tasks": ["lift_pink_block_slider"]}
     _run(cal / "oracle-neutral", "oracle", "neutral", 4, [_row(0, True), {**_row(1, False), **nodemo}, _row(2, True),
                                                           {**_row(3, False), **nodemo}], env="calvin", data="/cal")
     # look-alike: all 34 tasks x 2 rollouts (ids t*2+j); only the calvin tasks' rollouts count
@@ -71,7 +72,8 @@ def test_report_sets_calvin_runs_beside_the_look_alike_on_the_same_subset(tmp_pa
     assert "| A | 20/20 (100.0 %) | 2 | none |" in text and "push_into_drawer 8/10" in text
     assert "lift_pink_block_slider in D x10" in text and "beside, not paired" in text
     # of the subset's 3 neutral episodes one ends at a task with no demonstration (the 4th is outside it)
-    assert "`oracle-neutral`: 1 of 3 episodes end at a subtask with no demonstration to follow (lift_pink_block_slider x1)" in text
+    assert ("`oracle-neutral`: 1 of 3 episodes end at a subtask with no demonstration to follow "
+            "(lift_pink_block_slider x1)") in text
     assert "`hsv-tasks-ours-seed1` (data build e5d0140a)" in text and look_hsv["build"] == "e5d0140a"
     assert out.with_suffix(".png").is_file() and json.loads(out.with_suffix(".json").read_text())["beside"]
 
@@ -115,7 +117,8 @@ def _bench(folder, label, block_iou, other_iou, ms, privileged=False):
     folder.mkdir(exist_ok=True)
     (folder / f"{label}.json").write_text(json.dumps({
         "label": label, "privileged": privileged, "command": "python -m segmenters.tools.bench --states demos",
-        "scores": {"A": {}, "A-C": {"static": view(), "gripper": view()}}, "ms_per_image": {"static": ms, "gripper": ms}}))
+        "scores": {"A": {}, "A-C": {"static": view(), "gripper": view()}},
+        "ms_per_image": {"static": ms, "gripper": ms}}))
 
 
 def test_segmenters_section_reads_the_mask_benchmark_and_says_why_learned_ones_have_no_run(tmp_path):
@@ -133,7 +136,8 @@ def test_segmenters_section_reads_the_mask_benchmark_and_says_why_learned_ones_h
     assert "(about 5.0 h, 1.0 h on one core)" in text
     assert "find calvin_env's blocks (IoU at least 0.7 in both views) but mostly miss" in text
     text = "\n".join(segmenters_section(folder, 100_000, {"grounded": ["tasks"], "oracle": ["tasks", "neutral"]}))
-    assert "grounded ran in D on tasks (below)" in text and "No run in D for fastsam (nor for the protocols not named)" in text
+    assert ("grounded ran in D on tasks (below)" in text
+            and "No run in D for fastsam (nor for the protocols not named)" in text)
     assert "(fastsam 180 ms as measured here" in text
     _bench(folder, "grounded", 0.9, 0.6, 18.0)  # finds the other objects too: no such sentence
     assert "mostly miss" not in "\n".join(segmenters_section(folder, 100_000))

@@ -49,7 +49,7 @@ def test_chains_average_length_is_the_mean_completed(tmp_path):
     s = summarize_subset(cfg, rows, 4)
     assert s["avg_len"] == pytest.approx(2.0) and s["rates"] == [0.75, 0.5, 0.25, 0.25, 0.25]
     assert s["avg_len_ci95"][0] < 2.0 < s["avg_len_ci95"][1]
-    with pytest.raises(ValueError, match="8 episodes, fewer than the subset's 20"):
+    with pytest.raises(ValueError, match="8 chains, fewer than the subset's 20"):
         summarize_subset(cfg, rows, 20)
 
 
@@ -98,7 +98,8 @@ def test_main_writes_table_chart_and_readme_block(tmp_path):
     text = out.read_text()
     assert "| hsv | 75.0 % [" in text and "| oracle | 100.0 % [" in text and "2.00 [2.00, 2.00]" in text
     assert out.with_suffix(".png").stat().st_size > 1000 and json.loads(out.with_suffix(".json").read_text())
-    assert "<!-- policy.tools.compare: begin -->" in readme.read_text() and "side by side on the shared subset](res/segmenters.png)" in readme.read_text()
+    assert ("<!-- policy.tools.compare: begin -->" in readme.read_text()
+            and "side by side on the shared subset](res/segmenters.png)" in readme.read_text())
     assert exit_code(main, [str(runs[0]), "--subset", "tasks=x"]) == 2
     # without chains in the subset, neither the caption nor the table speak of chains
     assert main([str(r) for r in runs[:2]] + ["--subset", "neutral=4", "--out", str(out)]) == 0
@@ -110,7 +111,8 @@ def test_main_writes_table_chart_and_readme_block(tmp_path):
 def test_label_names_a_row_and_two_runs_under_one_name_are_refused(tmp_path):
     old = _run(tmp_path / "old", "fastsam", "neutral", 4, [_row(i, i == 0) for i in range(4)])
     new = _run(tmp_path / "new", "fastsam", "neutral", 4, [_row(i, i < 3) for i in range(4)])
-    with pytest.raises(ValueError, match=r"two neutral runs named 'fastsam': .*old and .*new; name one with LABEL=FOLDER"):
+    with pytest.raises(ValueError,
+                       match=r"two neutral runs named 'fastsam': .*old and .*new; name one with LABEL=FOLDER"):
         compare([old, new], {"neutral": 4})
     out = compare([f"fastsam (first weights)={old}", str(new)], {"neutral": 4})
     assert [(s["segmenter"], s["spec"], s["success_rate"]) for s in out] == [
@@ -141,7 +143,8 @@ def test_paired_tests_on_shared_episodes_with_holm_and_bootstrap(tmp_path):
     assert set(pairs) == {("hsv", "fastsam"), ("hsv", "oracle"), ("fastsam", "oracle")}
     ho = pairs[("hsv", "oracle")]
     assert (ho["paired"], ho["only_a"], ho["only_b"]) == (40, 0, 10) and ho["diff"] == pytest.approx(0.25)
-    assert ho["p"] == pytest.approx(mcnemar([True] * 30 + [False] * 10, [True] * 40)["p"]) == pytest.approx(2 * 0.5 ** 10)
+    assert (ho["p"] == pytest.approx(mcnemar([True] * 30 + [False] * 10, [True] * 40)["p"])
+            == pytest.approx(2 * 0.5 ** 10))
     # Holm over three pairs: the smallest p times 3, the ties with no discordant pair stay at 1
     assert ho["p_holm"] == pytest.approx(min(1.0, 3 * ho["p"])) and ho["significant"]
     assert pairs[("hsv", "fastsam")]["p"] == 1.0 and not pairs[("hsv", "fastsam")]["significant"]
@@ -210,7 +213,10 @@ def test_task_gaps_rank_by_discordant_successes_then_share():
     from policy.tools.compare import _task_gaps
 
     # outcomes: id -> (success, length, first task); open_drawer: 9 of 10 apart; close_drawer: 1 of 1
-    oa = {i: (True, 1, "open_drawer") for i in range(10)} | {10: (True, 1, "close_drawer"), 11: (True, 1, "turn_on_led")}
-    ob = {i: (i == 0, 1, "open_drawer") for i in range(10)} | {10: (False, 1, "close_drawer"), 11: (True, 1, "turn_on_led")}
+    oa = ({i: (True, 1, "open_drawer") for i in range(10)}
+          | {10: (True, 1, "close_drawer"), 11: (True, 1, "turn_on_led")})
+    ob = ({i: (i == 0, 1, "open_drawer") for i in range(10)}
+          | {10: (False, 1, "close_drawer"), 11: (True, 1, "turn_on_led")})
     gaps = _task_gaps(sorted(oa), oa, ob)
-    assert [(g["task"], g["n"], g["a"], g["b"]) for g in gaps] == [("open_drawer", 10, 10, 1), ("close_drawer", 1, 1, 0)]
+    assert [(g["task"], g["n"], g["a"], g["b"]) for g in gaps] == [("open_drawer", 10, 10, 1),
+                                                                    ("close_drawer", 1, 1, 0)]

@@ -11,6 +11,8 @@ import pytest
 from policy.protocols import TIMING_FIELDS
 
 from policy import eval as ev
+from policy import runner
+from policy import run_folder as rf
 from policy.index import build_index
 from policy.protocols import episodes
 from policy.stats import wilson
@@ -142,8 +144,8 @@ def test_neutral_and_chain_episodes_follow_the_chains(tiny):
 
 
 def _run(root, out, *extra):
-    return exit_code(ev.main, ["--segmenter", "hsv", "--data", str(root), "--tasks", "open_drawer,turn_on_led", "--episodes", "1",
-                    "--max-steps", "4", "--routing", "task", "--out", str(out), *extra])
+    return exit_code(ev.main, ["--segmenter", "hsv", "--data", str(root), "--tasks", "open_drawer,turn_on_led",
+                               "--episodes", "1", "--max-steps", "4", "--routing", "task", "--out", str(out), *extra])
 
 
 @pytest.mark.slow
@@ -152,7 +154,7 @@ def test_eval_cli_streams_resumes_and_summarises(tiny, tmp_path, monkeypatch, ca
     monkeypatch.setenv("SEARCH_POLICY_CACHE", str(tmp_path / "cache"))
     out = tmp_path / "run"
     assert _run(root, out, "--videos", "1", "--workers", "1") == 0
-    rows = [json.loads(x) for x in (out / ev.RESULT_FILE).read_text().splitlines()]
+    rows = [json.loads(x) for x in (out / rf.RESULT_FILE).read_text().splitlines()]
     assert sorted(r["id"] for r in rows) == [0, 1] and all(r["steps"] == [4] for r in rows)
     assert all(len(r["search_ms"]) == r["searches"] >= 1 for r in rows)  # each search's wall time, for the cost figures
     s = json.loads((out / "summary.json").read_text())
@@ -162,7 +164,7 @@ def test_eval_cli_streams_resumes_and_summarises(tiny, tmp_path, monkeypatch, ca
     assert s["episodes"] == 2 and set(s["per_task"]) == {"open_drawer", "turn_on_led"}
     assert s["complete"] and s["planned_episodes"] == 2
     config = json.loads((out / "config.json").read_text())
-    ev.write_summary(tmp_path / "partial", config, rows[:1], 1.0, 1, "hsv", [], planned=2)
+    rf.write_summary(tmp_path / "partial", config, rows[:1], 1.0, 1, "hsv", [], planned=2)
     assert "PARTIAL: 1 of 2" in (tmp_path / "partial" / "summary.md").read_text()
     assert (out / "summary.md").read_text().startswith("# tasks protocol")
     assert (out / "videos" / "episode_00000.gif").stat().st_size > 0
@@ -170,10 +172,10 @@ def test_eval_cli_streams_resumes_and_summarises(tiny, tmp_path, monkeypatch, ca
 
     # a killed run leaves a half-written line: a rerun repairs it and adds nothing twice
     summary = (out / "summary.json").read_text()
-    with open(out / ev.RESULT_FILE, "a") as f:
+    with open(out / rf.RESULT_FILE, "a") as f:
         f.write('{"id": 7, "tas')
     assert _run(root, out, "--videos", "1", "--workers", "1") == 0
-    again = [json.loads(x) for x in (out / ev.RESULT_FILE).read_text().splitlines()]
+    again = [json.loads(x) for x in (out / rf.RESULT_FILE).read_text().splitlines()]
     assert again == rows
     assert (out / "summary.json").read_text() == summary  # nothing ran: wall time and command stay as they were
     # a finished run is only re-read: its index is neither built nor loaded (a bare machine's cache is empty)
@@ -215,11 +217,11 @@ def test_eval_cli_streams_resumes_and_summarises(tiny, tmp_path, monkeypatch, ca
     cfg = json.loads((shifted / "config.json").read_text())
     assert cfg["shift"]["name"] == "noise:1" and cfg["shift"]["settings"] == {"noise_std": 6}
     assert json.loads((shifted / "summary.json").read_text())["shift"] == "noise:1" and config.get("shift") is None
-    assert ev.default_out("hsv", "tasks", "ours", 1, shift="noise:1").endswith("-shiftnoise_1")
+    assert rf.default_out("hsv", "tasks", "ours", 1, shift="noise:1").endswith("-shiftnoise_1")
     # two worker processes give the same per-episode results as one
     out2 = tmp_path / "run2"
     assert _run(root, out2, "--workers", "2") == 0
-    two = {r["id"]: r for r in map(json.loads, (out2 / ev.RESULT_FILE).read_text().splitlines())}
+    two = {r["id"]: r for r in map(json.loads, (out2 / rf.RESULT_FILE).read_text().splitlines())}
     for r in rows:
         a, b = dict(r), dict(two[r["id"]])
         for k in TIMING_FIELDS:
@@ -240,14 +242,14 @@ def test_a_limited_run_holds_the_first_rollout_of_every_task_and_goes_on_later(t
     monkeypatch.setenv("SEARCH_POLICY_CACHE", str(tmp_path / "cache"))
     out = tmp_path / "run"
     assert _run(root, out, "--episodes", "2", "--limit", "2", "--workers", "1") == 0
-    first = [json.loads(x) for x in (out / ev.RESULT_FILE).read_text().splitlines()]
+    first = [json.loads(x) for x in (out / rf.RESULT_FILE).read_text().splitlines()]
     assert sorted(r["id"] for r in first) == [0, 2]  # rollout 0 of both tasks
     s = json.loads((out / "summary.json").read_text())
     assert not s["complete"] and s["planned_episodes"] == 4
     assert "this time up to the first 2" in capsys.readouterr().err
     # the same folder without --limit: the run goes on to its full size, keeping what it held
     assert _run(root, out, "--episodes", "2", "--workers", "1") == 0
-    rows = [json.loads(x) for x in (out / ev.RESULT_FILE).read_text().splitlines()]
+    rows = [json.loads(x) for x in (out / rf.RESULT_FILE).read_text().splitlines()]
     assert rows[:2] == first and sorted(r["id"] for r in rows) == [0, 1, 2, 3]
     assert json.loads((out / "summary.json").read_text())["complete"]
 
@@ -272,7 +274,8 @@ def test_bad_arguments_are_clear_errors(args, message, capsys, tmp_path):
 
 def test_summary_rates_intervals_and_chains():
     rows = [{"id": i, "tasks": ["open_drawer", "close_drawer", "turn_on_led", "turn_off_led", "move_slider_left"],
-             "routed": ["open_drawer", "close_drawer", "turn_on_led", "turn_off_led", "move_slider_left"], "completed": c, "steps": [10] * c + ([360] if c < 5 else []),
+             "routed": ["open_drawer", "close_drawer", "turn_on_led", "turn_off_led", "move_slider_left"],
+             "completed": c, "steps": [10] * c + ([360] if c < 5 else []),
              "failure": None if c == 5 else "subtask: not done in 360 steps", "seconds": 2.0, "searches": 3,
              "switches": 1, "success": c >= 1} for i, c in enumerate([0, 1, 2, 5])]
     s = summarize(rows, {"protocol": "chains"})
@@ -302,7 +305,8 @@ def test_policy_replays_a_demonstration_from_its_own_start_state(instructions, t
     split = CalvinSplit(tmp_path / "d" / "training")
     env = CalvinLikeEnv("D", action_mode="mixed")
     # the live scene's own windows: refused (naming the scene and the data set) unless an ablation asks
-    with pytest.raises(ValueError, match=r"no scene left to search in the data set .*d \(training scenes: D; live scene D\)"):
+    with pytest.raises(ValueError,
+                       match=r"no scene left to search in the data set .*d \(training scenes: D; live scene D\)"):
         SearchPolicy(ix, from_spec("hsv"), parse_search("full"))
     with pytest.raises(ValueError, match=r"scene D is the live scene and the data set .*d holds windows of it"):
         SearchPolicy(ix, from_spec("hsv"), parse_search("full"), search_scenes=("D",))
@@ -346,10 +350,10 @@ def test_missing_or_unfinished_data_sets_are_built_first(tmp_path, monkeypatch, 
 
     calls = []
     monkeypatch.setattr(collect, "build", lambda out, settings, **kw: calls.append((str(out), settings, kw["workers"])))
-    ev.ensure_data(tmp_path / "none", 2)  # the builder is called as a function, with the default preset
+    runner.ensure_data(tmp_path / "none", 2)  # the builder is called as a function, with the default preset
     assert calls == [(str(tmp_path / "none"), collect.default_settings(), 2)]
     root, _ = tiny
-    ev.ensure_data(root, 1)
+    runner.ensure_data(root, 1)
     assert len(calls) == 1 and collect.is_complete(root)  # complete: nothing to build
     cut = tmp_path / "cut"
     shutil.copytree(root, cut)
@@ -359,10 +363,10 @@ def test_missing_or_unfinished_data_sets_are_built_first(tmp_path, monkeypatch, 
     assert collect.is_complete(cut) is False
     # an interrupted build is finished with its own settings, not the default preset's
     with pytest.raises(ValueError, match="instruction set of digest test"):
-        ev.ensure_data(cut, 1)  # the fixture's instruction set is not the project's: say so, build nothing
+        runner.ensure_data(cut, 1)  # the fixture's instruction set is not the project's: say so, build nothing
     assert len(calls) == 1
     monkeypatch.setattr(collect, "_instructions", lambda path, settings: ({}, "test"))
-    ev.ensure_data(cut, 1)
+    runner.ensure_data(cut, 1)
     out, settings, workers = calls[-1]
     assert out == str(cut) and workers == 1 and settings == collect.recorded_settings(cut)
     assert settings != collect.default_settings() and settings.instructions == str(collect.default_instructions_path())
@@ -383,12 +387,12 @@ def test_rows_routed_by_an_older_router_run_again(tiny, tmp_path, monkeypatch):
     monkeypatch.setenv("SEARCH_POLICY_CACHE", str(tmp_path / "cache"))
     out = tmp_path / "run"
     assert _run(root, out, "--workers", "1") == 0
-    rows = (out / ev.RESULT_FILE).read_text().splitlines()
+    rows = (out / rf.RESULT_FILE).read_text().splitlines()
     old = json.loads(rows[0])
     old["routed"] = ["close_drawer"]  # what an earlier router said
-    (out / ev.RESULT_FILE).write_text("\n".join([json.dumps(old), *rows[1:]]) + "\n")
+    (out / rf.RESULT_FILE).write_text("\n".join([json.dumps(old), *rows[1:]]) + "\n")
     assert _run(root, out, "--workers", "1") == 0
-    again = {r["id"]: r for r in map(json.loads, (out / ev.RESULT_FILE).read_text().splitlines())}
+    again = {r["id"]: r for r in map(json.loads, (out / rf.RESULT_FILE).read_text().splitlines())}
     first = {r["id"]: r for r in map(json.loads, rows)}
     assert sorted(again) == sorted(first)
     for i in first:
@@ -396,14 +400,14 @@ def test_rows_routed_by_an_older_router_run_again(tiny, tmp_path, monkeypatch):
         for k in TIMING_FIELDS:
             a.pop(k, None), b.pop(k, None)
         assert a == b
-    (kept,) = (out / ev.STALE_FILE).read_text().splitlines()
+    (kept,) = (out / rf.STALE_FILE).read_text().splitlines()
     assert json.loads(kept)["routed"] == ["close_drawer"]
 
 
 def test_only_reached_subtasks_count_when_checking_routes():
     row = {"instructions": ["a", "b", "c"], "routed": ["t1", "t2", "t3"], "completed": 1}
-    assert ev.rerouted([row], {"a": "t1", "b": "t2", "c": "other"}) == []  # c was never reached
-    assert ev.rerouted([row], {"a": "t1", "b": "x", "c": "t3"}) == [row]
+    assert rf.rerouted([row], {"a": "t1", "b": "t2", "c": "other"}) == []  # c was never reached
+    assert rf.rerouted([row], {"a": "t1", "b": "x", "c": "t3"}) == [row]
 
 
 # ------------------------------------------------------------------ live scene and searched scenes
@@ -424,9 +428,10 @@ def two_cache(tmp_path_factory):
     return tmp_path_factory.mktemp("two_cache")
 
 
-def test_a_held_out_training_scene_is_live_and_its_windows_are_not_searched(two_scenes, two_cache, tmp_path, monkeypatch):
+def test_a_held_out_training_scene_is_live_and_its_windows_are_not_searched(two_scenes, two_cache, tmp_path,
+                                                                             monkeypatch):
     monkeypatch.setenv("SEARCH_POLICY_CACHE", str(two_cache))
-    eps = episodes("tasks", 1, 0, two_scenes, ev._instructions("train"), ("open_drawer", "turn_on_led"), "A")
+    eps = episodes("tasks", 1, 0, two_scenes, runner.instructions("train"), ("open_drawer", "turn_on_led"), "A")
     train = CalvinSplit(two_scenes / "training")
     starts = {w.start: w for w in train.windows}
     for e in eps:  # start states: scene A's own demonstrations, found in the training split
@@ -449,8 +454,9 @@ def test_a_held_out_training_scene_is_live_and_its_windows_are_not_searched(two_
 
     scene_file.write_text((BUILTIN_DIR / "A.json").read_text())
     assert ev.main([*common, "--scene", str(scene_file), "--out", str(out), "--videos", "2"]) == 0
-    assert len((out / ev.RESULT_FILE).read_text().splitlines()) == 2
-    assert ev.default_out("hsv", "tasks", "ours", 0, "A", ["B", "C"]) == "runs/eval/hsv-tasks-ours-seed0-sceneA-searchBC"
+    assert len((out / rf.RESULT_FILE).read_text().splitlines()) == 2
+    assert (rf.default_out("hsv", "tasks", "ours", 0, "A", ["B", "C"])
+            == "runs/eval/hsv-tasks-ours-seed0-sceneA-searchBC")
 
 
 def test_an_index_of_some_scenes_segments_only_theirs_and_a_run_searching_them_uses_it(two_scenes, tmp_path,
@@ -544,8 +550,9 @@ def test_validation_protocol_leaves_one_training_scene_out(two_scenes, two_cache
     assert "SMOKE RUN" in md and "| **pooled** |" in md and "python -m policy.validate --folds A,B" in md
     keys = validate.outcomes(out, ("A", "B"), ("tasks",))
     assert sorted(keys) == ["A/tasks/0", "A/tasks/1", "B/tasks/0", "B/tasks/1"]
-    before = (out / "A-tasks" / ev.RESULT_FILE).read_text()
-    assert validate.main(args) == 0 and (out / "A-tasks" / ev.RESULT_FILE).read_text() == before  # resumed: nothing rerun
+    before = (out / "A-tasks" / rf.RESULT_FILE).read_text()
+    # resumed: nothing rerun
+    assert validate.main(args) == 0 and (out / "A-tasks" / rf.RESULT_FILE).read_text() == before
     capsys.readouterr()
     assert exit_code(validate.main, [*args[:-2], "--folds", "A,D", "--out", str(tmp_path / "bad")]) == 2
     assert "scene D is held out" in capsys.readouterr().err and not (tmp_path / "bad").exists()
@@ -574,11 +581,11 @@ def test_sweep_runs_each_value_pairs_it_with_the_base_and_chooses(two_scenes, tw
     if p["chosen"]["give_up"] == 0:  # a changed choice: the validated preset ran too
         assert p["validated_spec"] == "ours_dev:give_up=0"
     assert p["smoke"] and "SMOKE RUN" in md.read_text() and md.with_suffix(".png").is_file()
-    rows_before = (tmp_path / "runs" / "hsv-ours_dev-seed0" / "A-tasks" / ev.RESULT_FILE).read_text()
+    rows_before = (tmp_path / "runs" / "hsv-ours_dev-seed0" / "A-tasks" / rf.RESULT_FILE).read_text()
     assert sweep.main([*args, "--report-only"]) == 0  # the report of what has run, nothing run again
     again = json.loads(md.with_suffix(".json").read_text())
     assert [r["pooled"] for r in again["settings"]] == [r["pooled"] for r in p["settings"]]
-    assert (tmp_path / "runs" / "hsv-ours_dev-seed0" / "A-tasks" / ev.RESULT_FILE).read_text() == rows_before
+    assert (tmp_path / "runs" / "hsv-ours_dev-seed0" / "A-tasks" / rf.RESULT_FILE).read_text() == rows_before
     assert exit_code(sweep.main, ["--fields", "nope", "--report-only"]) == 2
     # on another machine the run folders are gone: the report's kept outcomes stand, nothing runs again
     import shutil

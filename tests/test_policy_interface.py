@@ -38,7 +38,8 @@ def test_protocols_drive_any_policy_and_type_its_failures():
         assert not r.success and r.failure_kind == FailureKind.TIMEOUT.value and r.steps == [5]
         r = run_episode(env, Still(give_up=2), ep, {"open the drawer": "open_drawer"}, 5)
         assert r.failure_kind == FailureKind.GAVE_UP.value and "bored" in r.failure
-        r = run_episode(env, Still(), ep, {"open the drawer": "close_drawer"}, 3)  # misrouted: routing, whatever ended it
+        # misrouted: routing, whatever ended it
+        r = run_episode(env, Still(), ep, {"open the drawer": "close_drawer"}, 3)
         assert r.failure_kind == FailureKind.ROUTING.value
         r = run_episode(env, Still(), ep, {"open the drawer": "unknown"}, 3)
         assert r.failure_kind == FailureKind.ROUTING.value and r.steps == []
@@ -122,7 +123,8 @@ def test_a_run_is_tied_only_to_the_splits_it_reads():
     assert read_splits("neutral", learned=True) == read_splits("chains", learned=True) == ()
     search = {"data_identity": {"training": {"manifest": "a"}}}
     assert same_data({"data_identity": {}}, search) is True
-    assert same_data({"data_identity": {"training": {"manifest": "a"}, "validation": {"manifest": "x"}}}, search) is True
+    assert same_data({"data_identity": {"training": {"manifest": "a"}, "validation": {"manifest": "x"}}},
+                     search) is True
     assert same_data({"data_identity": {"training": {"manifest": "c"}}}, search) is False
 
 

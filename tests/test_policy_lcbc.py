@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from tests.cli_helpers import exit_code
+from policy import run_folder as rf
 
 SMALL = "static_size=32,gripper_size=32,channels=8-16,keypoints=4,hidden=32,chunk=4,batch=8,steps=20"
 
@@ -23,8 +24,9 @@ def test_config_specs_round_trip_and_bad_options_are_named():
         LCBCConfig.parse("size=3")
     with pytest.raises(ValueError, match="chunk must be >= 1"):
         LCBCConfig.parse("chunk=0")
-    with pytest.raises(ValueError, match="takes true or false"):
-        LCBCConfig.parse("paraphrase=yes")
+    with pytest.raises(ValueError, match="LCBC option paraphrase='maybe' must be true or false"):
+        LCBCConfig.parse("paraphrase=maybe")
+    assert LCBCConfig.parse("paraphrase=no").paraphrase is False  # the one boolean vocabulary (sim.specs)
     with pytest.raises(ValueError, match="mixtures must be 0"):
         LCBCConfig.parse("mixtures=-1")
 
@@ -239,16 +241,17 @@ def test_eval_runs_the_learned_policy_in_d_and_refuses_its_training_scene(traine
     monkeypatch.setenv("SEARCH_POLICY_CACHE", str(tmp_path / "cache"))
     run = tmp_path / "run"
     argv = ["--policy", "lcbc", "--weights", str(out / "weights.pt"), "--data", str(root), "--protocol", "neutral",
-            "--episodes", "2", "--max-steps", "5", "--workers", "1", "--routing", "task", "--videos", "1", "--out", str(run)]
+            "--episodes", "2", "--max-steps", "5", "--workers", "1", "--routing", "task", "--videos", "1",
+            "--out", str(run)]
     assert exit_code(ev.main, argv) == 0
-    rows = [json.loads(x) for x in (run / ev.RESULT_FILE).read_text().splitlines()]
+    rows = [json.loads(x) for x in (run / rf.RESULT_FILE).read_text().splitlines()]
     assert len(rows) == 2 and all(r["searches"] == 0 for r in rows)
     cfg = json.loads((run / "config.json").read_text())
     assert cfg["policy"] == "lcbc" and cfg["policy_identity"]["scenes"] == ["A"] and cfg["segmenter"] == "none"
     assert json.loads((run / "summary.json").read_text())["policy"] == "lcbc"
     assert (run / "videos" / "episode_00000.gif").is_file() and (run / "traces" / "episode_00000.png").is_file()
     assert exit_code(ev.main, argv) == 0  # a rerun resumes: nothing runs twice
-    assert len((run / ev.RESULT_FILE).read_text().splitlines()) == 2
+    assert len((run / rf.RESULT_FILE).read_text().splitlines()) == 2
     capsys.readouterr()
     assert exit_code(ev.main, [*argv[:-2], "--scene", "A", "--out", str(tmp_path / "a")]) == 2
     assert "trained on scene A" in capsys.readouterr().err
@@ -268,7 +271,8 @@ def test_the_shipped_weights_run_without_training(tiny, tmp_path, monkeypatch):
     assert DEFAULT_WEIGHTS.is_file() and DEFAULT_WEIGHTS.stat().st_size <= 20 * 2**20
     report = json.loads(DEFAULT_WEIGHTS.with_suffix(".json").read_text())
     assert report["scenes"] == ["A", "B", "C"] and report["steps"] == report["config"]["steps"]
-    assert report["command"].startswith("python -m policy.tools.train_lcbc") and DEFAULT_WEIGHTS.with_suffix(".png").is_file()
+    assert (report["command"].startswith("python -m policy.tools.train_lcbc")
+            and DEFAULT_WEIGHTS.with_suffix(".png").is_file())
     root, _ = tiny
     monkeypatch.setenv("SEARCH_POLICY_CACHE", str(tmp_path / "cache"))
     run = tmp_path / "run"
@@ -276,15 +280,16 @@ def test_the_shipped_weights_run_without_training(tiny, tmp_path, monkeypatch):
                                "--max-steps", "3", "--workers", "1", "--routing", "task", "--out", str(run)]) == 0
     cfg = json.loads((run / "config.json").read_text())
     assert cfg["policy_identity"]["scenes"] == ["A", "B", "C"]
-    assert len((run / ev.RESULT_FILE).read_text().splitlines()) == 1
+    assert len((run / rf.RESULT_FILE).read_text().splitlines()) == 1
 
 
 def test_validation_runs_each_fold_on_its_own_weights(tmp_path, capsys):
     from policy import validate
 
-    args = validate.eval_args("hsv", "ours", "B", ["A", "B", "C"], "neutral", 100, 0, "data", 2, 360, tmp_path,
-                              policy="lcbc", weights="runs/lcbc/fold{fold}/weights.pt")
-    assert args[:6] == ["--policy", "lcbc", "--weights", "runs/lcbc/foldB/weights.pt", "--execution", "ensemble"]
-    assert "--search-scenes" not in args and args[args.index("--scene") + 1] == "B"
+    cfg = validate.fold_config("hsv", "ours", "B", ["A", "B", "C"], "neutral", 100, 0, "data", 2, 360, tmp_path,
+                               policy="lcbc", weights="runs/lcbc/fold{fold}/weights.pt")
+    assert (cfg.policy, cfg.weights, cfg.execution) == ("lcbc", "runs/lcbc/foldB/weights.pt", "ensemble")
+    # the search's options stay default
+    assert cfg.search_scenes is None and cfg.scene == "B" and cfg.segmenter == "hsv"
     assert exit_code(validate.main, ["--policy", "lcbc", "--weights", "w.pt"]) == 2
     assert "needs --weights with {fold}" in capsys.readouterr().err

@@ -141,7 +141,8 @@ def test_fraction_keeps_at_least_one_window_per_task_and_scene_deterministically
 def test_search_presets_and_options():
     assert parse_search("paper") == SearchConfig()
     full = parse_search("full:alpha=0.99,block_match=colour,hold_grasp=false")
-    assert (full.fraction, full.stride, full.alpha, full.block_match, full.hold_grasp) == (1.0, 1, 0.99, "colour", False)
+    assert (full.fraction, full.stride, full.alpha, full.block_match, full.hold_grasp) == (1.0, 1, 0.99, "colour",
+                                                                                            False)
     for bad, msg in (("fast", "unknown search preset"), ("paper:beta=1", "bad search option"),
                      ("paper:alpha=x", "must be a float"), ("paper:block_match=shape", "unknown block_match"),
                      ("paper:fraction=0", "fraction")):

@@ -13,13 +13,15 @@ def test_worst_shifts_skip_privileged_segmenters_and_severity_one(tmp_path):
     from policy.tools.shift_runs import worst_shifts
 
     rows = [{"segmenter": s, "shift": sh, "iou": {"static": st, "gripper": gr}} for s, sh, st, gr in [
-        ("hsv", "clean", 1.0, 1.0), ("hsv", "noise:2", 0.2, 0.2), ("hsv", "blur:2", 0.5, 0.5), ("hsv", "gain:2", 0.9, 0.9),
+        ("hsv", "clean", 1.0, 1.0), ("hsv", "noise:2", 0.2, 0.2), ("hsv", "blur:2", 0.5, 0.5),
+        ("hsv", "gain:2", 0.9, 0.9),
         ("hsv", "gain:1", 0.0, 0.0), ("oracle", "clean", 1.0, 1.0), ("oracle", "gain:2", 0.0, 0.0)]]
     rows += [{"segmenter": "grounded", "shift": sh, "iou": {"static": v, "gripper": v}}
              for sh, v in (("clean", 1.0), ("noise:2", 0.9), ("blur:2", 0.9), ("gain:2", 0.1))]
     rows = [{**r, "key": [r["segmenter"], r["shift"]]} for r in rows]
     # a layout's row is measured clean in another scene: neither D's clean nor a shift
-    rows.append({"segmenter": "hsv", "shift": "clean", "key": ["hsv", "layout L1"], "iou": {"static": 0.1, "gripper": 0.1}})
+    rows.append({"segmenter": "hsv", "shift": "clean", "key": ["hsv", "layout L1"],
+                 "iou": {"static": 0.1, "gripper": 0.1}})
     path = tmp_path / "masks.json"
     path.write_text(json.dumps({"masks": rows}))
     assert worst_shifts(path, 2) == ["gain", "noise"]  # mean robustness: gain 0.5, noise 0.55, blur 0.7
@@ -91,7 +93,8 @@ def test_layouts_are_paired_with_d_clean_by_episode(tmp_path):
 
     def write(path, wins):
         path.mkdir(parents=True)
-        (path / "episodes.jsonl").write_text("".join(json.dumps({"id": i, "success": w}) + "\n" for i, w in enumerate(wins)))
+        (path / "episodes.jsonl").write_text("".join(json.dumps({"id": i, "success": w}) + "\n"
+                                                     for i, w in enumerate(wins)))
 
     write(folder(tmp_path, "hsv", "neutral", "clean"), [True] * 8 + [False] * 2)
     write(layout_folder(tmp_path, "hsv", "sim/layouts/L1.json"), [False] * 8 + [False, True])
@@ -111,7 +114,8 @@ def test_segmenters_are_paired_with_the_reference_per_shift(tmp_path):
     def write(seg, shift, wins):
         path = folder(tmp_path, seg, "neutral", shift)
         path.mkdir(parents=True)
-        (path / "episodes.jsonl").write_text("".join(json.dumps({"id": i, "success": w}) + "\n" for i, w in enumerate(wins)))
+        (path / "episodes.jsonl").write_text("".join(json.dumps({"id": i, "success": w}) + "\n"
+                                                     for i, w in enumerate(wins)))
 
     write("hsv", "clean", [True] * 20)
     write("hsv", "noise", [False] * 20)  # hsv breaks under noise ...
@@ -128,8 +132,8 @@ def test_segmenters_are_paired_with_the_reference_per_shift(tmp_path):
     assert noise["ci95"][0] <= noise["diff"] <= noise["ci95"][1]  # a paired bootstrap interval (BCa, seeded)
     assert "| noise | +90* [+70, +100] (18 / 0) | - |" in text and "| clean | -5 [-25, +0] (0 / 1) | - |" in text
     assert versus(tmp_path, ["grounded"], {"neutral": ["noise"]}, "hsv") == []
-    assert "| noise | +90* [+70, +100] (18 / 0), 20 of 100 so far |" in versus_markdown(rows, ["hsv", "grounded"], "hsv",
-                                                                                   {"neutral": 100})
+    assert "| noise | +90* [+70, +100] (18 / 0), 20 of 100 so far |" in versus_markdown(rows, ["hsv", "grounded"],
+                                                                                        "hsv", {"neutral": 100})
 
 
 def test_variants_are_paired_with_their_defaults(tmp_path):
@@ -138,7 +142,8 @@ def test_variants_are_paired_with_their_defaults(tmp_path):
     def write(seg, shift, wins):
         path = folder(tmp_path, seg, "neutral", shift)
         path.mkdir(parents=True)
-        (path / "episodes.jsonl").write_text("".join(json.dumps({"id": i, "success": w}) + "\n" for i, w in enumerate(wins)))
+        (path / "episodes.jsonl").write_text("".join(json.dumps({"id": i, "success": w}) + "\n"
+                                                     for i, w in enumerate(wins)))
 
     sim_rand = "grounded:weights=sim_rand"
     assert default_of(sim_rand) == "grounded" and default_of("hsv") == "hsv"
@@ -163,7 +168,8 @@ def test_layout_segmenters_are_paired_with_the_reference_per_layout(tmp_path):
     def write(seg, lay, wins):
         path = layout_folder(tmp_path, seg, lay)
         path.mkdir(parents=True)
-        (path / "episodes.jsonl").write_text("".join(json.dumps({"id": i, "success": w}) + "\n" for i, w in enumerate(wins)))
+        (path / "episodes.jsonl").write_text("".join(json.dumps({"id": i, "success": w}) + "\n"
+                                                     for i, w in enumerate(wins)))
 
     lays = ["sim/layouts/L1.json", "sim/layouts/L2.json", "sim/layouts/L3.json"]
     write("hsv", lays[0], [False] * 12 + [True] * 8)

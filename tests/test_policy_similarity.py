@@ -73,7 +73,8 @@ def test_the_word_range_cut_and_the_full_width_search_find_the_naive_best_match(
             qg[:] = False  # the static-only rule
         sb, gb = pack(st), pack(gr)
         c = CandidateSet.__new__(CandidateSet)
-        c.rows, c.base, c.scale, c.sb, c.gb, c.sa, c.ga = np.arange(60), np.arange(60), 1, sb, gb, popcount(sb), popcount(gb)
+        c.rows, c.base, c.scale, c.sb, c.gb, c.sa, c.ga = (np.arange(60), np.arange(60), 1, sb, gb, popcount(sb),
+                                                           popcount(gb))
         q = {"s": qs, "g": qg, "sb": pack(qs), "gb": pack(qg), "sa": int(qs.sum()), "ga": int(qg.sum())}
         want = [similarity_naive(qg, qs, gr[i], st[i], 0.9) for i in range(60)]
         cut = similarity(q["gb"], q["ga"], q["sb"], q["sa"], gb, c.ga, sb, c.sa, 0.9)
@@ -103,7 +104,8 @@ def test_best_match_is_the_exhaustive_argmax_ties_included():
     cga, csa = popcount(cg), popcount(cs)
     gsp, ssp = spans(cg), spans(cs)
     areas_order = AreaOrder(cga, csa)
-    assert (ssp[csa == 0] == 0).all() and all(cs[k, ssp[k, 0]] and cs[k, ssp[k, 1] - 1] for k in np.flatnonzero(csa)[:50])
+    assert (ssp[csa == 0] == 0).all() and all(cs[k, ssp[k, 0]] and cs[k, ssp[k, 1] - 1]
+                                              for k in np.flatnonzero(csa)[:50])
     tighter = []
     for q in list(range(0, 3000, 97)) + [150, 2100]:
         for live_g in (g[q], np.zeros((84, 84), bool)):  # with and without a gripper mask

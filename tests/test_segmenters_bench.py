@@ -102,7 +102,8 @@ def test_demo_states_re_render_the_data_sets_frames_and_bench_on_them(tiny, tmp_
     args = ["--states", "demos", "--data", str(data), "--scenes", "A,D", "--n", "3", "--out", str(out), "--no-figure"]
     assert bench.main(["--segmenters", "oracle", *args]) == 0
     text = out.read_text()
-    assert "drawn from the annotated windows of the demonstrations" in text and "| oracle (privileged) | 1.000 |" in text
+    assert ("drawn from the annotated windows of the demonstrations" in text
+            and "| oracle (privileged) | 1.000 |" in text)
     record = json.loads((tmp_path / "demos" / "oracle.json").read_text())
     assert record["render_set"]["states"] == "demos" and "block_choice" not in record  # no first steps by default
     assert exit_code(bench.main, ["--segmenters", "oracle", "--states", "demos", "--data", str(tmp_path / "none"),

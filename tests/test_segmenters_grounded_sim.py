@@ -156,7 +156,8 @@ def test_shipped_weights_ground_rendered_scenes(frames):
     probe = get_segmenter("grounded", prompt="probe")
     assert probe.backend.grounding_phrase("the crimson cube") in map(normalize_phrase, TRAIN_PHRASES["red_block"])
     for obj in ("slider_handle", "lightbulb"):
-        hits = [iou(probe.segment(frames.rgb_static[i], "static", Query(obj)), frames.seg_static[i] == SIM_PART_IDS[obj])
+        hits = [iou(probe.segment(frames.rgb_static[i], "static", Query(obj)),
+                    frames.seg_static[i] == SIM_PART_IDS[obj])
                 for i in range(len(frames)) if (frames.seg_static[i] == SIM_PART_IDS[obj]).sum() >= 10]
         assert len(hits) >= 5 and np.mean(hits) >= 0.6, (obj, hits)
     worded = get_segmenter("grounded", prompt="phrase")

@@ -193,7 +193,8 @@ def test_hsv_robust_chooses_on_training_scenes_and_writes_a_params_file(tiny, tm
     assert hsv_robust.main(["--scenes", "A", "--n", "2", "--data", str(root), "--write", str(params),
                             "--out", str(out)]) == 0
     text = out.read_text()
-    assert sum(line.startswith("|") and "median=" in line for line in text.splitlines()) == 6 and "(chosen)" in text and "segmenters.tools.hsv_robust" in text
+    assert (sum(line.startswith("|") and "median=" in line for line in text.splitlines()) == 6
+            and "(chosen)" in text and "segmenters.tools.hsv_robust" in text)
     report = json.loads((tmp_path / "randomization_hsv.json").read_text())
     if report["chosen"] == "white_balance=none, median=0":  # the plain thresholds: no variant is written
         assert not params.exists() and "no light-invariant variant is written" in text

@@ -41,7 +41,9 @@ def test_runtimes_give_the_torch_masks(name, renders):
 def test_bad_runtime_options_are_refused_with_the_choices():
     with pytest.raises(ValueError, match="runtime='tensorrt'; choose one of: torch, onnx, openvino"):
         from_spec("grounded:runtime=tensorrt")
-    with pytest.raises(ValueError, match="precision=.bf16. must be one of f32, bf16, and other than f32 only with runtime=openvino"):
+    with pytest.raises(ValueError,
+                       match="precision=.bf16. must be one of f32, bf16, "
+                             "and other than f32 only with runtime=openvino"):
         from_spec("grounded:runtime=onnx:precision=bf16")
     with pytest.raises(ValueError, match="applies to runtime=openvino only"):
         from_spec("fastsam:runtime=onnx:precision=bf16")
@@ -87,7 +89,8 @@ def test_the_default_rule_and_the_report(tmp_path):
     out = tmp_path / "perf.md"
     out.write_text("# Performance\n")
     assert main(["--from-json", str(raw), "--out", str(out)]) == 0
-    assert "<!-- segmenters.tools.bench_runtime: begin -->" in out.read_text() and "| grounded | torch |" in out.read_text()
+    assert ("<!-- segmenters.tools.bench_runtime: begin -->" in out.read_text()
+            and "| grounded | torch |" in out.read_text())
     assert exit_code(main, ["--segmenters", "nope"]) == 2
     assert exit_code(main, ["--from-json", str(tmp_path / "missing.json")]) == 2
 

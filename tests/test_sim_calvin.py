@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from sim.calvin import calvin_missing
+from policy import run_folder as rf
 
 pytestmark = pytest.mark.skipif(calvin_missing() is not None, reason=f"calvin_env unavailable: {calvin_missing()}")
 
@@ -136,8 +137,8 @@ def test_eval_runs_the_search_policy_in_calvins_scene_d(calvin_tiny, tmp_path, m
             "--data", str(root), "--tasks", "open_drawer", "--episodes", "1", "--max-steps", "3", "--workers", "1",
             "--routing", "task", "--out", str(out)]
     assert exit_code(ev.main, argv) == 0
-    (row,) = [json.loads(x) for x in (out / ev.RESULT_FILE).read_text().splitlines()]
+    (row,) = [json.loads(x) for x in (out / rf.RESULT_FILE).read_text().splitlines()]
     assert row["steps"] == [3] and json.loads((out / "config.json").read_text())["env"] == "calvin"
     # the privileged oracle reads calvin_env's own segmentation
     assert exit_code(ev.main, [*argv[:2], "--segmenter", "oracle", *argv[4:-1], str(tmp_path / "o")]) == 0
-    assert len((tmp_path / "o" / ev.RESULT_FILE).read_text().splitlines()) == 1
+    assert len((tmp_path / "o" / rf.RESULT_FILE).read_text().splitlines()) == 1

@@ -120,7 +120,8 @@ def test_generation_is_deterministic_and_resumable(tmp_path, instructions):
     SplitWriter(part / "validation", one.as_dict())
     collect.collect(part, one, workers=1, instructions=instructions, embed=False)
     a, b = CalvinSplit(full / "training"), CalvinSplit(part / "training")
-    assert [(w.task, w.start, w.end, w.instruction) for w in a.windows] == [(w.task, w.start, w.end, w.instruction) for w in b.windows]
+    assert ([(w.task, w.start, w.end, w.instruction) for w in a.windows]
+            == [(w.task, w.start, w.end, w.instruction) for w in b.windows])
     assert len(a) == len(b) > 0
     for i in (0, len(a) - 1):
         np.testing.assert_array_equal(a.frame(i)["robot_obs"], b.frame(i)["robot_obs"])
@@ -132,7 +133,8 @@ def test_a_larger_data_set_reusing_a_smaller_one_equals_one_built_from_scratch(t
     large = _settings(tasks=("turn_on_led",), per_task=2, val_per_task=1)
     collect.collect(tmp_path / "x1", small, workers=1, instructions=instructions, embed=False)
     collect.collect(tmp_path / "scratch", large, workers=1, instructions=instructions, embed=False)
-    s = collect.collect(tmp_path / "x2", large, workers=1, instructions=instructions, embed=False, reuse=tmp_path / "x1")
+    s = collect.collect(tmp_path / "x2", large, workers=1, instructions=instructions, embed=False,
+                        reuse=tmp_path / "x1")
     assert s["reused_recordings"] == 2 and s["new_recordings"] == 1  # A's rep 0 and D's; A's rep 1 is recorded
     for split in ("training", "validation"):
         a, b = tmp_path / "scratch" / split, tmp_path / "x2" / split
@@ -174,7 +176,8 @@ def test_a_recording_does_not_depend_on_what_the_worker_ran_before(tmp_path, mon
             world.close()
     (first, frames0), (second, frames1) = runs
     assert first["n_frames"] == second["n_frames"] > 0
-    assert (first["windows"], first["attempts"], first["instructions"]) == (second["windows"], second["attempts"], second["instructions"])
+    assert ((first["windows"], first["attempts"], first["instructions"])
+            == (second["windows"], second["attempts"], second["instructions"]))
     for k, (a, b) in enumerate(zip(frames0, frames1)):
         assert a.files == b.files
         for key in a.files:
@@ -208,7 +211,8 @@ def test_a_recording_renders_as_in_a_new_world_after_one_that_left_the_lightbulb
 def test_writer_reader_round_trip(tmp_path):
     rng = np.random.default_rng(0)
     frames = [Frame(rng.normal(size=15), rng.normal(size=24), 1.0 if i < 3 else -1.0,
-                    rng.integers(0, 255, (200, 200, 3), dtype=np.uint8), rng.integers(0, 255, (84, 84, 3), dtype=np.uint8))
+                    rng.integers(0, 255, (200, 200, 3), dtype=np.uint8),
+                    rng.integers(0, 255, (84, 84, 3), dtype=np.uint8))
               for i in range(6)]
     rec = Recording(scene="B", frames=frames, windows=[Window("open_drawer", 1, 4)])
     w = SplitWriter(tmp_path / "training", {"s": 1})
@@ -217,7 +221,8 @@ def test_writer_reader_round_trip(tmp_path):
     split = CalvinSplit(tmp_path / "training")
     assert len(split) == 6 and split.scene_info == {"B": [0, 5]}
     (win,) = split.windows
-    assert (win.task, win.start, win.end, win.instruction, win.scene) == ("open_drawer", 1, 4, "pull the drawer open", "B")
+    assert (win.task, win.start, win.end, win.instruction, win.scene) == ("open_drawer", 1, 4,
+                                                                          "pull the drawer open", "B")
     got = split.frame(2)
     np.testing.assert_array_equal(got["robot_obs"], frames[2].robot_obs)
     np.testing.assert_array_equal(got["rgb_gripper"], frames[2].rgb_gripper)

@@ -47,7 +47,8 @@ def test_main_reports_finished_rows_without_rerunning_and_keeps_notes(tmp_path):
     (work / "rows_seed0.jsonl").write_text("".join(json.dumps(_row("A", t, 0)) + "\n" for t in TASKS))
     out.write_text("old report\n\n" + er.NOTES + "\nmy note\n")
     timed = tmp_path / "summary.json"
-    timed.write_text(json.dumps({"seconds": 1152.0, "workers": 2, "command": "python -m sim.demos.collect", "frames": 9}))
+    timed.write_text(json.dumps({"seconds": 1152.0, "workers": 2, "command": "python -m sim.demos.collect",
+                                 "frames": 9}))
     argv = ["--scenes", "A", "--attempts", "1", "--work", str(work), "--out", str(out), "--timed", str(timed)]
     assert er.main(argv) == 0  # every recording is done: nothing is simulated
     text = out.read_text()

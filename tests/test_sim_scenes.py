@@ -128,7 +128,8 @@ def test_unknown_scene_names_the_choices():
 
 
 @pytest.mark.parametrize("change, message", [
-    ({"block_sizes": {"red": "huge", "blue": "small", "pink": "big"}}, r"block_sizes.red is 'huge'; choose one of: small, middle, big"),
+    ({"block_sizes": {"red": "huge", "blue": "small", "pink": "big"}},
+     r"block_sizes.red is 'huge'; choose one of: small, middle, big"),
     ({"button_x": 2.0}, r"button_x=2.0 is off the desk"),
     ({"slider_range": 0.9}, r"slider_range=0.9 outside"),
 ])

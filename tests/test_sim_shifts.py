@@ -57,7 +57,8 @@ def test_bad_shift_names_are_clear_errors(spec, message):
 
 def test_a_shift_file_of_ones_own_through_the_path_or_the_environment(tmp_path, monkeypatch):
     f = tmp_path / "rainy.json"
-    f.write_text(json.dumps({"name": "rainy", "description": "x", "severities": {"1": {"gain": 0.9}, "2": {"gain": 0.8}}}))
+    f.write_text(json.dumps({"name": "rainy", "description": "x",
+                             "severities": {"1": {"gain": 0.9}, "2": {"gain": 0.8}}}))
     assert load_shift(f"{f}:1").settings == {"gain": 0.9} and load_shift(str(f)).settings == {"gain": 0.8}
     monkeypatch.setenv("SIM_SHIFT_PATH", str(tmp_path))
     assert "rainy" in list_shifts() and load_shift("rainy:1").source == str(f)
@@ -87,7 +88,8 @@ def test_shifts_change_the_live_images_more_at_severity_two(state):
         assert 0 < d[0] < d[1], (name, d)
     # the gripper camera rides on the hand: a moved static camera leaves it alone
     moved = observe("camera_pose", state)
-    assert np.array_equal(moved["rgb_gripper"], clean["rgb_gripper"]) and not np.array_equal(moved["rgb_static"], clean["rgb_static"])
+    assert (np.array_equal(moved["rgb_gripper"], clean["rgb_gripper"])
+            and not np.array_equal(moved["rgb_static"], clean["rgb_static"]))
 
 
 def test_sensor_noise_is_seeded_by_the_episode(state):
@@ -143,7 +145,9 @@ def test_the_shipped_layouts_are_the_generators_and_stay_within_what_a_to_d_span
     for k, f in enumerate(files, start=1):
         assert json.loads(f.read_text()) == layout(k, 0, spans)  # python -m sim.tools.layouts made them
         s = load_scene(f)
-        assert spans["button_x"][0] <= s.button_x <= spans["button_x"][1] and abs(s.button_x - s.switch_x) >= SWITCH_CLEARANCE
+        assert (spans["button_x"][0] <= s.button_x <= spans["button_x"][1]
+                and abs(s.button_x - s.switch_x) >= SWITCH_CLEARANCE)
         assert spans["drawer_x"][0] <= s.drawer_x <= spans["drawer_x"][1] and s.switch_x in (0.3, -0.32)
         lo, hi = s.table_box[0]
-        assert all(lo <= x <= hi for x, _ in s.table_slots) and min(abs(lo - s.button_x), abs(hi - s.button_x)) >= 0.12 - 1e-9
+        assert (all(lo <= x <= hi for x, _ in s.table_slots)
+                and min(abs(lo - s.button_x), abs(hi - s.button_x)) >= 0.12 - 1e-9)

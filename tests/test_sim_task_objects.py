@@ -71,7 +71,7 @@ def test_library_modules_pull_in_no_simulator_and_no_heavy_library():
     and nothing else of sim: no PyBullet, no world, no renders; nor torch, OpenCV or matplotlib."""
     code = ("import sys, segmenters, segmenters.base, segmenters.registry, segmenters.hsv, "
             "segmenters.oracle, segmenters.block_choice, segmenters.metrics\n"
-            "allowed = {'sim', 'sim.tasks', 'sim.parts', 'sim.cache'}\n"
+            "allowed = {'sim', 'sim.tasks', 'sim.parts', 'sim.cache', 'sim.defaults', 'sim.specs'}\n"
             "bad = [m for m in sys.modules if (m.split('.')[0] == 'sim' and m not in allowed)\n"
             "       or m.split('.')[0] in ('pybullet', 'cv2', 'torch', 'matplotlib')]\n"
             "assert not bad, bad\n")

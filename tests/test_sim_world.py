@@ -155,7 +155,8 @@ def test_wrong_length_state_is_a_clear_error(world_d, robot_len, scene_len, mess
 
 @pytest.mark.parametrize("action, mode, message", [
     (np.zeros(6), "relative", r"action must have shape \(7,\).*got shape \(6,\)"),
-    (np.array([0, 0, 1.5, 0, 0, 0, 1]), "relative", r"relative action out of range at \(index, value\) \[\(2, 1.5\)\]; valid: -1 to 1"),
+    (np.array([0, 0, 1.5, 0, 0, 0, 1]), "relative",
+     r"relative action out of range at \(index, value\) \[\(2, 1.5\)\]; valid: -1 to 1"),
     (np.array([0, 0, 0, 0, 0, 0, 2]), "relative", r"gripper action 2.0 out of range"),
     (np.array([3.0, 0, 0.5, 0, 0, 0, 1]), "absolute", r"absolute TCP x=3.000 outside the workspace"),
     (np.array([np.nan, 0, 0, 0, 0, 0, 1]), "relative", r"non-finite"),

@@ -103,20 +103,23 @@ def main(argv: list[str] | None = None) -> int:
             ok = [p == t for p, t in zip(preds[h], hy)]
             correct[h] += ok
             per_fold[h].append(float(np.mean(ok)))
-            errors[h] += [{"fold": f, "instruction": x, "task": t, "routed": p} for x, t, p in zip(H, hy, preds[h]) if p != t]
+            errors[h] += [{"fold": f, "instruction": x, "task": t, "routed": p}
+                          for x, t, p in zip(H, hy, preds[h]) if p != t]
         print(f"fold {f + 1}/{a.folds}: " + ", ".join(f"{h} {per_fold[h][-1]:.3f}" for h in HEADS), file=sys.stderr)
     rows = [{"head": h, "per_fold": per_fold[h], "accuracy": float(np.mean(correct[h])), "n": len(correct[h]),
              "ci95": list(wilson(int(sum(correct[h])), len(correct[h]))), "errors": errors[h]} for h in HEADS]
     cmd = ("python -m lang.tools.heads " + shlex.join(argv)).strip()
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    payload = {"command": cmd, "encoder": base.identity, "finetune": cfg.asdict(), "instructions_sha256": fingerprint(train),
-               "n_folds": a.folds, "seed": a.seed, "seconds": round(time.perf_counter() - t0, 1), "rows": rows}
+    payload = {"command": cmd, "encoder": base.identity, "finetune": cfg.asdict(),
+               "instructions_sha256": fingerprint(train), "n_folds": a.folds, "seed": a.seed,
+               "seconds": round(time.perf_counter() - t0, 1), "rows": rows}
     from sim.cache import atomic_write_text
 
     atomic_write_text(out / "router_heads.json", json.dumps(payload, indent=1) + "\n")
     L = ["# Router heads beside K-Means, by cross-validation on the train phrasings", "",
-         f"Command: `{cmd}`  ", f"Encoder `{base.identity}` fine-tuned with `{json.dumps(cfg.asdict())}` on each fold's "
+         f"Command: `{cmd}`  ",
+         f"Encoder `{base.identity}` fine-tuned with `{json.dumps(cfg.asdict())}` on each fold's "
          f"train part; {len(train)} tasks, {sum(map(len, train.values()))} phrasings, {a.folds}-fold CV per task, "
          f"seed {a.seed}. The test sets are not read.", "",
          "| head | held-out accuracy (95 % CI) | per fold | misrouted |", "|---|---|---|---|"]
@@ -126,7 +129,8 @@ def main(argv: list[str] | None = None) -> int:
                  + " / ".join(f"{v:.3f}" for v in r["per_fold"]) + f" | {len(r['errors'])} |")
     km = {(e["fold"], e["instruction"]) for e in rows[0]["errors"]}
     L += ["", "Misrouted by K-Means (the others' misses are in router_heads.json; shared with K-Means: "
-          + ", ".join(f"{r['head']} {len(km & {(e['fold'], e['instruction']) for e in r['errors']})} of {len(r['errors'])}"
+          + ", ".join(f"{r['head']} {len(km & {(e['fold'], e['instruction']) for e in r['errors']})} "
+                      f"of {len(r['errors'])}"
                       for r in rows[1:]) + "):", ""]
     L += [f"- \"{e['instruction']}\" ({e['task']}) -> {e['routed']}" for e in rows[0]["errors"]]
     atomic_write_text(out / "router_heads.md", "\n".join(L) + "\n")

@@ -55,8 +55,9 @@ def held_out_set(router, sets: dict[str, dict]) -> dict:
         group = lambda prefix: [o for o, y in zip(ok, labels) if y.startswith(prefix)]  # noqa: E731
         rot, lift = group("rotate_"), group("lift_")
         pairs = Counter((y, r[0]) for r, y in zip(routes, labels) if r[0] != y)
-        out[name] = {"n": len(texts), "correct": sum(ok), "accuracy": sum(ok) / len(ok), "ci95": wilson(sum(ok), len(ok)),
-                     "accuracy_no_gate": no_gate / len(ok), "ci95_no_gate": wilson(no_gate, len(ok)),
+        out[name] = {"n": len(texts), "correct": sum(ok), "accuracy": sum(ok) / len(ok),
+                     "ci95": wilson(sum(ok), len(ok)), "accuracy_no_gate": no_gate / len(ok),
+                     "ci95_no_gate": wilson(no_gate, len(ok)),
                      "rotations": [sum(rot), len(rot)], "lifts": [sum(lift), len(lift)],
                      "rejected": sum(r[0] == UNKNOWN for r in routes),
                      "errors": [{"instruction": x, "task": y, "routed": r[0], "confidence": round(float(r[1]), 4)}
@@ -79,10 +80,13 @@ def gate_rates(router, in_domain: list[str], ood: list[str], kinds: list[str]) -
         per[k][0] += int(a)
         per[k][1] += 1
     return {"threshold": router.threshold,
-            "false_reject": {"n": len(in_domain), "rejected": fr, "rate": fr / len(in_domain), "ci95": wilson(fr, len(in_domain))},
-            "false_accept": {"n": len(ood), "accepted": sum(acc), "rate": sum(acc) / len(ood), "ci95": wilson(sum(acc), len(ood)),
+            "false_reject": {"n": len(in_domain), "rejected": fr, "rate": fr / len(in_domain),
+                             "ci95": wilson(fr, len(in_domain))},
+            "false_accept": {"n": len(ood), "accepted": sum(acc), "rate": sum(acc) / len(ood),
+                             "ci95": wilson(sum(acc), len(ood)),
                              "per_kind": {k: {"accepted": v[0], "n": v[1]} for k, v in sorted(per.items())},
-                             "sentences": [{"instruction": x, "kind": k, "routed": r[0], "confidence": round(float(r[1]), 4)}
+                             "sentences": [{"instruction": x, "kind": k, "routed": r[0],
+                                            "confidence": round(float(r[1]), 4)}
                                            for x, k, r in zip(ood, kinds, ood_routes) if r[0] != UNKNOWN]},
             "in_domain_conf_min": float(min(r[1] for r in in_routes)),
             "ood_conf_max": float(max(r[1] for r in ood_routes))}
@@ -128,8 +132,10 @@ def evaluate(router, train: dict, test: dict, ood: list[str]) -> tuple[dict, dic
                              for x, r in zip(ood, ood_routes) if r.task != UNKNOWN]},
         "threshold": router.threshold,
         "gate_calibration": info.get("gate_calibration", {}),
-        "times": {"encode_train_seconds": round(enc_s, 3), "encode_ms_per_sentence": round(1000 * enc_s / len(texts), 3),
-                  "kmeans_fit_seconds": info.get("kmeans_fit_seconds"), "router_build_seconds": info.get("build_seconds"),
+        "times": {"encode_train_seconds": round(enc_s, 3),
+                  "encode_ms_per_sentence": round(1000 * enc_s / len(texts), 3),
+                  "kmeans_fit_seconds": info.get("kmeans_fit_seconds"),
+                  "router_build_seconds": info.get("build_seconds"),
                   "finetune_seconds": (info.get("finetune") or {}).get("train_seconds")},
         "finetune": (info.get("settings") or {}).get("finetune"),
     }
@@ -187,7 +193,8 @@ def write_markdown(rows: list[dict], command: str, out: Path, meta: dict) -> Non
          "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         t = r["test"]
-        L.append(f"| {r['name']} | {_f(r['train']['silhouette'])} | {_f(r['train']['ari'])} | {_f(r['train']['nmi'])} | "
+        L.append(f"| {r['name']} | {_f(r['train']['silhouette'])} | {_f(r['train']['ari'])} | "
+                 f"{_f(r['train']['nmi'])} | "
                  f"{_f(t.get('silhouette'))} | {_f(t.get('ari'))} | {_f(t.get('nmi'))} | "
                  f"{_f(r['train']['routing_accuracy'])} | {_f(t['routing_accuracy'])} | "
                  f"{_f(t['routing_accuracy_no_gate'])} | {_f(t['rejected'])} | "
@@ -205,18 +212,22 @@ def write_markdown(rows: list[dict], command: str, out: Path, meta: dict) -> Non
         for name, t in r.get("test_sets", {}).items():
             lo, hi = t["ci95"]
             glo, ghi = t["ci95_no_gate"]
-            L.append(f"| {r['name']} | {name} | {t['n']} | {100 * t['accuracy']:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}] | "
+            L.append(f"| {r['name']} | {name} | {t['n']} | "
+                     f"{100 * t['accuracy']:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}] | "
                      f"{100 * t['accuracy_no_gate']:.1f} % [{100 * glo:.1f}, {100 * ghi:.1f}] | "
-                     f"{t['rotations'][0]} / {t['rotations'][1]} | {t['lifts'][0]} / {t['lifts'][1]} | {t['rejected']} |")
+                     f"{t['rotations'][0]} / {t['rotations'][1]} | {t['lifts'][0]} / {t['lifts'][1]} | "
+                     f"{t['rejected']} |")
     for r in rows:
         for name, t in r.get("test_sets", {}).items():
             if t["confusions"]:
                 L += ["", f"Confusion pairs, {r['name']}, {name} (true task -> routed, count): "
                       + "; ".join(f"{c['task']} -> {c['routed']} x{c['n']}" for c in t["confusions"][:15])
-                      + (f"; ... {len(t['confusions']) - 15} more pairs in clustering.json" if len(t["confusions"]) > 15 else "")]
+                      + (f"; ... {len(t['confusions']) - 15} more pairs in clustering.json"
+                         if len(t["confusions"]) > 15 else "")]
     L += ["", "## The gate on held-out sentences", "",
           f"False rejects: in-domain held-out phrasings (both test sets) answered `unknown`. False accepts: held-out "
-          f"out-of-domain sentences (the ood.json probes and ood_heldout.json, {meta.get('n_ood_heldout', 0)} written apart "
+          "out-of-domain sentences (the ood.json probes and ood_heldout.json, "
+          f"{meta.get('n_ood_heldout', 0)} written apart "
           f"from the {meta.get('n_ood_train', 0)} calibration sentences) not answered `unknown`. "
           "95 % Wilson intervals.", "",
           "| encoder | threshold | false rejects | false accepts | in-domain conf min | OOD conf max | "
@@ -240,9 +251,11 @@ def write_markdown(rows: list[dict], command: str, out: Path, meta: dict) -> Non
                 + (f"; ... {len(g['false_accept']['sentences']) - 12} more in clustering.json"
                    if len(g["false_accept"]["sentences"]) > 12 else "")]
     L += ["", "## The unknown gate, and times", "",
-          "Gate score: cosine of the base (not fine-tuned) encoder's embedding to the nearest train phrasing. Threshold: "
+          "Gate score: cosine of the base (not fine-tuned) encoder's embedding to the nearest train phrasing. "
+          "Threshold: "
           f"calibrated on train-side data only (leave-fold-out train phrasings vs the {meta.get('n_ood_train', 0)} "
-          f"sentences of ood_train.json) by the rule `{rows[0]['gate_calibration'].get('rule', 'min_errors') if rows else ''}` "
+          "sentences of ood_train.json) by the rule "
+          f"`{rows[0]['gate_calibration'].get('rule', 'min_errors') if rows else ''}` "
           "(no_false_reject: just below the lowest in-domain score, so no in-domain calibration phrasing is rejected; "
           "min_errors: the fewest rejections + acceptances); see lang/gate.py.", "",
           "| encoder | threshold | calib. in-domain min | calib. OOD-train max | test conf min | probe OOD conf max | "
@@ -299,7 +312,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rebuild", action="store_true", help="refit routers even if cached (times then are this run's)")
     p.add_argument("--seed", type=int, default=0)
     a = p.parse_args(argv)
-    command = " ".join(["python -m lang.tools.report", *(shlex.quote(x) for x in (argv if argv is not None else sys.argv[1:]))])
+    command = " ".join(["python -m lang.tools.report",
+                        *(shlex.quote(x) for x in (argv if argv is not None else sys.argv[1:]))])
     variants = [v.strip() for v in a.variants.split(",") if v.strip()]
     bad = sorted(set(variants) - {"raw", "finetuned"})
     if bad:

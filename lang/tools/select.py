@@ -96,7 +96,8 @@ def main(argv: list[str] | None = None) -> int:
     a = p.parse_args(argv)
     if a.limit is not None and a.limit < 1:
         p.error(f"--limit must be >= 1, got {a.limit}")
-    command = " ".join(["python -m lang.tools.select", *(shlex.quote(x) for x in (argv if argv is not None else sys.argv[1:]))])
+    command = " ".join(["python -m lang.tools.select",
+                        *(shlex.quote(x) for x in (argv if argv is not None else sys.argv[1:]))])
 
     train = load_train(a.instructions)
     ood = load_ood(OOD_TRAIN_PATH)
@@ -110,7 +111,8 @@ def main(argv: list[str] | None = None) -> int:
     for i, cfg in enumerate(candidates):
         key = json.dumps(None if cfg is None else cfg.asdict(), sort_keys=True)
         if key in reuse:
-            print(f"[{i + 1}/{len(candidates)}] {_label(cfg)}: reused from the earlier run", file=sys.stderr, flush=True)
+            print(f"[{i + 1}/{len(candidates)}] {_label(cfg)}: reused from the earlier run", file=sys.stderr,
+                  flush=True)
             rows.append({**reuse[key], "label": _label(cfg)})
             continue
         print(f"[{i + 1}/{len(candidates)}] {_label(cfg)}", file=sys.stderr, flush=True)

@@ -63,16 +63,15 @@ class LCBCConfig:
     @classmethod
     def parse(cls, spec: str) -> "LCBCConfig":
         """``chunk=10,static_size=96,channels=32-64-64-128`` -> a config (defaults elsewhere)."""
+        from sim.specs import parse_bool, parse_options
+
         base = cls().as_dict()
-        for part in filter(None, (p.strip() for p in spec.split(","))):
-            key, sep, val = part.partition("=")
-            if not sep or key not in base:
-                raise ValueError(f"bad LCBC option {part!r}; give key=value with a key of: {', '.join(base)}")
+        for key, val in parse_options(spec, "LCBC").items():
+            if key not in base:
+                raise ValueError(f"bad LCBC option '{key}={val}'; give key=value with a key of: {', '.join(base)}")
             cur = base[key]
             if isinstance(cur, bool):
-                if val.lower() not in ("true", "false"):
-                    raise ValueError(f"LCBC option {key} takes true or false, got {val!r}")
-                base[key] = val.lower() == "true"
+                base[key] = parse_bool(val, f"LCBC option {key}")
             elif isinstance(cur, list):
                 base[key] = [int(x) for x in val.split("-")]
             else:

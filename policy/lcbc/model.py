@@ -96,7 +96,8 @@ class LCBCNet(nn.Module):
             nn.init.zeros_(self.head[-1].bias[self._logits])
 
     def _head(self, static, gripper, robot_obs, lang) -> torch.Tensor:
-        z = torch.cat([self.static(static, lang), self.gripper(gripper, lang), self.lang(lang), self.obs(robot_obs)], -1)
+        z = torch.cat([self.static(static, lang), self.gripper(gripper, lang), self.lang(lang), self.obs(robot_obs)],
+                      -1)
         return self.head(z)
 
     def mixture(self, static, gripper, robot_obs, lang):

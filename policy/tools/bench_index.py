@@ -25,6 +25,7 @@ import tempfile
 from pathlib import Path
 
 from sim.machine import describe
+from sim.defaults import DEFAULT_DATA
 
 BEGIN, END = "<!-- policy.tools.bench_index: begin -->", "<!-- policy.tools.bench_index: end -->"
 GOAL_SECONDS = 20 * 60.0
@@ -59,7 +60,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m policy.tools.bench_index", description=__doc__.split("\n\n")[0])
     ap.add_argument("--segmenters", default="hsv,oracle,fastsam,grounded", help="comma-separated segmenter specs")
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="build processes (default 2)")
-    ap.add_argument("--data", default="data/calvin_like")
+    ap.add_argument("--data", default=DEFAULT_DATA)
     from policy.tools.bench_search import add_output_args, report_only, write_results
 
     add_output_args(ap, "results/performance/index_build.json")
@@ -77,11 +78,12 @@ def main(argv: list[str] | None = None) -> int:
         labels = {s: from_spec(s).label() for s in specs}
     except (ValueError, FileNotFoundError) as e:
         ap.error(str(e))
-    from policy.eval import ensure_data
+    from policy.runner import ensure_data
 
     data = Path(a.data)
     ensure_data(data, workers=a.workers)
-    command = " ".join(["python -m policy.tools.bench_index", *(shlex.quote(x) for x in (argv if argv is not None else sys.argv[1:]))])
+    command = " ".join(["python -m policy.tools.bench_index",
+                        *(shlex.quote(x) for x in (argv if argv is not None else sys.argv[1:]))])
     load0 = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
     machine = describe()
     from policy.index import split_identity
@@ -119,7 +121,8 @@ def _resumable(json_path: Path, machine: str, ident: dict, workers: int) -> dict
 
 def markdown(p: dict, json_path: Path) -> str:
     L = ["## Mask index build", "",
-         f"Command: `{p['command']}` (raw numbers: [{json_path.name}]({json_path.as_posix().removeprefix('results/')}))  ",
+         f"Command: `{p['command']}` "
+         f"(raw numbers: [{json_path.name}]({json_path.as_posix().removeprefix('results/')}))  ",
          f"Machine: {p['machine']}, load average at start {p['load_at_start']:.2f}. Data: `{p['data']}`, "
          "training split (every annotated window of the training scenes, both views of every frame). Each index "
          "is built from scratch in an empty folder. The learned segmenters' runtime exports are made once per "
@@ -128,13 +131,15 @@ def markdown(p: dict, json_path: Path) -> str:
          f"{p['goal_seconds'] / 60:.0f} min) |", "|---|---|---|---|---|---|---|---|"]
     for r in p["rows"]:
         fps = f"{r['frames_per_s']:.1f}" if r["frames_per_s"] else "n/a"
-        L.append(f"| {r['label']}{' *' if r.get('exports_made') else ''} | {r['windows']} | {r['frames']} | {r['workers']} | {r['seconds'] / 60:.1f} min "
+        L.append(f"| {r['label']}{' *' if r.get('exports_made') else ''} | {r['windows']} | {r['frames']} | "
+                 f"{r['workers']} | {r['seconds'] / 60:.1f} min "
                  f"({r['seconds']:.0f} s) | {fps} | {r['bytes_on_disk'] / 2**20:.1f} MiB | "
                  f"{'met' if r['goal_met'] else 'not met'} |")
     for r in p["rows"]:
         if not r["goal_met"]:
             L += ["", f"{r['label']}: {r['seconds'] / 60:.1f} min, {r['seconds'] / p['goal_seconds']:.1f}x the goal of "
-                      f"{p['goal_seconds'] / 60:.0f} min: not met. At {r['frames_per_s']:.1f} frames/s on {r['workers']} "
+                      f"{p['goal_seconds'] / 60:.0f} min: not met. At {r['frames_per_s']:.1f} frames/s on "
+                      f"{r['workers']} "
                       f"workers, meeting it takes {r['frames'] / p['goal_seconds']:.1f} frames/s; the network's time "
                       "per view is in the runtime section above."]
     return "\n".join(L)

@@ -1,4 +1,5 @@
-"""python -m policy.tools.bench_rollout: control steps per second of the whole loop, per segmenter, and where the time goes.
+"""python -m policy.tools.bench_rollout: control steps per second of the whole loop, per segmenter, \
+and where the time goes.
 
 One control step here is everything a policy.eval step does: the policy segments both live
 views, scores them (tracking, and a search when it fires), picks an action; the simulator steps
@@ -30,6 +31,7 @@ from collections import defaultdict
 from pathlib import Path
 
 from sim.machine import describe
+from sim.defaults import DEFAULT_DATA
 
 BEGIN, END = "<!-- policy.tools.bench_rollout: begin -->", "<!-- policy.tools.bench_rollout: end -->"
 GOAL_STEPS_PER_S = 40.0
@@ -126,7 +128,8 @@ def measure(index_folder: str, spec: str, search: str, jobs: list, max_steps: in
         wall_all = max(r["end"] for r in rows) - min(r["start"] for r in rows)
         out["all_cores"] = {"processes": processes, "wall_s": wall_all, "steps_per_s": steps / wall_all,
                             "steps_per_s_per_process": steps / wall_all / processes,
-                            "same_steps": sorted((r["id"], r["steps"]) for r in rows) == sorted((r["id"], r["steps"]) for r in one)}
+                            "same_steps": (sorted((r["id"], r["steps"]) for r in rows)
+                                           == sorted((r["id"], r["steps"]) for r in one))}
     return out
 
 
@@ -136,11 +139,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--episodes", type=int, default=34, help="tasks-protocol episodes (one per task by default)")
     ap.add_argument("--max-steps", type=int, default=120)
     ap.add_argument("--search", default="ours")
-    ap.add_argument("--processes", type=int, default=os.cpu_count() or 1, help="for the all-cores figure (default: all)")
-    ap.add_argument("--data", default="data/calvin_like")
+    ap.add_argument("--processes", type=int, default=os.cpu_count() or 1,
+                    help="for the all-cores figure (default: all)")
+    ap.add_argument("--data", default=DEFAULT_DATA)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--scene", default="D", help="live scene: a name or a .json path (default D)")
-    ap.add_argument("--search-scenes", help="comma-separated searched scenes (default: every training scene but the live one)")
+    ap.add_argument("--search-scenes",
+                    help="comma-separated searched scenes (default: every training scene but the live one)")
     ap.add_argument("--tasks", help="comma-separated tasks to start from (default: every task); the mask index "
                     "then holds only theirs, so a slow segmenter's index builds in minutes")
     from policy.tools.bench_search import add_output_args, report_only, write_results
@@ -166,8 +171,9 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, FileNotFoundError) as e:
         ap.error(str(e))
     search_scenes = sorted({x.strip() for x in a.search_scenes.split(",") if x.strip()}) if a.search_scenes else None
-    command = " ".join(["python -m policy.tools.bench_rollout", *(shlex.quote(x) for x in (argv if argv is not None else sys.argv[1:]))])
-    from policy.eval import _test_instructions, ensure_data
+    command = " ".join(["python -m policy.tools.bench_rollout",
+                        *(shlex.quote(x) for x in (argv if argv is not None else sys.argv[1:]))])
+    from policy.runner import ensure_data, instructions
     from policy.index import build_index
     from policy.protocols import episodes, live_windows
     from policy.search_policy import searched_scenes
@@ -182,12 +188,13 @@ def main(argv: list[str] | None = None) -> int:
         only = [t.strip() for t in a.tasks.split(",") if t.strip()]
         bad = [t for t in only if t not in tasks]
         if bad:
-            ap.error(f"--tasks: {', '.join(bad)} not among the tasks with demonstrations in scene {scene}: {', '.join(tasks)}")
+            ap.error(f"--tasks: {', '.join(bad)} not among the tasks with demonstrations in scene {scene}: "
+                     f"{', '.join(tasks)}")
         tasks = tuple(t for t in tasks if t in only)
     if not tasks:
         ap.error(f"the data set {data} has no demonstration in scene {scene} to start from")
     per_task = -(-a.episodes // len(tasks))
-    eps = episodes("tasks", per_task, a.seed, data, _test_instructions(), tasks, scene)
+    eps = episodes("tasks", per_task, a.seed, data, instructions("test"), tasks, scene)
     # round-robin over tasks: the first rollout of every task, then the second, ...
     order = sorted(range(len(eps)), key=lambda i: (i % per_task, tasks.index(eps[i].tasks[0])))
     eps = [eps[i] for i in order][: a.episodes]
@@ -215,7 +222,8 @@ def main(argv: list[str] | None = None) -> int:
 
 def markdown(p: dict, json_path: Path) -> str:
     L = ["## Rollout throughput", "",
-         f"Command: `{p['command']}` (raw numbers: [{json_path.name}]({json_path.as_posix().removeprefix('results/')}))  ",
+         f"Command: `{p['command']}` "
+         f"(raw numbers: [{json_path.name}]({json_path.as_posix().removeprefix('results/')}))  ",
          f"Machine: {p['machine']}, load average at start {p['load_at_start']:.2f}. Search `{p['search']}`, "
          f"scene {p.get('scene', 'D')}, "
          f"tasks-protocol starts{' of ' + ', '.join(p['tasks']) if p.get('tasks') else ''}, at most {p['max_steps']} "
@@ -240,7 +248,8 @@ def markdown(p: dict, json_path: Path) -> str:
             continue
         goal, per = GOALS[name]
         v, ms = r["one_process"]["steps_per_s"], r["one_process"]["ms_per_step"]
-        line = f"{r['segmenter']}, one process: {v:.1f} steps/s (goal: at least {goal:.0f}{per}): {'met' if v >= goal else 'not met'}"
+        line = (f"{r['segmenter']}, one process: {v:.1f} steps/s (goal: at least {goal:.0f}{per}): "
+                f"{'met' if v >= goal else 'not met'}")
         if v < goal and name != "hsv":
             total = sum(ms.values())
             rest = total - ms["segmentation"]

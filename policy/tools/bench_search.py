@@ -20,7 +20,8 @@ files at every search, which none of these do):
   live mask's area and bounding only those whose area could reach that score (``AreaOrder``); every
   pruned search gives the same best match as ``packed`` on every query.
 
-Queries are stored frames of the task's windows (real masks of the task's object); every implementation answers the same queries, and their best matches are
+Queries are stored frames of the task's windows (real masks of the task's object); every implementation \
+answers the same queries, and their best matches are
 checked to agree. Growth with data size: the ``all`` candidates tiled 1x, 2x, 5x, 10x. Runs on
 one core (pinned where the OS allows). Writes a JSON file and a section of results/performance.md.
 """
@@ -40,6 +41,7 @@ import numpy as np
 from policy.similarity import AreaOrder, best_match, similarity, similarity_naive, spans
 from sim.cameras import GRIPPER, STATIC
 from sim.machine import describe
+from sim.defaults import DEFAULT_DATA
 
 BEGIN, END = "<!-- policy.tools.bench_search: begin -->", "<!-- policy.tools.bench_search: end -->"
 IMPLS = ("naive", "packed-full", "packed", "pruned-area", "pruned-spans", "pruned")
@@ -122,10 +124,11 @@ def search_once(impl: str, cands: CandidateSet, q: dict, alpha: float, masks=Non
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m policy.tools.bench_search", description=__doc__.split("\n\n")[0])
     ap.add_argument("--segmenter", default="hsv", help="whose mask index to search (default hsv)")
-    ap.add_argument("--data", default="data/calvin_like")
+    ap.add_argument("--data", default=DEFAULT_DATA)
     ap.add_argument("--queries", type=int, default=300, help="queries per setting for the packed implementations")
     ap.add_argument("--naive-queries", type=int, default=20, help="queries per setting for the naive one")
-    ap.add_argument("--scales", default="1,2,5,10", help="data sizes for the growth table, in multiples of the data set")
+    ap.add_argument("--scales", default="1,2,5,10",
+                    help="data sizes for the growth table, in multiples of the data set")
     ap.add_argument("--alpha", type=float, default=0.9)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", default="results/performance/search.json")
@@ -139,10 +142,11 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--scales must be integers >= 1, got {a.scales!r}")
     if a.queries < 1 or a.naive_queries < 1:
         ap.error(f"--queries and --naive-queries must be >= 1, got {a.queries}, {a.naive_queries}")
-    command = " ".join(["python -m policy.tools.bench_search", *(shlex.quote(x) for x in (argv if argv is not None else sys.argv[1:]))])
+    command = " ".join(["python -m policy.tools.bench_search",
+                        *(shlex.quote(x) for x in (argv if argv is not None else sys.argv[1:]))])
 
     from policy.config import PRESETS, SearchConfig
-    from policy.eval import ensure_data
+    from policy.runner import ensure_data
     from policy.index import build_index
 
     pinned = pin_one_core()
@@ -200,7 +204,8 @@ def main(argv: list[str] | None = None) -> int:
                     bests[impl][qi], times[impl][qi] = search_once(impl, c, queries[qi], a.alpha, masks)
                     sizes[qi] = len(c)
             for qi in qids:  # the packed searches find a match as good as the naive one; pruned, packed's own
-                ok &= bests["pruned"][qi] == bests["packed"][qi] == bests["pruned-area"][qi] == bests["pruned-spans"][qi]
+                ok &= (bests["pruned"][qi] == bests["packed"][qi] == bests["pruned-area"][qi]
+                       == bests["pruned-spans"][qi])
                 if qi in naive_ids:
                     ok &= all(_same_score(c, queries[qi], bests["naive"][qi], bests[impl][qi], a.alpha)
                               for impl in ("packed", "packed-full"))
@@ -215,7 +220,8 @@ def main(argv: list[str] | None = None) -> int:
                          "p50_ms": float(np.median(ms)), "p95_ms": float(np.percentile(ms, 95)),
                          "mean_ms": float(ms.mean()),
                          # per query, naive time / this time, on the queries both answered
-                         "speedup_vs_naive_median": float(np.median([times["naive"][q] / times[impl][q] for q in shared]))})
+                         "speedup_vs_naive_median": float(np.median([times["naive"][q] / times[impl][q]
+                                                                     for q in shared]))})
     bar.close()
     frames = index.rows
     payload = {"command": command, "machine": f"{describe()}, numpy {np.__version__}",
@@ -269,12 +275,14 @@ def _same_score(c: CandidateSet, q: dict, i: int, j: int, alpha: float) -> bool:
 def markdown(p: dict, json_path: Path) -> str:
     rows = {(r["setting"], r["scale"], r["impl"]): r for r in p["rows"]}
     L = ["## Search", "",
-         f"Command: `{p['command']}` (raw numbers: [{json_path.name}]({json_path.as_posix().removeprefix('results/')}))  ",
+         f"Command: `{p['command']}` "
+         f"(raw numbers: [{json_path.name}]({json_path.as_posix().removeprefix('results/')}))  ",
          f"Machine: {p['machine']}; {p['pinned']}; load average at start {p['load_at_start']:.2f}. Index: "
          f"{p['index_frames']} frames of {p['tasks']} tasks (hsv masks, scenes A-C). One search = one live frame "
          "(both views) against every candidate frame of the task, best match taken.", "",
          "| candidates | frames per search (mean) | naive p50 / p95 ms | packed, all words p50 / p95 ms | "
-         "packed, every candidate p50 / p95 ms | pruned by areas p50 / p95 ms | pruned by areas and spans p50 / p95 ms | "
+         "packed, every candidate p50 / p95 ms | pruned by areas p50 / p95 ms | "
+         "pruned by areas and spans p50 / p95 ms | "
          "pruned, nearest areas first (policy) p50 / p95 ms | speed-up of the policy's search vs naive |",
          "|---|---|---|---|---|---|---|---|---|"]
     keys = [("paper", 1)] + sorted({(s, k) for s, k, _ in rows if s == "all"}, key=lambda x: x[1])

@@ -1,7 +1,8 @@
 """python -m policy.tools.calvin_report: results/calvin.md, the project in CALVIN's own simulator.
 
     python -m policy.tools.calvin_report                       # after results/jobs/calvin_d.sh
-    python -m policy.tools.calvin_report --runs runs/calvin --beside runs/eval,runs/shifts,runs/scaling/x1 --out results/calvin.md
+    python -m policy.tools.calvin_report --runs runs/calvin --beside runs/eval,runs/shifts,runs/scaling/x1 \
+--out results/calvin.md
 
 Four parts: the scripted experts in calvin_env's four scenes (from ``sim.demos.expert_report --env
 calvin``'s JSON), every segmenter's masks on calvin_env's A-C frames (``segmenters.tools.bench
@@ -28,6 +29,7 @@ from typing import Any
 
 from policy.stats import wilson
 from policy.tools.compare import chart, compare, load_run, paired_tests, pairs_table, parse_subset, table
+from sim.defaults import DEFAULT_DATA
 
 DEFAULT_SUBSET = "tasks=3,neutral=200,chains=100"  # issue 23's sizes: 3 per task, 200 neutral, 100 chains
 
@@ -82,7 +84,7 @@ def base(spec: str) -> str:
     return spec.split(":")[0]
 
 
-def current_build(data: Path = Path("data/calvin_like")) -> str | None:
+def current_build(data: Path = Path(DEFAULT_DATA)) -> str | None:
     """The build of the look-alike's default data set here, or None when it has not been built."""
     from policy.run_config import data_build
 
@@ -134,7 +136,8 @@ def experts_section(path: Path) -> str:
                 f"--workers 1`.\n")
     d = json.loads(path.read_text())
     scenes, goal = d["scenes"], d.get("goal_success", 0.9)
-    lines = [f"From `{d.get('command', 'sim.demos.expert_report --env calvin')}` ([calvin_experts.md](calvin_experts.md), "
+    lines = [f"From `{d.get('command', 'sim.demos.expert_report --env calvin')}` "
+             "([calvin_experts.md](calvin_experts.md), "
              "every task and scene, with the failures' reasons). Judge: CALVIN's own task oracle.", "",
              "| scene | successes / attempts | tasks attempted | tasks under the goal (" + f"{100 * goal:.0f} %) |",
              "|---|---|---|---|"]
@@ -147,7 +150,8 @@ def experts_section(path: Path) -> str:
     ends = d.get("dead_ends") or []
     if ends:
         lines += ["", "Recordings whose focus was never attempted, not counted above (no start state these experts "
-                      "can do, e.g. a big block on the shelf, or a lead-in that left no free place; calvin_experts.md's "
+                      "can do, e.g. a big block on the shelf, or a lead-in that left no free place; "
+                      "calvin_experts.md's "
                       "notes): " + ", ".join(f"{e['task']} in {e['scene']} x{e['recordings']}" for e in ends) + "."]
     return "\n".join(lines) + "\n"
 
@@ -274,7 +278,8 @@ def report(runs: Path, beside, experts: Path, subset: dict[str, int], out: Path,
         # one at a time: beside runs are not paired with each other, and may be on other data builds
         looks = [s for f in near for p in [config(f)["protocol"]] for s in compare([f], {p: sub[p]})]
         cal_tasks = next((s.get("tasks") for s in ours if s["protocol"] == "tasks" and s.get("tasks")), None)
-        looks = [restrict_tasks(s, cal_tasks, sub['tasks']) if s["protocol"] == "tasks" and cal_tasks else s for s in looks]
+        looks = [restrict_tasks(s, cal_tasks, sub['tasks']) if s["protocol"] == "tasks" and cal_tasks else s
+                 for s in looks]
         builds = {f.name: build_of(f) for f in near}
         for s in looks:
             s["build"] = builds[s["run"]]
@@ -291,7 +296,8 @@ def report(runs: Path, beside, experts: Path, subset: dict[str, int], out: Path,
             chart(both, sub, png, title="single instructions, scene D of each simulator")
             text += [f"![calvin_env's D beside the look-alike's]({png.name})", ""]
         else:
-            text.append(f"No look-alike run of these segmenters under {', '.join(map(str, beside))} holds the subset (e.g. "
+            text.append(f"No look-alike run of these segmenters under {', '.join(map(str, beside))} "
+                        "holds the subset (e.g. "
                         "results/jobs/search_seed1.sh hsv).\n")
     body = "\n".join(text).rstrip() + "\n"
     out.parent.mkdir(parents=True, exist_ok=True)

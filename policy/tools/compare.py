@@ -9,8 +9,8 @@ instruction for every N, and neutral and chains episodes of a smaller run are a 
 one (policy.protocols). So a full run of a cheap segmenter and a small run of a slow one can be
 compared exactly on the episodes they share: the first ``k`` rollouts per task (tasks) or the first
 ``k`` episodes (neutral, chains). Every run of a protocol must agree on the seed, the search, the
-step limit, the routing, the data set, the simulator and the live scene; a run that does not yet hold the whole subset is shown
-as partial. Success rates come with 95 % Wilson intervals, the chains' average length with a 95 %
+step limit, the routing, the data set, the simulator and the live scene; a run that does not yet hold the
+whole subset is shown as partial. Success rates come with 95 % Wilson intervals, the chains' average length with a 95 %
 normal interval (it is the mean number of tasks completed in a row).
 
 A run is named by its segmenter spec (``fastsam``); ``LABEL=FOLDER`` names it otherwise, e.g. to
@@ -35,8 +35,7 @@ from policy.run_config import same_data
 from policy.stats import mean_ci, wilson
 from policy.summary import is_learned
 
-PROTOCOLS = ("tasks", "neutral", "chains")
-DEFAULT_SUBSET = {"tasks": 3, "neutral": 100, "chains": 50}
+DEFAULT_SUBSET = {"tasks": 3, "neutral": 100, "chains": 50}  # the built-in protocols' (others: give one)
 MUST_AGREE = ("seed", "search", "max_steps", "routing", "data", "env", "scene")
 # what a run's config means when it predates the key
 IMPLIED = {"env": "calvin-like", "scene": "D"}
@@ -44,19 +43,31 @@ SEGMENTER_ORDER = ("hsv", "fastsam", "grounded", "oracle")
 BEGIN, END = "<!-- policy.tools.compare: begin -->", "<!-- policy.tools.compare: end -->"
 
 
+def _protocols() -> list[str]:
+    from policy.protocols import list_protocols
+
+    return list_protocols()
+
+
+def _protocol(name: str):
+    from policy.protocols import get_protocol
+
+    return get_protocol(name)
+
+
 def parse_subset(text: str) -> dict[str, int]:
     """``tasks=3,neutral=200,chains=100`` -> dict; a bad protocol or count is a ValueError naming it."""
     out: dict[str, int] = {}
     for part in filter(None, (p.strip() for p in text.split(","))):
         name, eq, num = part.partition("=")
-        if name not in PROTOCOLS:
-            raise ValueError(f"--subset: unknown protocol {name!r}; choose from {', '.join(PROTOCOLS)}")
+        if name not in _protocols():
+            raise ValueError(f"--subset: unknown protocol {name!r}; choose from {', '.join(_protocols())}")
         try:
             k = int(num) if eq else -1
         except ValueError:
             k = -1
         if k < 1:
-            raise ValueError(f"--subset: {part!r} needs a count >= 1, as in {name}={DEFAULT_SUBSET[name]}")
+            raise ValueError(f"--subset: {part!r} needs a count >= 1, as in {name}={DEFAULT_SUBSET.get(name, 10)}")
         out[name] = k
     if not out:
         raise ValueError(f"--subset {text!r} names no protocol; e.g. tasks=3,neutral=200,chains=100")
@@ -64,38 +75,21 @@ def parse_subset(text: str) -> dict[str, int]:
 
 
 def load_run(folder: str | Path) -> tuple[dict, list[dict]]:
-    """(config, per-episode rows) of a policy.eval run folder (finished or not)."""
-    folder = Path(folder)
-    cfg_path, rows_path = folder / "config.json", folder / "episodes.jsonl"
-    if not cfg_path.is_file():
-        raise ValueError(f"{folder} is not a policy.eval run folder (no config.json)")
-    cfg = json.loads(cfg_path.read_text())
-    rows = []
-    if rows_path.is_file():
-        for line in rows_path.read_text().splitlines():
-            if line.strip():
-                try:
-                    rows.append(json.loads(line))
-                except json.JSONDecodeError:  # a line cut by a kill; policy.eval reruns that episode
-                    continue
-    return cfg, rows
+    """(config, per-episode rows) of a run folder, live or kept (policy.run_folder.load_run)."""
+    from policy.run_folder import load_run as load
+
+    return load(folder)
 
 
 def subset_ids(cfg: dict, k: int) -> tuple[set[int], int]:
     """The episode ids of a run that form the shared subset, and how many the subset has."""
-    from sim.tasks import TASKS
-
-    protocol, n = cfg["protocol"], cfg.get("episodes_arg")
-    if protocol == "tasks":
-        n = n or 10
-        tasks = cfg.get("tasks") or TASKS
-        if n < k:
-            raise ValueError(f"run {cfg.get('_folder')}: {n} rollouts per task, fewer than the subset's {k}")
-        return {t * n + j for t in range(len(tasks)) for j in range(k)}, k * len(tasks)
-    n = n or 1000
-    if n < k:
-        raise ValueError(f"run {cfg.get('_folder')}: {n} episodes, fewer than the subset's {k}")
-    return set(range(k)), k
+    protocol = _protocol(cfg["protocol"])
+    n = cfg.get("episodes_arg") or protocol.default_episodes
+    try:
+        ids = protocol.subset_ids(n, k, cfg.get("tasks"))
+    except ValueError as e:
+        raise ValueError(f"run {cfg.get('_folder')}: {e}") from None
+    return ids, len(ids)
 
 
 def summarize_subset(cfg: dict, rows: list[dict], k: int) -> dict[str, Any]:
@@ -107,17 +101,19 @@ def summarize_subset(cfg: dict, rows: list[dict], k: int) -> dict[str, Any]:
     out: dict[str, Any] = {"segmenter": cfg["segmenter"], "protocol": cfg["protocol"], "episodes": n,
                            "planned": planned, "complete": n == planned, "success_rate": wins / n if n else None,
                            "success_ci95": list(wilson(wins, n))}
-    if cfg["protocol"] == "tasks" and cfg.get("tasks"):
+    protocol = _protocol(cfg["protocol"])
+    if protocol.per_task and cfg.get("tasks"):
         out["tasks"] = list(cfg["tasks"])
-    if cfg["protocol"] == "chains":
+    if protocol.chained:
         lengths = [int(r["completed"]) for r in picked]
         mean = sum(lengths) / n if n else 0.0
         lo, hi = mean_ci(lengths)
         out["avg_len"] = mean
         out["avg_len_ci95"] = [max(0.0, lo), hi]
-        out["rates"] = [sum(x >= j for x in lengths) / n if n else 0.0 for j in range(1, 6)]
+        out["rates"] = [sum(x >= j for x in lengths) / n if n else 0.0 for j in range(1, protocol.subtasks + 1)]
     # per episode id: (success, tasks completed in a row, first task), for the paired tests
-    out["_outcomes"] = {r["id"]: (bool(r["success"]), int(r.get("completed", int(bool(r["success"])))), (r.get("tasks") or [None])[0]) for r in picked}
+    out["_outcomes"] = {r["id"]: (bool(r["success"]), int(r.get("completed", int(bool(r["success"])))),
+                                  (r.get("tasks") or [None])[0]) for r in picked}
     return out
 
 
@@ -130,7 +126,7 @@ def paired_tests(summaries: list[dict]) -> list[dict]:
     from policy.stats import ALPHA, adjust, mcnemar, paired_bootstrap
 
     out: list[dict] = []
-    for protocol in PROTOCOLS:
+    for protocol in _protocols():
         group = [s for s in summaries if s["protocol"] == protocol and s["episodes"]]
         rows = []
         for a, b in combinations(group, 2):
@@ -140,13 +136,14 @@ def paired_tests(summaries: list[dict]) -> list[dict]:
             oa, ob = a["_outcomes"], b["_outcomes"]
             m = mcnemar([oa[i][0] for i in ids], [ob[i][0] for i in ids])
             row = {"protocol": protocol, "a": a["segmenter"], "b": b["segmenter"], "paired": len(ids),
+                   "partial": not (a["complete"] and b["complete"]),
                    "only_a": m["only_a"], "only_b": m["only_b"],
                    "diff": (m["only_b"] - m["only_a"]) / len(ids), "p": m["p"], "tasks": _task_gaps(ids, oa, ob)}
             rows.append(row)
         for row, q in zip(rows, adjust([r["p"] for r in rows])):
             row["p_holm"] = q
             row["significant"] = q < ALPHA
-        if protocol == "chains" and rows:
+        if _protocol(protocol).chained and rows:
             level = 1 - ALPHA / len(rows)
             by = {s["segmenter"]: s for s in group}
             for row in rows:
@@ -184,12 +181,17 @@ def pairs_table(pairs: list[dict]) -> str:
     where each pair differs most."""
     if not pairs:
         return ""
-    lines = ["| protocol | a vs b | paired episodes | a only / b only | b - a | p (exact McNemar) | Holm p | significant |",
+    lines = ["| protocol | a vs b | paired episodes | a only / b only | b - a | p (exact McNemar) | Holm p "
+             "| significant |",
              "|---|---|---|---|---|---|---|---|"]
     for r in pairs:
-        lines.append(f"| {r['protocol']} | {r['a']} vs {r['b']} | {r['paired']} | {r['only_a']} / {r['only_b']} | "
+        paired = f"{r['paired']} (partial)" if r.get("partial") else str(r["paired"])
+        lines.append(f"| {r['protocol']} | {r['a']} vs {r['b']} | {paired} | {r['only_a']} / {r['only_b']} | "
                      f"{100 * r['diff']:+.1f} points | {r['p']:.2g} | {r['p_holm']:.2g} | "
                      f"{'**yes**' if r['significant'] else 'no'} |")
+    if any(r.get("partial") for r in pairs):
+        lines += ["", "(partial): a run of the pair does not hold its whole subset yet; the pair is tested on the "
+                      "episodes both hold, in the same Holm family as the complete pairs of its protocol."]
     chains = [r for r in pairs if "avg_len_diff" in r]
     if chains:
         level = chains[0]["avg_len_confidence"]
@@ -198,11 +200,13 @@ def pairs_table(pairs: list[dict]) -> str:
                   "| a vs b | paired chains | b - a | interval | significant |", "|---|---|---|---|---|"]
         for r in chains:
             lo, hi = r["avg_len_ci"]
-            lines.append(f"| {r['a']} vs {r['b']} | {r['paired']} | {r['avg_len_diff']:+.2f} | [{lo:+.2f}, {hi:+.2f}] | "
+            lines.append(f"| {r['a']} vs {r['b']} | {r['paired']} | {r['avg_len_diff']:+.2f} | "
+                         f"[{lo:+.2f}, {hi:+.2f}] | "
                          f"{'**yes**' if r['avg_len_significant'] else 'no'} |")
-    gaps = [r for r in pairs if r["protocol"] in ("tasks", "neutral") and r["tasks"]]
+    gaps = [r for r in pairs if not _protocol(r["protocol"]).chained and r["tasks"]]
     if gaps:
-        lines += ["", "Tasks where two rows differ most (successes of a / b over the shared episodes of that task):", ""]
+        lines += ["", "Tasks where two rows differ most (successes of a / b over the shared episodes of that task):",
+                  ""]
         for r in gaps:
             cells = ", ".join(f"{g['task']} {g['a']}/{g['b']} of {g['n']}" for g in r["tasks"])
             lines.append(f"- {r['protocol']}, {r['a']} vs {r['b']}: {cells}")
@@ -272,7 +276,7 @@ def compare(folders: list[str | Path], subset: dict[str, int]) -> list[dict]:
                 raise ValueError(f"{old['_folder']} does not record which data set it ran on ({new['_folder']} does): "
                                  "rerun its policy.eval command on the data set it was made on (a finished run only "
                                  "re-reads its folder and records it), then compare")
-            if protocol == "tasks" and (cfg.get("tasks") or None) != (ref.get("tasks") or None):
+            if _protocol(protocol).per_task and (cfg.get("tasks") or None) != (ref.get("tasks") or None):
                 raise ValueError(f"tasks runs disagree on --tasks: {ref['_folder']} and {cfg['_folder']}")
         for cfg, rows in runs:
             s = summarize_subset(cfg, rows, subset[protocol])
@@ -287,7 +291,7 @@ def compare(folders: list[str | Path], subset: dict[str, int]) -> list[dict]:
             out.append(s)
     order = {name: i for i, name in enumerate(SEGMENTER_ORDER)}
     out.sort(key=lambda s: (order.get(s["spec"].split(":")[0], len(order)), s["segmenter"],
-                            PROTOCOLS.index(s["protocol"])))
+                            _protocols().index(s["protocol"])))
     return out
 
 
@@ -319,7 +323,7 @@ def _cell(s: dict | None) -> str:
         return f"(0 of {s['planned']})"
     lo, hi = s["success_ci95"]
     text = f"{100 * s['success_rate']:.1f} % [{100 * lo:.0f}, {100 * hi:.0f}]"
-    if s["protocol"] == "chains":
+    if _protocol(s["protocol"]).chained:
         a, b = s["avg_len_ci95"]
         text = f"{s['avg_len']:.2f} [{a:.2f}, {b:.2f}]"
     return text + ("" if s["complete"] else f" (partial: {s['episodes']} of {s['planned']})")
@@ -328,16 +332,24 @@ def _cell(s: dict | None) -> str:
 def table(summaries: list[dict], subset: dict[str, int]) -> str:
     segs = list(dict.fromkeys(s["segmenter"] for s in summaries))
     by = {(s["segmenter"], s["protocol"]): s for s in summaries}
-    protos = [p for p in PROTOCOLS if p in subset]
-    rollouts = next((s["planned"] for s in summaries if s["protocol"] == "tasks"), 0)  # runs agree on --tasks
-    head = {"tasks": f"tasks: success ({subset.get('tasks')} per task, {rollouts} rollouts)",
-            "neutral": f"neutral: success ({subset.get('neutral')} episodes)",
-            "chains": f"chains: average length ({subset.get('chains')} chains)"}
-    chains = "chains" in subset
-    cols = [noun(summaries), *(head[p] for p in protos), *(["chains: 1 / 2 / 3 / 4 / 5 in a row"] if chains else [])]
+    protos = [p for p in _protocols() if p in subset]
+
+    def head(p: str) -> str:
+        proto = _protocol(p)
+        if proto.per_task:  # runs of a protocol agree on --tasks
+            rollouts = next((s["planned"] for s in summaries if s["protocol"] == p), 0)
+            return f"{proto.title}: success ({subset[p]} per task, {rollouts} rollouts)"
+        what = "average length" if proto.chained else "success"
+        return f"{proto.title}: {what} ({subset[p]} {proto.unit})"
+
+    chained = next((p for p in protos if _protocol(p).chained), None)
+    lengths = f"{chained}: " + " / ".join(str(j) for j in range(1, _protocol(chained).subtasks + 1)) + " in a row" \
+        if chained else None
+    cols = [noun(summaries), *(head(p) for p in protos), *([lengths] if chained else [])]
     lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    chains = chained is not None
     for seg in segs:
-        ch = by.get((seg, "chains"))
+        ch = by.get((seg, chained))
         rates = " / ".join(f"{100 * r:.0f}" for r in ch["rates"]) + " %" if ch and ch["episodes"] else "-"
         cells = [seg, *(_cell(by.get((seg, p))) for p in protos), *([rates] if chains else [])]
         lines.append("| " + " | ".join(cells) + " |")
@@ -352,8 +364,9 @@ def chart(summaries: list[dict], subset: dict[str, int], path: Path, title: str 
 
     segs = list(dict.fromkeys(s["segmenter"] for s in summaries))
     by = {(s["segmenter"], s["protocol"]): s for s in summaries}
-    rate_protos = [p for p in ("tasks", "neutral") if p in subset]
-    has_chains = "chains" in subset
+    rate_protos = [p for p in _protocols() if p in subset and not _protocol(p).chained]
+    chained = next((p for p in _protocols() if p in subset and _protocol(p).chained), None)
+    has_chains = chained is not None
     fig, axes = plt.subplots(1, 1 + has_chains, figsize=(5 + 3.5 * has_chains, 4), squeeze=False,
                              gridspec_kw={"width_ratios": [len(rate_protos) or 1] + [1] * has_chains})
     width = 0.8 / max(len(segs), 1)
@@ -369,7 +382,7 @@ def chart(summaries: list[dict], subset: dict[str, int], path: Path, title: str 
                 lo.append(max(0.0, 100 * (s["success_rate"] - s["success_ci95"][0])))
                 hi.append(max(0.0, 100 * (s["success_ci95"][1] - s["success_rate"])))
         ax.bar(xs, ys, width, yerr=[lo, hi], capsize=3, color=colors[k % len(colors)], label=seg)
-    ax.set_xticks(range(len(rate_protos)), [f"{p}\n({subset[p]}{' per task' if p == 'tasks' else ''})"
+    ax.set_xticks(range(len(rate_protos)), [f"{p}\n({subset[p]}{' per task' if _protocol(p).per_task else ''})"
                                             for p in rate_protos])
     ax.set_ylabel("success % (95 % CI)")
     ax.set_ylim(0, 100)
@@ -381,15 +394,15 @@ def chart(summaries: list[dict], subset: dict[str, int], path: Path, title: str 
     if has_chains:
         ax = axes[0, 1]
         for k, seg in enumerate(segs):
-            s = by.get((seg, "chains"))
+            s = by.get((seg, chained))
             if s and s["episodes"]:
                 ax.bar(k, s["avg_len"], 0.7, yerr=[[max(0.0, s["avg_len"] - s["avg_len_ci95"][0])],
                                                    [max(0.0, s["avg_len_ci95"][1] - s["avg_len"])]],
                        capsize=3, color=colors[k % len(colors)])
         ax.set_xticks([])  # the bars' colours are the legend's
         ax.set_ylabel("average length (95 % CI)")
-        ax.set_ylim(0, 5)
-        ax.set_title(f"chains of 5 ({subset['chains']})")
+        ax.set_ylim(0, _protocol(chained).subtasks)
+        ax.set_title(f"{chained} of {_protocol(chained).subtasks} ({subset[chained]})")
     fig.set_size_inches(fig.get_size_inches()[0], 4 + 0.2 * rows)
     fig.tight_layout(rect=(0, 0.055 * rows + 0.01, 1, 1))
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -397,31 +410,27 @@ def chart(summaries: list[dict], subset: dict[str, int], path: Path, title: str 
     plt.close(fig)
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m policy.tools.compare", description=__doc__.split("\n\n")[0])
-    ap.add_argument("runs", nargs="+", help="policy.eval run folders (any protocols, any sizes); LABEL=FOLDER names a row")
-    ap.add_argument("--subset", default=",".join(f"{k}={v}" for k, v in DEFAULT_SUBSET.items()),
-                    help="the shared subset per protocol (default: %(default)s)")
-    ap.add_argument("--out", default="results/policy/segmenters.md", help="Markdown table (default: %(default)s)")
-    ap.add_argument("--readme", help="also put the table between the policy.tools.compare markers of this file")
-    args = ap.parse_args(argv)
-    try:
-        subset = parse_subset(args.subset)
-        summaries = compare(args.runs, subset)
-    except ValueError as e:
-        ap.error(str(e))
+def write_report(runs: list[str | Path], subset: dict[str, int], out: Path, made_by: str,
+                 readme: Path | None = None, marker: str | None = None) -> dict:
+    """Compare ``runs`` on ``subset`` and write the Markdown table to ``out``, its JSON and chart beside it
+    (and the table between the markers of ``readme``: ``<!-- MARKER: begin -->`` / ``end``, by default
+    this tool's); ``made_by`` is the command the report names. Returns the JSON written. A ValueError
+    says why the runs cannot be compared."""
     from policy.tools.report import insert
     from sim.cache import atomic_write_text
 
-    cmd = "python -m policy.tools.compare " + shlex.join(argv if argv is not None else sys.argv[1:])
-    out = Path(args.out)
+    summaries = compare(runs, subset)
+    out = Path(out)
     png = out.with_suffix(".png")
-    parts = {"tasks": f"the first {subset.get('tasks')} rollouts per task",
-             "neutral": f"the first {subset.get('neutral')} neutral episodes",
-             "chains": f"the first {subset.get('chains')} chains"}
+    def part(p: str) -> str:
+        proto = _protocol(p)
+        if proto.per_task:
+            return f"the first {subset[p]} rollouts per task"
+        return f"the first {subset[p]} {proto.unit}" if proto.chained else f"the first {subset[p]} {p} {proto.unit}"
+
     rows = noun(summaries)
-    text = (f"Made by `{cmd}`. Each {rows} on the same episodes: "
-            + ", ".join(parts[p] for p in PROTOCOLS if p in subset)
+    text = (f"Made by `{made_by}`. Each {rows} on the same episodes: "
+            + ", ".join(part(p) for p in _protocols() if p in subset)
             + f" ({searched(summaries)}, seed {summaries[0]['seed']}); "
             f"95 % intervals in brackets.\n\n" + table(summaries, subset).rstrip()
             + f"\n\n![the {rows}s side by side on the shared subset]({png.name})\n")
@@ -432,14 +441,52 @@ def main(argv=None) -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out, f"# {rows.capitalize()}s compared on a shared subset ({where(summaries)})\n\n" + text)
     kept = [{k: v for k, v in x.items() if k != "_outcomes"} for x in summaries]
-    atomic_write_text(out.with_suffix(".json"), json.dumps({"runs": kept, "pairs": pairs}, indent=1))
+    report = {"runs": kept, "pairs": pairs}
+    atomic_write_text(out.with_suffix(".json"), json.dumps(report, indent=1))
     chart(summaries, subset, png)
-    if args.readme:
+    if readme:
         import os
 
-        rel = Path(os.path.relpath(png, Path(args.readme).parent))
-        insert(Path(args.readme), text.replace(f"({png.name})", f"({rel})"), BEGIN, END)
-    print(f"wrote {out} and {png}")
+        rel = Path(os.path.relpath(png, Path(readme).parent))
+        begin, end = (f"<!-- {marker}: begin -->", f"<!-- {marker}: end -->") if marker else (BEGIN, END)
+        insert(Path(readme), text.replace(f"({png.name})", f"({rel})"), begin, end)
+    return report
+
+
+def experiment_report(runs: list[tuple[str, Path]], out: Path, options: dict[str, Any], made_by: str) -> list[Path]:
+    """An experiment file's ``compare`` report (policy.experiment): ``runs`` are (run name, kept folder);
+    options: ``subset`` (a table of protocol = count; default every protocol's default subset), ``labels``
+    (run name -> row label; default the segmenter spec or the learned policy's name), ``readme``. Returns
+    the text files written (the table and its JSON)."""
+    labels = options.get("labels", {})
+    subset = options.get("subset") or DEFAULT_SUBSET
+    bad = [k for k, v in subset.items() if k not in _protocols() or not isinstance(v, int) or v < 1]
+    if bad:
+        raise ValueError(f"{out}: subset {subset}: {', '.join(bad)} must be protocols ({', '.join(_protocols())}) "
+                         "with counts >= 1")
+    folders = [f"{labels[name]}={folder}" if name in labels else str(folder) for name, folder in runs]
+    readme = options.get("readme")
+    write_report(folders, dict(subset), Path(out), made_by, Path(readme) if readme else None,
+                 marker=options.get("marker"))
+    return [Path(out), Path(out).with_suffix(".json")]
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m policy.tools.compare", description=__doc__.split("\n\n")[0])
+    ap.add_argument("runs", nargs="+",
+                    help="policy.eval run folders (any protocols, any sizes); LABEL=FOLDER names a row")
+    ap.add_argument("--subset", default=",".join(f"{k}={v}" for k, v in DEFAULT_SUBSET.items()),
+                    help="the shared subset per protocol (default: %(default)s)")
+    ap.add_argument("--out", default="results/policy/segmenters.md", help="Markdown table (default: %(default)s)")
+    ap.add_argument("--readme", help="also put the table between the policy.tools.compare markers of this file")
+    args = ap.parse_args(argv)
+    cmd = "python -m policy.tools.compare " + shlex.join(argv if argv is not None else sys.argv[1:])
+    out = Path(args.out)
+    try:
+        write_report(args.runs, parse_subset(args.subset), out, cmd, Path(args.readme) if args.readme else None)
+    except ValueError as e:
+        ap.error(str(e))
+    print(f"wrote {out} and {out.with_suffix('.png')}")
     return 0
 
 

@@ -18,6 +18,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from sim.defaults import DEFAULT_DATA
 
 VIEWS = ("static", "gripper")
 
@@ -48,7 +49,7 @@ def main(argv=None) -> int:
     ap.add_argument("--segmenter", default="hsv", help="the index's segmenter spec (default: %(default)s)")
     ap.add_argument("--reference", default="oracle", help="the reference index's segmenter (default: %(default)s)")
     ap.add_argument("--tasks", default="all", help="comma-separated tasks (default: all)")
-    ap.add_argument("--data", default="data/calvin_like", help="the data set (default: %(default)s)")
+    ap.add_argument("--data", default=DEFAULT_DATA, help="the data set (default: %(default)s)")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--out", help="write the Markdown table here (default: print it)")
     args = ap.parse_args(argv)
@@ -56,7 +57,8 @@ def main(argv=None) -> int:
     from sim.tasks import TASKS, check_task
 
     try:
-        tasks = list(TASKS) if args.tasks == "all" else [check_task(t.strip()) for t in args.tasks.split(",") if t.strip()]
+        tasks = (list(TASKS) if args.tasks == "all"
+                 else [check_task(t.strip()) for t in args.tasks.split(",") if t.strip()])
         if not Path(args.data).is_dir():
             raise ValueError(f"--data {args.data}: no such folder (build it with python -m sim.demos.collect)")
         ix = MaskIndex(build_index(args.data, args.segmenter, tasks=tasks, workers=args.workers).folder)

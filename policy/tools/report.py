@@ -1,6 +1,7 @@
 """python -m policy.tools.report: compare evaluation runs (summary.json files) in one table and charts.
 
-    python -m policy.tools.report runs/eval/hsv-tasks-paper-seed0 runs/eval/oracle-tasks-paper-seed0 --out results/policy
+    python -m policy.tools.report runs/eval/hsv-tasks-paper-seed0 runs/eval/oracle-tasks-paper-seed0 \
+--out results/policy
 
 Writes ``<out>/comparison.md`` (success rates with 95 % intervals, with the live scene and the
 seed of each run; the paper's and CALVIN's published figures under a heading of their own, since
@@ -110,7 +111,8 @@ def published(protocols) -> list[str]:
         lines += ["| protocol | the paper (CALVIN ABC->D) |", "|---|---|"]
         lines += [f"| {p} | {_pct(PAPER[p])} % |" for p in shown]
     if "chains" in protocols:
-        lines += ["", "| method (CALVIN ABC->D, published) | 1 | 2 | 3 | 4 | 5 | avg len |", "|---|---|---|---|---|---|---|"]
+        lines += ["", "| method (CALVIN ABC->D, published) | 1 | 2 | 3 | 4 | 5 | avg len |",
+                  "|---|---|---|---|---|---|---|"]
         for name, (rates, avg) in BASELINES.items():
             lines.append(f"| {name} | " + " | ".join(_pct(r) for r in rates) + f" | {avg:.2f} |")
     return lines
@@ -204,7 +206,8 @@ def main(argv=None) -> int:
         chart(summaries, protocol, out / f"per_task_{protocol}.png")
     if args.readme:
         insert(Path(args.readme), f"Made by `{cmd}`; charts: " + ", ".join(
-            f"[{p}]({Path(os.path.relpath(out, Path(args.readme).parent)) / p})" for p in sorted(f"per_task_{x}.png" for x in {s["protocol"] for s in summaries}))
+            f"[{p}]({Path(os.path.relpath(out, Path(args.readme).parent)) / p})"
+            for p in sorted(f"per_task_{x}.png" for x in {s["protocol"] for s in summaries}))
                + "\n\n" + table(summaries))
     print(f"wrote {out / 'comparison.md'}")
     return 0

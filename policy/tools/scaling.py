@@ -33,8 +33,8 @@ import shlex
 import subprocess
 import sys
 from pathlib import Path
+from sim.defaults import DEFAULT_DATA, STEP_LIMIT
 
-DEFAULT_DATA = "data/calvin_like"
 PER_TASK_1X = 2
 
 
@@ -70,7 +70,7 @@ def windows_of(data: Path) -> int:
 
 
 def run_folder(runs: Path, k: int, who: str, protocol: str) -> Path:
-    from policy.eval import _slug
+    from policy.run_folder import slug as _slug
 
     return runs / f"x{k}" / f"{_slug(who)}-{protocol}"
 
@@ -79,27 +79,29 @@ def lcbc_weights(runs: Path, k: int) -> Path:
     return runs / f"x{k}" / "lcbc-train" / "weights.pt"
 
 
-def jobs(args, sizes) -> list[tuple[int, str, str, list[str]]]:
-    """(size, who, protocol, policy.eval argv) of every run."""
+def jobs(args, sizes) -> list[tuple]:
+    """(size, who, protocol, policy.eval_config.EvalConfig) of every run."""
+    from policy.eval_config import EvalConfig
+
     out = []
     for k in sizes:
-        data = str(data_folder(k, args.base))
-        common = ["--seed", str(args.seed), "--data", data, "--workers", str(args.workers), "--max-steps",
-                  str(args.max_steps)]
+        common = dict(seed=args.seed, data=str(data_folder(k, args.base)), workers=args.workers,
+                      max_steps=args.max_steps)
         for protocol, n in (("tasks", args.tasks_per), ("neutral", args.neutral)):
             if protocol not in args.protocols:
                 continue
-            extra = ["--tasks", args.tasks] if args.tasks and protocol == "tasks" else []
+            tasks = args.tasks if args.tasks and protocol == "tasks" else None
             for seg in args.segmenters:
                 for preset in args.presets:
                     who = f"{seg}-{preset}"
-                    out.append((k, who, protocol, ["--segmenter", seg, "--search", preset, "--protocol", protocol,
-                                                   "--episodes", str(n), *common, *extra, "--out",
-                                                   str(run_folder(Path(args.runs), k, who, protocol))]))
+                    out.append((k, who, protocol, EvalConfig(segmenter=seg, search=preset, protocol=protocol,
+                                                             episodes=n, tasks=tasks, **common,
+                                                             out=str(run_folder(Path(args.runs), k, who, protocol)))))
             if args.lcbc:
-                out.append((k, "lcbc", protocol, ["--policy", "lcbc", "--weights", str(lcbc_weights(Path(args.runs), k)),
-                                                  "--protocol", protocol, "--episodes", str(n), *common, *extra, "--out",
-                                                  str(run_folder(Path(args.runs), k, "lcbc", protocol))]))
+                out.append((k, "lcbc", protocol, EvalConfig(policy="lcbc",
+                                                            weights=str(lcbc_weights(Path(args.runs), k)),
+                                                            protocol=protocol, episodes=n, tasks=tasks, **common,
+                                                            out=str(run_folder(Path(args.runs), k, "lcbc", protocol)))))
     return out
 
 
@@ -125,7 +127,8 @@ def train_lcbc(k: int, args) -> None:
             shutil.copyfile(DEFAULT_WEIGHTS, tmp)
         return
     cfg = load_weights(DEFAULT_WEIGHTS)["config"]
-    spec = ",".join(f"{key}={'-'.join(map(str, v)) if isinstance(v, list) else str(v).lower() if isinstance(v, bool) else v}"
+    spec = ",".join(f"{key}="
+                    f"{'-'.join(map(str, v)) if isinstance(v, list) else str(v).lower() if isinstance(v, bool) else v}"
                     for key, v in cfg.items())
     cmd = [sys.executable, "-m", "policy.tools.train_lcbc", "--data", str(data), "--scenes",
            "A,B,C", "--config", spec, "--out", str(w.parent)]
@@ -179,14 +182,15 @@ def collect_results(args, sizes) -> dict:
             continue
         build = data_build(data) or ""
         entry = {"data": str(data), "build": build, "windows": windows_of(data), "runs": {}, "costs": {}}
-        for _, who, protocol, argv in [j for j in jobs(args, [k])]:
-            rows = read_fold(Path(argv[argv.index("--out") + 1]))
+        for _, who, protocol, cfg in jobs(args, [k]):
+            rows = read_fold(Path(cfg.out))
             n, s = len(rows), sum(bool(r["success"]) for r in rows)
             entry["runs"].setdefault(who, {})[protocol] = {"episodes": n, "successes": s, "rate": s / n if n else None,
                                                            "ci95": list(wilson(s, n))}
             outcomes[(k, who, protocol)] = {int(r["id"]): bool(r["success"]) for r in rows}
         for seg in args.segmenters:
-            ran = any(r["episodes"] for preset in args.presets for r in entry["runs"].get(f"{seg}-{preset}", {}).values())
+            ran = any(r["episodes"] for preset in args.presets
+                      for r in entry["runs"].get(f"{seg}-{preset}", {}).values())
             if not ran:  # its runs build its index: a report of what has run builds none
                 entry["costs"][seg] = {"pending": f"no {seg} run of this size yet"}
                 continue
@@ -277,7 +281,8 @@ def gap_words(g: dict) -> str:
     verdict = {
         "no gap": f"there is no gap to close: at {first['size']}x `{g['other']}` is not measurably below `{g['ref']}`",
         "closes": f"`{g['other']}` closes the gap with more data: at {last['size']}x its difference from `{g['ref']}` "
-                  f"is no longer measurable on these episodes (it could still be up to {100 * last['ci95'][1]:.0f} points)",
+                  "is no longer measurable on these episodes "
+                  f"(it could still be up to {100 * last['ci95'][1]:.0f} points)",
         "narrows": f"`{g['other']}` narrows the gap with more data but does not close it",
         "does not close": f"`{g['other']}` does not close the gap with more data",
     }[g["verdict"]]
@@ -303,7 +308,8 @@ def published_lines(res: dict) -> list[str]:
             r = runs.get(protocol)
             if r and r["episodes"]:
                 lo, hi = r["ci95"]
-                cells.append(f"{w.removesuffix('-paper')} {protocol} {100 * r['rate']:.1f} % [{100 * lo:.0f}, {100 * hi:.0f}]")
+                cells.append(f"{w.removesuffix('-paper')} {protocol} {100 * r['rate']:.1f} % "
+                             f"[{100 * lo:.0f}, {100 * hi:.0f}]")
     return ["", f"For orientation only (not comparable: CALVIN is another simulator with teleoperated play data and "
                 f"about 17.9 k annotated windows): the paper reports {100 * PAPER['tasks']:.1f} % (tasks) and "
                 f"{100 * PAPER['neutral']:.1f} % (neutral) on CALVIN ABC->D; its preset here at {k}x "
@@ -344,7 +350,8 @@ def markdown(res: dict, args, command: str) -> str:
               "(results/performance.md). Index: its size and build time.", "",
           "| segmenter | cost | " + " | ".join(f"{k}x" for k in sizes) + " |", "|---|---|" + "---|" * len(sizes)]
     for seg in args.segmenters:
-        for key, label, fmt in (("search_ms_p50", "search p50 (ms)", "{:.3f}"), ("search_ms_p95", "search p95 (ms)", "{:.3f}"),
+        for key, label, fmt in (("search_ms_p50", "search p50 (ms)", "{:.3f}"),
+                                ("search_ms_p95", "search p95 (ms)", "{:.3f}"),
                                 ("index_disk_mb", "index on disk (MB)", "{:.0f}"),
                                 ("masks_memory_mb", "masks in memory (MB)", "{:.0f}")):
             vals = [res["sizes"][k]["costs"].get(seg, {}).get(key) for k in sizes]
@@ -398,7 +405,8 @@ def chart(res: dict, args, path: Path) -> None:
                 continue
             xs = [p[0] for p in pts]
             ys = [100 * p[1]["rate"] for p in pts]
-            err = [[100 * (p[1]["rate"] - p[1]["ci95"][0]) for p in pts], [100 * (p[1]["ci95"][1] - p[1]["rate"]) for p in pts]]
+            err = [[100 * (p[1]["rate"] - p[1]["ci95"][0]) for p in pts],
+                   [100 * (p[1]["ci95"][1] - p[1]["rate"]) for p in pts]]
             ax.errorbar(xs, ys, yerr=err, marker="o", capsize=3, label=w)
         size_axis(ax)
         ax.set_ylabel("success %")
@@ -427,14 +435,15 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m policy.tools.scaling", description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", default="1,2,4", help="data-set sizes in multiples of the default (default 1,2,4)")
     ap.add_argument("--segmenters", default="hsv,oracle")
-    ap.add_argument("--presets", default="ours,paper", help="search presets; the first one's runs give the search times")
+    ap.add_argument("--presets", default="ours,paper",
+                    help="search presets; the first one's runs give the search times")
     ap.add_argument("--lcbc", action="store_true", help="also the learned baseline, retrained on each size")
     ap.add_argument("--tasks-per", type=int, default=3)
     ap.add_argument("--neutral", type=int, default=200)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--protocols", default="tasks,neutral")
     ap.add_argument("--tasks", help="the tasks protocol on a comma-separated subset of tasks (a quick look)")
-    ap.add_argument("--max-steps", type=int, default=360)
+    ap.add_argument("--max-steps", type=int, default=STEP_LIMIT)
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
     ap.add_argument("--base", default=DEFAULT_DATA, help="the 1x data set; size k is <base>_x<k>")
     ap.add_argument("--runs", default="runs/scaling")
@@ -472,15 +481,17 @@ def main(argv=None) -> int:
         for k in sorted(sizes):
             build(k, args.base, args.workers, smaller=(1, *sizes), instructions=args.instructions)
     if args.run:
-        from policy import eval as ev
+        from policy.eval_config import ConfigError
+        from policy.runner import run_eval
 
         # the search runs first (minutes each), then the learned baseline's (an hour's training per size)
-        for k, who, _, argv_k in sorted(jobs(args, sizes), key=lambda j: j[1] == "lcbc"):
+        for k, who, _, cfg in sorted(jobs(args, sizes), key=lambda j: j[1] == "lcbc"):
             if who == "lcbc":
                 train_lcbc(k, args)
-            rc = ev.main(argv_k)
-            if rc:
-                return rc
+            try:
+                run_eval(cfg)
+            except ConfigError as e:
+                ap.error(str(e))
     command = "python -m policy.tools.scaling " + shlex.join(sys.argv[1:] if argv is None else list(argv))
     res = collect_results(args, sizes)
     res.update(command=command, seed=args.seed, segmenters=args.segmenters, presets=args.presets)

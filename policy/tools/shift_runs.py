@@ -38,6 +38,7 @@ import os
 import shlex
 import sys
 from pathlib import Path
+from sim.defaults import DEFAULT_DATA, STEP_LIMIT
 
 BEGIN, END = "<!-- policy.tools.shift_runs: begin -->", "<!-- policy.tools.shift_runs: end -->"
 PRIVILEGED = ("oracle",)
@@ -81,24 +82,28 @@ def header(spec: str) -> str:
 
 
 def layout_folder(runs: Path, seg: str, layout: Path) -> Path:
-    from policy.eval import _slug
+    from policy.run_folder import slug as _slug
 
     return runs / f"{_slug(seg)}-neutral-layout{Path(layout).stem}"
 
 
 def folder(runs: Path, seg: str, protocol: str, shift: str) -> Path:
-    from policy.eval import _slug
+    from policy.run_folder import slug as _slug
 
     return runs / f"{_slug(seg)}-{protocol}-{_slug(shift)}"
 
 
-def eval_args(seg, protocol, shift, args) -> list[str]:
+def run_config(seg, protocol, shift, args, scene: str | None = None, out: Path | None = None):
+    """The EvalConfig of one segmenter, protocol and shift (at severity 2), in the live scene D or ``scene``
+    (a layout)."""
+    from policy.eval_config import EvalConfig
+
     n = args.neutral if protocol == "neutral" else args.tasks_per
-    out = ["--segmenter", seg, "--search", args.search, "--protocol", protocol, "--episodes", str(n),
-           "--seed", str(args.seed), "--shift", f"{shift}:2" if shift != "clean" else "clean", "--data", args.data,
-           "--workers", str(args.workers), "--max-steps", str(args.max_steps),
-           "--out", str(folder(Path(args.runs), seg, protocol, shift))]
-    return out + (["--tasks", args.tasks] if args.tasks and protocol == "tasks" else [])
+    cfg = EvalConfig(segmenter=seg, search=args.search, protocol=protocol, episodes=n, seed=args.seed,
+                     shift=f"{shift}:2" if shift != "clean" else "clean", data=args.data, workers=args.workers,
+                     max_steps=args.max_steps, out=str(out or folder(Path(args.runs), seg, protocol, shift)),
+                     tasks=args.tasks if args.tasks and protocol == "tasks" else None)
+    return cfg.with_(scene=scene) if scene else cfg
 
 
 def outcome_row(res: dict[int, bool], **labels) -> dict:
@@ -344,13 +349,15 @@ def markdown(rows: list[dict], segmenters, command: str, args, tasks_shifts, pla
          "the same episodes, with its 95 % paired bootstrap interval in square brackets, none where every episode "
          "ended alike; the interval is one comparison's, not widened for the shifts of a family, so it can exclude 1 "
          "without a `*`); `*` marks a difference from clean significant at 5 % by an exact McNemar test, Holm-"
-         "corrected over the shifts of one segmenter and protocol. A run still going shows how many episodes it holds.", ""]
+         "corrected over the shifts of one segmenter and protocol. "
+         "A run still going shows how many episodes it holds.", ""]
     for protocol in ("neutral", "tasks"):
         prot = [r for r in rows if r["protocol"] == protocol]
         if not prot:
             continue
         shifts = list(dict.fromkeys(r["shift"] for r in prot))
-        L += [f"### {protocol}", "", "| shift | " + " | ".join(map(header, segmenters)) + " |", "|---|" + "---|" * len(segmenters)]
+        L += [f"### {protocol}", "", "| shift | " + " | ".join(map(header, segmenters)) + " |",
+              "|---|" + "---|" * len(segmenters)]
         for shift in shifts:
             cells = []
             for seg in segmenters:
@@ -422,7 +429,26 @@ def heatmap(rows: list[dict], segmenters, path: Path, planned: dict[str, int] | 
     plt.close(fig)
 
 
-def main(argv=None) -> int:
+def experiment_report(runs: list[tuple[str, Path]], out: Path, options: dict, made_by: str) -> list[Path]:
+    """An experiment file's ``shift_runs`` report (policy.experiment): the report of the kept runs ``runs``
+    (run name, kept folder; all in one folder, named as this tool names them), written to ``out`` (its
+    policy section) and ``<out stem>/policy.json`` and the heat map. ``options``: this tool's report
+    settings by their long names (segmenters, tasks_shifts, search, seed, neutral, tasks_per, shifts,
+    layouts, layout_segmenters, versus, protocols), lists or comma-separated text. Returns the text files
+    written."""
+    folders = {Path(f).parent for _, f in runs}
+    if len(folders) != 1:
+        raise ValueError(f"{out}: a shift_runs report reads runs of one folder, got {sorted(map(str, folders))}")
+    argv = []
+    for key, value in options.items():
+        text = ",".join(map(str, value)) if isinstance(value, list) else str(value)
+        argv += [f"--{key.replace('_', '-')}", text]
+    if main([*argv, "--runs", str(folders.pop()), "--out", str(out), "--report-only"], made_by=made_by) != 0:
+        raise ValueError(f"{out}: the shift_runs report could not be written (see above)")
+    return [Path(out), Path(out).with_suffix("") / "policy.json"]
+
+
+def main(argv=None, made_by: str | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m policy.tools.shift_runs", description=__doc__.splitlines()[0])
     ap.add_argument("--segmenters", default="hsv,oracle,grounded,fastsam")
     ap.add_argument("--search", default="ours")
@@ -434,10 +460,10 @@ def main(argv=None) -> int:
     ap.add_argument("--tasks-shifts", help="name the tasks runs' shifts instead of --worst")
     ap.add_argument("--masks", default="results/shifts/masks.json", help="segmenters.tools.bench_shifts' JSON")
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
-    ap.add_argument("--max-steps", type=int, default=360)
+    ap.add_argument("--max-steps", type=int, default=STEP_LIMIT)
     ap.add_argument("--protocols", default="neutral,tasks", help="neutral, tasks or both (default both)")
     ap.add_argument("--tasks", help="the tasks runs on a comma-separated subset of tasks (a quick look)")
-    ap.add_argument("--data", default="data/calvin_like")
+    ap.add_argument("--data", default=DEFAULT_DATA)
     ap.add_argument("--runs", default="runs/shifts")
     ap.add_argument("--out", default="results/shifts.md")
     ap.add_argument("--layouts", default="sim/layouts/*.json", help="scene files run as layout shifts (a glob or "
@@ -477,7 +503,8 @@ def main(argv=None) -> int:
     import glob
 
     layouts = [] if args.layouts == "none" else sorted(
-        {str(x) for part in args.layouts.split(",") for x in (glob.glob(part.strip()) or [part.strip()]) if part.strip()})
+        {str(x) for part in args.layouts.split(",") for x in (glob.glob(part.strip()) or [part.strip()])
+         if part.strip()})
     layout_segs = [s.strip() for s in args.layout_segmenters.split(",") if s.strip()] if layouts else []
     try:
         from policy.protocols import scene_name
@@ -488,7 +515,7 @@ def main(argv=None) -> int:
             from_spec(s)
     except (ValueError, FileNotFoundError) as e:
         ap.error(f"--layouts: {e}")
-    command = "python -m policy.tools.shift_runs " + shlex.join(sys.argv[1:] if argv is None else list(argv))
+    command = made_by or "python -m policy.tools.shift_runs " + shlex.join(sys.argv[1:] if argv is None else list(argv))
     runs, out = Path(args.runs), Path(args.out)
     every = [folder(runs, seg, protocol, shift) for seg, protocol, shift in
              plan(list(dict.fromkeys([*segmenters, args.versus])), shifts, tasks_shifts, protocols)]
@@ -503,7 +530,8 @@ def main(argv=None) -> int:
         except FileNotFoundError as e:
             ap.error(f"--data {args.data!r}: {e}")
     if mixed:
-        shown = ", ".join(f"{f} ({m})" for f, m in mixed[:4]) + (f" and {len(mixed) - 4} more" if len(mixed) > 4 else "")
+        shown = ", ".join(f"{f} ({m})" for f, m in mixed[:4]) + (f" and {len(mixed) - 4} more"
+                                                                 if len(mixed) > 4 else "")
         print(f"shift_runs: runs under {runs} were made on other data than "
               f"{'the first run' if args.report_only else args.data}: {shown}; a shift's episodes are paired by id "
               "with clean and with --versus, which needs one data set: give the --data they were made on, or "
@@ -539,22 +567,20 @@ def main(argv=None) -> int:
         heatmap(rows, segmenters, stem / "policy_heatmap.png", planned)
 
     if not args.report_only:
-        from policy import eval as ev
+        from policy.eval_config import ConfigError
+        from policy.runner import run_eval
 
-        for seg, protocol, shift in plan(segmenters, shifts, tasks_shifts, protocols):
-            rc = ev.main(eval_args(seg, protocol, shift, args))
-            if rc:
-                return rc
-            write()
+        configs = [run_config(seg, protocol, shift, args) for seg, protocol, shift in
+                   plan(segmenters, shifts, tasks_shifts, protocols)]
         if "neutral" in protocols:
-            for seg in layout_segs:
-                for lay in layouts:
-                    argv_l = [*eval_args(seg, "neutral", "clean", args)[:-2], "--scene", lay,
-                              "--out", str(layout_folder(runs, seg, lay))]
-                    rc = ev.main(argv_l)
-                    if rc:
-                        return rc
-                    write()
+            configs += [run_config(seg, "neutral", "clean", args, scene=lay, out=layout_folder(runs, seg, lay))
+                        for seg in layout_segs for lay in layouts]
+        for cfg in configs:
+            try:
+                run_eval(cfg)
+            except ConfigError as e:
+                ap.error(str(e))
+            write()
     write()
     print(f"wrote the policy section of {out}")
     return 0

@@ -31,6 +31,7 @@ import shlex
 import sys
 from pathlib import Path
 from typing import Any
+from sim.defaults import DEFAULT_DATA, STEP_LIMIT
 
 # field -> values tried beside the base's own; the fields the `ours_dev` preset chose by looking at D first
 GRID: dict[str, tuple] = {
@@ -176,7 +177,8 @@ def report(results: list[dict], base_spec: str, chosen: dict, validated: dict | 
         row = {k: r[k] for k in ("name", "spec", "field", "value", "kind", "folder")}
         if s:
             row["outcomes"] = {k: int(v) for k, v in sorted(r["outcomes"].items())}  # so a later run can pair with it
-            row.update(complete=bool(s.get("complete")), smoke=bool(s.get("smoke")), pooled={p: s["pooled"][p] for p in ("tasks", "neutral", "both")},
+            row.update(complete=bool(s.get("complete")), smoke=bool(s.get("smoke")),
+                       pooled={p: s["pooled"][p] for p in ("tasks", "neutral", "both")},
                        per_fold={f: s["per_fold"][f]["both"] for f in s["per_fold"]})
             if r is not base:
                 row["vs_base"] = mcnemar(base["outcomes"], r["outcomes"])
@@ -217,7 +219,8 @@ def markdown(p: dict, json_path: Path, chart: Path) -> str:
           "|---|---|---|---|---|---|---|---|"]
     for r in p["settings"]:
         if "pooled" not in r:
-            L.append(f"| `{r['spec']}` | {r['field'] or r['kind']}{'' if r['field'] is None else ' = ' + _fmt(r['value'])} "
+            L.append(f"| `{r['spec']}` | {r['field'] or r['kind']}"
+                     f"{'' if r['field'] is None else ' = ' + _fmt(r['value'])} "
                      "| not run yet | | | | | |")
             continue
         v = r.get("vs_base")
@@ -281,8 +284,8 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--neutral", type=int, default=100)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
-    ap.add_argument("--data", default="data/calvin_like")
-    ap.add_argument("--max-steps", type=int, default=360)
+    ap.add_argument("--data", default=DEFAULT_DATA)
+    ap.add_argument("--max-steps", type=int, default=STEP_LIMIT)
     ap.add_argument("--folds", default="A,B,C", help="policy.validate's folds (default A,B,C)")
     ap.add_argument("--protocols", default="tasks,neutral", help="policy.validate's protocols (default both)")
     ap.add_argument("--tasks", help="a subset of tasks (a quick look; the report then says SMOKE)")
@@ -328,11 +331,20 @@ def main(argv=None) -> int:
     from policy import validate
 
     def run(spec: str) -> int:
-        return validate.main(["--segmenter", args.segmenter, "--search", spec, "--tasks-per", str(args.tasks_per),
-                              "--neutral", str(args.neutral), "--seed", str(args.seed), "--workers", str(args.workers),
-                              "--data", args.data, "--max-steps", str(args.max_steps), "--folds", args.folds,
-                              "--protocols", args.protocols, *(["--tasks", args.tasks] if args.tasks else []),
-                              "--out", str(runs / validate.default_out(args.segmenter, spec, args.seed).name)])
+        """policy.validate of one setting, through its typed entry point (each fold a policy.runner config)."""
+        out = runs / validate.default_out(args.segmenter, spec, args.seed).name
+        argv = ["--segmenter", args.segmenter, "--search", spec, "--tasks-per", str(args.tasks_per), "--neutral",
+                str(args.neutral), "--seed", str(args.seed), "--workers", str(args.workers), "--data", args.data,
+                "--max-steps", str(args.max_steps), "--folds", args.folds, "--protocols", args.protocols,
+                *(["--tasks", args.tasks] if args.tasks else []), "--out", str(out)]
+        try:  # the command each validation folder records: the policy.validate run it is
+            validate.validate(args.segmenter, spec, folds=args.folds, tasks_per=args.tasks_per, neutral=args.neutral,
+                              protocols=args.protocols, seed=args.seed, data=args.data, workers=args.workers,
+                              max_steps=args.max_steps, out=out, tasks=args.tasks,
+                              command="python -m policy.validate " + shlex.join(argv))
+        except ValueError as e:
+            return _fail(str(e))
+        return 0
 
     from policy.index import split_identity
 

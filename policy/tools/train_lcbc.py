@@ -27,13 +27,14 @@ from pathlib import Path
 import numpy as np
 
 from policy.lcbc.config import FORMAT
+from sim.defaults import DEFAULT_DATA
 
 VAL_SAMPLES = 1024
 
 
 def parse_args(argv=None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog="python -m policy.tools.train_lcbc", description=__doc__.splitlines()[0])
-    ap.add_argument("--data", default="data/calvin_like")
+    ap.add_argument("--data", default=DEFAULT_DATA)
     ap.add_argument("--scenes", default="A,B,C", help="training scenes (default A,B,C; D is refused)")
     ap.add_argument("--fold", help="a validation fold: train on --scenes but this one, which becomes --val-scene")
     ap.add_argument("--val-scene", help="a training-split scene left out of --scenes, scored every --eval-every steps")
@@ -87,14 +88,14 @@ def loss_of(net, b: dict, obs_mean, obs_std, cfg, rng) -> tuple:
 
     from policy.lcbc.model import mixture_nll, most_probable
 
-    s, g, o, l = to_tensors(b, obs_mean, obs_std, cfg.shift, rng)
+    s, g, o, lang = to_tensors(b, obs_mean, obs_std, cfg.shift, rng)
     act = torch.from_numpy(b["actions"]).float()
     mask = torch.from_numpy(b["mask"]).float()
     if cfg.mixtures:  # one pass gives the mixture for the loss and the mean the policy acts on for the L1
-        means, log_std, logits, grip = net.mixture(s, g, o, l)
+        means, log_std, logits, grip = net.mixture(s, g, o, lang)
         cont = most_probable(means, logits)
     else:
-        cont, grip = net(s, g, o, l)
+        cont, grip = net(s, g, o, lang)
     l1 = ((cont - act[..., :6]).abs().mean(-1) * mask).sum() / mask.sum()
     fit = mixture_nll(means, log_std, logits, act[..., :6], mask) if cfg.mixtures else l1
     target = (act[..., 6] > 0).float()
@@ -151,7 +152,8 @@ def main(argv=None) -> int:
     except ValueError as e:
         return _fail(str(e))
     if val in scenes:
-        return _fail(f"--val-scene {val} is one of --scenes {','.join(scenes)}: a validation scene is one not trained on")
+        return _fail(f"--val-scene {val} is one of --scenes {','.join(scenes)}: "
+                     "a validation scene is one not trained on")
     for name in ("threads", "eval_every", "save_every"):
         if getattr(args, name) < 1:
             return _fail(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
@@ -226,8 +228,9 @@ def main(argv=None) -> int:
         history["val_grip_acc"].append(float(np.mean(accs)))
 
     def save() -> None:
-        state = {"settings": settings, "model": net.state_dict(), "opt": opt.state_dict(), "np_rng": rng.bit_generator.state,
-                 "torch_rng": torch.get_rng_state(), "history": history, "step": step, "seconds": seconds}
+        state = {"settings": settings, "model": net.state_dict(), "opt": opt.state_dict(),
+                 "np_rng": rng.bit_generator.state, "torch_rng": torch.get_rng_state(), "history": history,
+                 "step": step, "seconds": seconds}
         save_torch(state, ckpt_path)
 
     out.mkdir(parents=True, exist_ok=True)

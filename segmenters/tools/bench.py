@@ -35,8 +35,9 @@ from segmenters.metrics import MIN_GT_PIXELS, score_masks
 from sim.tasks import OBJECTS
 from sim.parts import PART_IDS as SIM_PART_IDS
 from segmenters.registry import describe, from_spec, list_segmenters
+from sim.defaults import DEFAULT_DATA, TRAINING_SCENES
 
-TRAIN_SCENES = ("A", "B", "C")
+TRAIN_SCENES = TRAINING_SCENES
 HELD_OUT = ("D",)
 FORMAT = 1
 
@@ -213,7 +214,8 @@ def render_report(results: list[dict], render_info: dict, stale: list[str]) -> s
                   f"both cameras at their native 200 x 200 and 84 x 84. The HSV parameters were tuned on a different "
                   f"render set (seed 1) of A-C; ")
     if ri.get("shift"):
-        states = (f"**Visual shift {ri['shift']['name']}** (sim/shifts; settings {json.dumps(ri['shift']['settings'])}) "
+        states = (f"**Visual shift {ri['shift']['name']}** "
+                  f"(sim/shifts; settings {json.dumps(ri['shift']['settings'])}) "
                   f"on every render, as the live cameras would see it. ") + states
     L += [states + f"**scene D is held out** and reported apart. IoU and Dice are means over "
           f"frames whose ground truth has at least {MIN_GT_PIXELS} pixels; *FP* is the share of frames without "
@@ -226,7 +228,7 @@ def render_report(results: list[dict], render_info: dict, stale: list[str]) -> s
           "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in results:
         s = r["scores"]
-        g = lambda grp, view, key="iou": _macro(s[grp][view], key) if grp in s else None
+        g = lambda grp, view, key="iou": _macro(s[grp][view], key) if grp in s else None  # noqa: E731
         def fp(grp):
             vals = [v for v in (_fp(s[grp]["static"]), _fp(s[grp]["gripper"])) if v is not None] if grp in s else []
             return float(np.mean(vals)) if vals else None
@@ -317,7 +319,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--states", default="aimed", choices=("aimed", "demos"),
                     help="aimed: random resets with the gripper aimed at each object (results/segmentation.md); "
                          "demos: frames of the data set's demonstrations re-rendered (results/segmentation_demos.md)")
-    ap.add_argument("--data", default="data/calvin_like", help="--states demos: the data set (default: %(default)s)")
+    ap.add_argument("--data", default=DEFAULT_DATA, help="--states demos: the data set (default: %(default)s)")
     ap.add_argument("--first-steps", type=int, default=None,
                     help="first frames per block-free task and scene for the block-choice table; 0 skips it "
                          "(default: 20 with --states aimed, 0 with demos)")
@@ -352,7 +354,8 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f"--n must be >= 1 and --first-steps >= 0, got {args.n} and {args.first_steps}")
     except ValueError as e:
         ap.error(str(e))
-    from segmenters.tools.renders import FIRST_STEP_TASKS, load_demo_states, load_first_steps, load_renders, sim_fingerprint
+    from segmenters.tools.renders import (FIRST_STEP_TASKS, load_demo_states, load_first_steps, load_renders,
+                                          sim_fingerprint)
 
     t0 = time.time()
     if args.states == "demos":

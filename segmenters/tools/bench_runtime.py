@@ -120,8 +120,10 @@ def report(results: dict, meta: dict) -> str:
         base = res["torch"]["ms_both_p50"]
         for label, v in res.items():
             s, g = v["static"], v["gripper"]
-            lines.append(f"| {name} | {label} | {s['ms_p50']:.1f} / {s['ms_p95']:.1f} | {g['ms_p50']:.1f} / {g['ms_p95']:.1f} | "
-                         f"{v['ms_both_p50']:.1f} | {base / v['ms_both_p50']:.2f}x | {s['iou_mean']:.4f} / {s['iou_min']:.3f}; "
+            lines.append(f"| {name} | {label} | {s['ms_p50']:.1f} / {s['ms_p95']:.1f} | "
+                         f"{g['ms_p50']:.1f} / {g['ms_p95']:.1f} | "
+                         f"{v['ms_both_p50']:.1f} | {base / v['ms_both_p50']:.2f}x | "
+                         f"{s['iou_mean']:.4f} / {s['iou_min']:.3f}; "
                          f"{g['iou_mean']:.4f} / {g['iou_min']:.3f} | {100 * s['equal_share']:.1f} %; "
                          f"{100 * g['equal_share']:.1f} % | {'yes' if v['eligible'] else 'no'} |")
     lines.append("")
@@ -135,7 +137,8 @@ def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     ap = argparse.ArgumentParser(prog="python -m segmenters.tools.bench_runtime", description=__doc__.split("\n\n")[0])
     ap.add_argument("--segmenters", default="fastsam,grounded", help="comma-separated names (default: %(default)s)")
-    ap.add_argument("--scenes", default="A,B,C", help="render scenes (default: %(default)s; D is never used for a choice)")
+    ap.add_argument("--scenes", default="A,B,C",
+                    help="render scenes (default: %(default)s; D is never used for a choice)")
     ap.add_argument("--n", type=int, default=80, help="renders per scene (default: %(default)s)")
     ap.add_argument("--seed", type=int, default=0, help="render seed (default: %(default)s, the benchmark's)")
     ap.add_argument("--out", default="results/performance.md", help="report with the markers (default: %(default)s)")
@@ -158,7 +161,8 @@ def main(argv: list[str] | None = None) -> int:
     names = [s.strip() for s in args.segmenters.split(",") if s.strip()]
     bad = [s for s in names if s not in list_segmenters()]
     if bad or not names:
-        ap.error(f"--segmenters: unknown {', '.join(bad) or '(none given)'}; choose from: {', '.join(list_segmenters())}")
+        ap.error(f"--segmenters: unknown {', '.join(bad) or '(none given)'}; "
+                 f"choose from: {', '.join(list_segmenters())}")
     if args.n < 1:
         ap.error(f"--n must be >= 1, got {args.n}")
     from segmenters.tools.renders import load_renders

@@ -1,7 +1,8 @@
 """python -m segmenters.tools.bench_shifts: mask quality of every segmenter under every visual shift.
 
     python -m segmenters.tools.bench_shifts [--segmenters hsv,fastsam,grounded,oracle] [--shifts all]
-                                            [--scene D] [--layouts "sim/layouts/*.json"] [--n 40] [--out results/shifts.md]
+                                            [--scene D] [--layouts "sim/layouts/*.json"] [--n 40] \
+[--out results/shifts.md]
 
 The aimed benchmark states of the unseen scene (segmenters.tools.renders, seed 0), rendered clean
 and under each shift of sim/shifts at severities 1 and 2 (the same states; the shift's noise seeded
@@ -102,8 +103,10 @@ def heatmap(results: dict, shifts: list[str], segs: list[str], path: Path) -> No
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     ap = argparse.ArgumentParser(prog="python -m segmenters.tools.bench_shifts", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--segmenters", default="hsv,fastsam,grounded,oracle", help="comma-separated specs (default: %(default)s)")
-    ap.add_argument("--shifts", default="all", help="comma-separated shift names, each at both severities (default: all)")
+    ap.add_argument("--segmenters", default="hsv,fastsam,grounded,oracle",
+                    help="comma-separated specs (default: %(default)s)")
+    ap.add_argument("--shifts", default="all",
+                    help="comma-separated shift names, each at both severities (default: all)")
     ap.add_argument("--scene", default="D", help="scene of the renders (default: %(default)s, the unseen one)")
     ap.add_argument("--layouts", default="sim/layouts/*.json",
                     help="scene files measured clean as layout rows (a glob or comma-separated paths; 'none' for none)")
@@ -125,7 +128,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.n < 1:
             raise ValueError(f"--n must be >= 1, got {args.n}")
         layouts = [] if args.layouts == "none" else sorted(
-            {x for part in args.layouts.split(",") if part.strip() for x in (glob.glob(part.strip()) or [part.strip()])})
+            {x for part in args.layouts.split(",") if part.strip()
+             for x in (glob.glob(part.strip()) or [part.strip()])})
         for lay in layouts:
             load_scene(lay)
     except (ValueError, FileNotFoundError) as e:
@@ -148,7 +152,8 @@ def main(argv: list[str] | None = None) -> int:
         for spec in specs:
             path = store / f"{slug(labels[spec])}__{slug(row)}.json"
             kept = json.loads(path.read_text()) if path.is_file() else None
-            if not (kept and kept["renders"] == digest and kept["identity"] == json.loads(json.dumps(from_spec(spec).identity(), default=str))):
+            if not (kept and kept["renders"] == digest
+                    and kept["identity"] == json.loads(json.dumps(from_spec(spec).identity(), default=str))):
                 kept = measure(spec, sh, scene, args.n)
                 atomic_write_text(path, json.dumps(kept, indent=1, default=str) + "\n")
             results[(labels[spec], row)] = kept

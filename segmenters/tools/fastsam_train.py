@@ -44,6 +44,7 @@ import numpy as np
 from segmenters.base import VIEWS
 from sim.tasks import OBJECTS
 from sim.parts import PART_IDS as SIM_PART_IDS
+from sim.defaults import DEFAULT_DATA
 
 INSTANCE_PARTS: tuple[str, ...] = (*OBJECTS, "drawer", "slider")  # what "segment everything" should find
 MIN_INSTANCE_PX = 4
@@ -301,7 +302,7 @@ def latency(weights: Path, renders, n: int = 20) -> dict:
 
 def markdown(report: dict) -> str:
     r = report
-    f = lambda v, d=3: "-" if v is None else (f"{v:.{d}f}" if isinstance(v, float) else str(v))
+    f = lambda v, d=3: "-" if v is None else (f"{v:.{d}f}" if isinstance(v, float) else str(v))  # noqa: E731
     L = ["# fastsam: training report", "", "Made by:", "", f"    {r['command']}", "",
          f"Scenes {', '.join(r['scenes'])} only (D is the held-out zero-shot scene). Seed {r['seed']} for the "
          f"training renders, {r['seed'] + VAL_SEED_OFFSET} for validation.", "",
@@ -364,7 +365,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--randomize", default="none", help="domain randomisation of the training renders (not the "
                    "validation ones): a name in sim/randomizations (photometric, scene, all) or a .json path; "
                    "default none")
-    p.add_argument("--data", default="data/calvin_like", help="--demo-share: the data set (default: %(default)s)")
+    p.add_argument("--data", default=DEFAULT_DATA, help="--demo-share: the data set (default: %(default)s)")
     p.add_argument("--model", default="yolov8n-seg.yaml", help="ultralytics model YAML (built offline)")
     p.add_argument("--hours", type=float, default=0.0, help="stop training after this many hours (ultralytics' time=)")
     p.add_argument("--scorer-epochs", type=int, default=300)
@@ -480,7 +481,8 @@ def main(argv=None) -> dict:
               "randomize": rand.identity() if rand else None,
               "model": args.model, "imgsz": args.imgsz,
               "batch": args.batch, "epochs": args.epochs, "hours": args.hours, "data": data, "yolo": yolo,
-              "validation": validation, "weights_mb": weights.stat().st_size / 1e6, "weights_sha1": file_digest(weights),
+              "validation": validation, "weights_mb": weights.stat().st_size / 1e6,
+              "weights_sha1": file_digest(weights),
               "scorer": {"train": counts, "accuracy": accuracy, "calibration": calibration,
                          "thresholds": scorer.thresholds, "imgsz": scorer.imgsz, "scale": scorer.scale},
               "seconds": {k: round(v, 1) for k, v in seconds.items()},

@@ -38,8 +38,9 @@ import numpy as np
 from segmenters.base import VIEWS
 from sim.tasks import OBJECTS
 from sim.parts import PART_IDS as SIM_PART_IDS
+from sim.defaults import TRAINING_SCENES
 
-TRAIN_SCENES = ("A", "B", "C")
+TRAIN_SCENES = TRAINING_SCENES
 
 VAL_SEED_OFFSET = 1000
 MIN_GT_PIXELS = 10
@@ -349,7 +350,8 @@ def markdown(report: dict) -> str:
              "without the object where the mask is not empty. *probe*: phrasings never used in training "
              "(two per object, e.g. " + ", ".join(f'"{PROBE_PHRASES[o][0]}"' for o in ("red_block", "drawer_handle",
                                                                                      "lightbulb")) + ").", "",
-             "| object | IoU static | IoU static (probe) | IoU gripper | IoU gripper (probe) | FP static | FP gripper |",
+             "| object | IoU static | IoU static (probe) | IoU gripper | IoU gripper (probe) | "
+             "FP static | FP gripper |",
              "|---|---|---|---|---|---|---|"]
     ev = report["validation"]
     fmt = lambda x: "-" if x is None else f"{x:.2f}"  # noqa: E731
@@ -391,7 +393,8 @@ def main(argv=None) -> dict:
     from segmenters.tools.renders import RenderSet, load_renders
 
     check_objects_covered()
-    renders = RenderSet.concat([load_renders([s], args.states, args.seed, randomize=args.randomize) for s in args.scenes])
+    renders = RenderSet.concat([load_renders([s], args.states, args.seed, randomize=args.randomize)
+                                for s in args.scenes])
     val = RenderSet.concat([load_renders([s], args.val_states, args.seed + VAL_SEED_OFFSET) for s in args.scenes])
     from sim.scene_spec import HELD_OUT_SCENES
 

@@ -35,8 +35,9 @@ from segmenters.hsv import DEFAULT_PARAMS, HSVParams, HSVSegmenter, _rule, apply
 from segmenters.metrics import MIN_GT_PIXELS, score_masks
 from sim.tasks import OBJECTS
 from sim.parts import PART_IDS as SIM_PART_IDS
+from sim.defaults import TRAINING_SCENES
 
-TRAIN_SCENES = ("A", "B", "C")
+TRAIN_SCENES = TRAINING_SCENES
 _PART_NAMES = {v: k for k, v in SIM_PART_IDS.items()}
 
 
@@ -60,7 +61,7 @@ def fit_report(seg: HSVSegmenter, renders, objects=OBJECTS, stats: bool = False)
             gt = renders.seg(view) == SIM_PART_IDS[obj]
             pred = seg.segment_batch(renders.rgb(view), view, q)
             s, _ = score_masks(pred, gt)
-            fmt = lambda v: "-" if v is None else f"{v:.3f}"
+            fmt = lambda v: "-" if v is None else f"{v:.3f}"  # noqa: E731
             lines.append(f"| {obj} | {view} | {s.scored} | {fmt(s.iou)} | {fmt(s.dice)} | {s.absent} | "
                          f"{fmt(s.false_positive_rate)} |")
             if s.iou is not None:
@@ -131,7 +132,7 @@ def frame_score(pred: np.ndarray, gt: np.ndarray) -> float:
 
 def _candidates(gt: np.ndarray, rule: dict, context_hsv) -> dict[str, list]:
     """Candidate values per searchable key, from the ground truth's extents and blob shapes."""
-    r3 = lambda v: round(float(v), 3)
+    r3 = lambda v: round(float(v), 3)  # noqa: E731
     present = gt[gt.sum(axis=(1, 2)) >= MIN_GT_PIXELS]
     out: dict[str, list] = {k: [rule.get(k)] for k in SEARCH_KEYS}
     if not len(present):
@@ -150,8 +151,8 @@ def _candidates(gt: np.ndarray, rule: dict, context_hsv) -> dict[str, list]:
         digits = 5 if key == "area" else 2
         # lows round down and highs up, so that a bound at a percentile keeps the blobs at it
         # (a rounded-down 99th percentile once dropped every switch of scene A)
-        down = lambda v: round(float(np.floor(v * 10 ** digits)) / 10 ** digits, digits)
-        up = lambda v: round(float(np.ceil(v * 10 ** digits - 1e-9)) / 10 ** digits, digits)
+        down = lambda v: round(float(np.floor(v * 10 ** digits)) / 10 ** digits, digits)  # noqa: E731
+        up = lambda v: round(float(np.ceil(v * 10 ** digits - 1e-9)) / 10 ** digits, digits)  # noqa: E731
         los = [0.0, down(p[0] * 0.8), down(p[1]), down(p[2])]
         his = [up(p[5] * 1.25), up(p[4]), up(p[3])]
         out[key] += [None] + [[a, b] for a in los for b in his if a <= b]

@@ -28,6 +28,7 @@ import numpy as np
 
 from segmenters.hsv import WHITE_BALANCES
 from segmenters.tools.randomize_select import TITLE, score_table, set_scores, validation_sets
+from sim.defaults import DEFAULT_DATA
 
 MEDIANS = (0, 3, 5)
 BEGIN, END = "<!-- segmenters.tools.hsv_robust: begin -->", "<!-- segmenters.tools.hsv_robust: end -->"
@@ -76,7 +77,7 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--base", default="segmenters/hsv_params.json", help="the thresholds kept (default: the shipped)")
     ap.add_argument("--val-randomize", default="all", help="the randomisation of the randomized set (default all)")
     ap.add_argument("--val-seed", type=int, default=101, help="its seed (default 101, as randomize_select's)")
-    ap.add_argument("--data", default="data/calvin_like", help="the data set of the demos set")
+    ap.add_argument("--data", default=DEFAULT_DATA, help="the data set of the demos set")
     ap.add_argument("--write", default="", help="write the chosen params file here")
     ap.add_argument("--out", default="results/randomization.md")
     return ap

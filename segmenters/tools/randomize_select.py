@@ -2,7 +2,8 @@
 
     python -m segmenters.tools.randomize_select --segmenter fastsam \\
         --candidates "demo_share=0;demo_share=0.5;demo_share=0.5,randomize=photometric;demo_share=0.5,randomize=all"
-    python -m segmenters.tools.randomize_select --segmenter grounded --candidates "randomize=none;randomize=scene;randomize=all"
+    python -m segmenters.tools.randomize_select --segmenter grounded \
+--candidates "randomize=none;randomize=scene;randomize=all"
 
 Each candidate recipe (``;``-separated; each a ``,``-separated list of the trainer's options:
 ``randomize`` = a sim/randomizations name, and for fastsam ``demo_share``) is trained on
@@ -37,6 +38,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from sim.defaults import DEFAULT_DATA
 
 SEGMENTERS = ("fastsam", "grounded")
 RECIPES = {  # the shipped weights' recipes (segmenters/weights/*.json), options a candidate may change
@@ -149,7 +151,8 @@ def markdown(kind: str, rows: list[dict], chosen: str | None, command: str, args
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m segmenters.tools.randomize_select", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m segmenters.tools.randomize_select",
+                                 description=__doc__.splitlines()[0])
     ap.add_argument("--segmenter", required=True, help=f"one of: {', '.join(SEGMENTERS)}")
     ap.add_argument("--candidates", required=True, help="recipes, ';'-separated, e.g. 'randomize=none;randomize=all'")
     ap.add_argument("--train-scenes", default="A,B")
@@ -157,10 +160,11 @@ def main(argv=None) -> int:
     ap.add_argument("--hours", type=float, default=0.25, help="training budget per candidate (default 0.25)")
     ap.add_argument("--n", type=int, default=40, help="states per scoring set (default 40)")
     ap.add_argument("--val-randomize", default="all", help="the randomisation of the randomized set (default all)")
-    ap.add_argument("--val-seed", type=int, default=101, help="its seed (training renders use 2 and 3, +1000 for validation)")
+    ap.add_argument("--val-seed", type=int, default=101,
+                    help="its seed (training renders use 2 and 3, +1000 for validation)")
     ap.add_argument("--trainer-args", default="", help="more trainer options after the shipped recipe's (they win), "
                     "e.g. '--states 100 --epochs 5'")
-    ap.add_argument("--data", default="data/calvin_like")
+    ap.add_argument("--data", default=DEFAULT_DATA)
     ap.add_argument("--runs", default="runs/randomize_select")
     ap.add_argument("--out", default="results/randomization.md")
     ap.add_argument("--ship", metavar="NAME", help="then train the best recipe that randomises on A, B, C "

@@ -188,7 +188,7 @@ def _first_step(world, task: str, rng) -> tuple[np.ndarray, np.ndarray, str]:
     from sim.start_states import random_scene_obs
 
     spec = world.scene
-    on_table = lambda obs, c: abs(obs[S.block_slice(c)][2] - _block_on(spec, c, TABLE_TOP_Z)) < 1e-3
+    on_table = lambda obs, c: abs(obs[S.block_slice(c)][2] - _block_on(spec, c, TABLE_TOP_Z)) < 1e-3  # noqa: E731
     for _ in range(1000):
         scene_obs = random_scene_obs(spec, rng)
         table = [c for c in BLOCK_COLORS if on_table(scene_obs, c)]
@@ -335,7 +335,7 @@ def load_demo_states(data_root: str | Path, scenes: Iterable[str], n: int, seed:
             data_id.update(m.read_bytes())
     sets = []
     for scene in scenes:
-        make = lambda scene=scene: demo_states(root, scene, n, seed, part, rand)
+        make = lambda scene=scene: demo_states(root, scene, n, seed, part, rand)  # noqa: E731
         request = (scene, n, seed, data_id.hexdigest()[:16]) + (() if part is None else (part,))
         if rand is not None:
             request += (json.dumps(rand.identity(), sort_keys=True),)
@@ -390,7 +390,7 @@ def load_renders(scenes: Iterable[str], n: int, seed: int, cache: bool = True, s
     rand = load_randomization(randomize)
     sets = []
     for scene in scenes:
-        make = lambda scene=scene: make_renders(scene, n, seed, shift, rand)
+        make = lambda scene=scene: make_renders(scene, n, seed, shift, rand)  # noqa: E731
         request = (scene, n, seed) if shift.clean else (scene, n, seed, json.dumps(shift.identity(), sort_keys=True))
         if rand is not None:
             request += ("random", json.dumps(rand.identity(), sort_keys=True))
@@ -405,7 +405,7 @@ def load_first_steps(scenes: Iterable[str], tasks: Iterable[str], n: int, seed: 
     for task in tasks:
         sets = []
         for scene in scenes:
-            make = lambda scene=scene, task=task: first_step_states(scene, task, n, seed)
+            make = lambda scene=scene, task=task: first_step_states(scene, task, n, seed)  # noqa: E731
             sets.append(_cached("first-steps", (scene, task, n, seed), make) if cache else make())
         out[task] = RenderSet.concat(sets)
     return out

@@ -34,7 +34,8 @@ PROBE_STEP = 0.005  # m between probe rays
 FAR = np.array([0.0, 0.0, -5.0])
 SHELF_YAW = 0.1  # rad: how far a block on the shelf turns from square
 DOOR_AT_END = 0.5  # how often a random start has the sliding door at one of its ends
-HAND_HALF_LENGTH = 0.11  # m: half the Panda hand's length along its fingers' closing axis, with a little room  # where blocks wait while the table is probed
+HAND_HALF_LENGTH = 0.11  # m: half the Panda hand's length along its fingers' closing axis, with a little room
+# where blocks wait while the table is probed
 
 
 @dataclass(eq=False)
@@ -67,7 +68,8 @@ class CalvinGeometry:
         e = world.e
         self.p, self.cid, self.table = e.p, e.cid, e.scene.fixed_objects[0].uid
         p, cid, t = self.p, self.cid, self.table
-        self.links = {p.getJointInfo(t, j, physicsClientId=cid)[12].decode(): j for j in range(p.getNumJoints(t, physicsClientId=cid))}
+        self.links = {p.getJointInfo(t, j, physicsClientId=cid)[12].decode(): j
+                      for j in range(p.getNumJoints(t, physicsClientId=cid))}
         self.links["base_link"] = -1
         self.limits, self.axes = {}, {}
         for key, joint in JOINTS.items():
@@ -325,7 +327,7 @@ class HandProxy:
                                                   physicsClientId=cid)
 
     def clear(self, pos, yaw: float, others: list[int], *, open_: bool = True, margin: float = 0.0) -> bool:
-        """Whether the hand at TCP ``pos`` and ``yaw`` (pointing down) keeps ``margin`` from every body in ``others``."""
+        """Whether the hand at TCP ``pos`` and ``yaw`` (pointing down) keeps ``margin`` from every body in ``others``."""  # noqa: E501
         p, body = self.p, self.bodies["open" if open_ else "closed"]
         # the hand frame: u along the fingers' closing axis (-sin yaw, cos yaw), z up
         orn = p.getQuaternionFromEuler([0.0, 0.0, yaw + np.pi / 2])
@@ -363,7 +365,8 @@ class CalvinWorld:
         self.geometry = CalvinGeometry(self)
         self._hand = HandProxy(self.p, self.cid)
 
-    def hand_clear(self, pos, yaw: float, *, open_: bool = True, ignore: tuple[str, ...] = (), margin: float = 0.0) -> bool:
+    def hand_clear(self, pos, yaw: float, *, open_: bool = True, ignore: tuple[str, ...] = (),
+                   margin: float = 0.0) -> bool:
         """Whether the hand at ``pos``/``yaw`` keeps clear of the table and every block not in ``ignore``."""
         others = [self._table] + [uid for c, uid in self._block_uid.items() if c not in ignore]
         return self._hand.clear(pos, yaw, others, open_=open_, margin=margin)

@@ -10,7 +10,8 @@ from __future__ import annotations
 import numpy as np
 
 from sim import state as S
-from sim.desk import CABINET_Y, DRAWER_HANDLE_Y, SHELF_TOP_Z, SHELF_Y, SLIDER_HANDLE, SWITCH_AXIS, SWITCH_KNOB, SWITCH_ROD, TABLE_TOP_Z
+from sim.desk import (CABINET_Y, DRAWER_HANDLE_Y, SHELF_TOP_Z, SHELF_Y, SLIDER_HANDLE, SWITCH_AXIS, SWITCH_KNOB,
+                      SWITCH_ROD, TABLE_TOP_Z)
 from sim.scene_spec import COLORS
 
 HAND_HALF_ALONG = 0.105  # half the hand's length along the finger axis
@@ -26,7 +27,8 @@ Box = tuple[tuple[float, float], tuple[float, float], tuple[float, float]]
 def desk_boxes(world, scene_obs: np.ndarray) -> list[Box]:
     """Bounding boxes of the desk parts the hand could hit, at the joint values in ``scene_obs``."""
     sc = world.scene
-    q_slider, q_drawer, q_button, q_switch = scene_obs[S.SLIDER], scene_obs[S.DRAWER], scene_obs[S.BUTTON], scene_obs[S.SWITCH]
+    q_slider, q_drawer, q_button, q_switch = (scene_obs[S.SLIDER], scene_obs[S.DRAWER], scene_obs[S.BUTTON],
+                                              scene_obs[S.SWITCH])
     door_x = sc.slider_x + 0.17 - q_slider
     handle_x = sc.slider_x + SLIDER_HANDLE[0] - q_slider
     knob = np.array([sc.switch_x, *SWITCH_KNOB]) + q_switch * np.array(SWITCH_AXIS)

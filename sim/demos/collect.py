@@ -24,11 +24,12 @@ from pathlib import Path
 import numpy as np
 
 from sim.tasks import TASKS
+from sim.defaults import TRAINING_SCENES
 
 ENVS = ("calvin-like", "calvin")
 PRESETS = {
     # what the main job builds: about 15 minutes on a 2-core machine
-    "default": dict(train_scenes=("A", "B", "C"), val_scenes=("D",), per_task=2, val_per_task=10, extra_tasks=1,
+    "default": dict(train_scenes=TRAINING_SCENES, val_scenes=("D",), per_task=2, val_per_task=10, extra_tasks=1,
                     tasks=TASKS),
     # for tests: a few tasks, one recording each
     "tiny": dict(train_scenes=("A",), val_scenes=("D",), per_task=1, val_per_task=1, extra_tasks=0,
@@ -54,7 +55,8 @@ class Settings:
 
     def as_dict(self) -> dict:
         d = asdict(self)
-        d["train_scenes"], d["val_scenes"], d["tasks"] = list(self.train_scenes), list(self.val_scenes), list(self.tasks)
+        d["train_scenes"], d["val_scenes"], d["tasks"] = (list(self.train_scenes), list(self.val_scenes),
+                                                          list(self.tasks))
         if d["env"] == "calvin-like":  # the look-alike's data sets keep the identity they had before calvin_env came
             del d["env"]
         if not d["segmentation"]:  # and every data set the one it had before --segmentation came
@@ -145,7 +147,8 @@ def command_for(out, settings: Settings, workers: int) -> str:
              f"--val-scenes {','.join(settings.val_scenes)}", f"--tasks {','.join(settings.tasks)}",
              f"--per-task {settings.per_task}", f"--val-per-task {settings.val_per_task}",
              f"--extra-tasks {settings.extra_tasks}", f"--seed {settings.seed}", f"--env {settings.env}",
-             f"--instructions {settings.instructions}", f"--workers {workers}"] + (["--depth"] if settings.depth else []) \
+             f"--instructions {settings.instructions}",
+             f"--workers {workers}"] + (["--depth"] if settings.depth else []) \
         + (["--segmentation"] if settings.segmentation else [])
     return "python -m sim.demos.collect " + " ".join(flags)
 
@@ -336,7 +339,8 @@ def collect(out: Path, settings: Settings, workers: int, instructions: dict[str,
 
     fingerprint = settings.as_dict()
     lent = _lent(settings, reuse) if reuse is not None else None  # checked before anything is written
-    if out.exists() and any(out.iterdir()) and not any((out / s / "manifest.json").is_file() for s in ("training", "validation")):
+    if out.exists() and any(out.iterdir()) and not any((out / s / "manifest.json").is_file()
+                                                        for s in ("training", "validation")):
         raise ValueError(f"{out} holds something other than a data set; refusing to write there (choose another --out)")
     writers = {}
     for split in ("training", "validation"):
@@ -411,9 +415,11 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--segmentation", action="store_true", help="also store each frame's ground-truth part ids "
                     "(seg_static, seg_gripper): the oracle's mask index reads them instead of rendering every frame "
                     "again (CALVIN's own data has none; extra keys in CALVIN's layout, which its readers skip)")
-    ap.add_argument("--env", default="calvin-like", help="calvin-like (our look-alike, default) or calvin (calvin_env's "
+    ap.add_argument("--env", default="calvin-like",
+                    help="calvin-like (our look-alike, default) or calvin (calvin_env's "
                     "own scenes A-D, optional: see sim.calvin; CALVIN's camera sizes and scene names)")
-    ap.add_argument("--instructions", help="train instruction set (JSON task -> phrasings; default: lang/data/train.json)")
+    ap.add_argument("--instructions",
+                    help="train instruction set (JSON task -> phrasings; default: lang/data/train.json)")
     ap.add_argument("--no-embed", action="store_true", help="do not compute language/emb")
     ap.add_argument("--reuse", help="a data set made with the same settings but --per-task / --val-per-task: the "
                     "recordings it holds are linked in, not recorded again (the result equals a build from scratch)")
@@ -487,8 +493,9 @@ def _write_summary(out: Path, summary: dict, workers: int, command: str) -> None
         frames += int(man["next_frame"])
         windows += sum(len(r["windows"]) for r in man["recordings"])
     size = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
-    atomic_write_text(path, json.dumps({"command": command.strip(), "workers": workers, "frames": frames, "windows": windows,
-                                        "bytes": size, "seconds": old["seconds"] + summary["seconds"]}, indent=1) + "\n")
+    atomic_write_text(path, json.dumps({"command": command.strip(), "workers": workers, "frames": frames,
+                                        "windows": windows, "bytes": size,
+                                        "seconds": old["seconds"] + summary["seconds"]}, indent=1) + "\n")
 
 
 def build(out: str | os.PathLike, settings: Settings, *, workers: int = 1, embed: bool = True, executor: str = "local",
@@ -513,7 +520,8 @@ def default_settings(preset: str = "default") -> Settings:
         raise ValueError(f"unknown preset {preset!r}; choose one of: {', '.join(PRESETS)}")
     path = default_instructions_path()
     if path is None:
-        raise ValueError("no instruction set found (lang/data/train.json); run python -m sim.demos.collect --instructions PATH")
+        raise ValueError("no instruction set found (lang/data/train.json); "
+                         "run python -m sim.demos.collect --instructions PATH")
     return Settings(seed=0, instructions=str(path), **PRESETS[preset])
 
 

@@ -110,11 +110,13 @@ def summarise(rows: list[dict], scenes: list[str]) -> dict:
 def report(s: dict, command: str, dataset: Path | None, seconds: float, timed: Path | None = None,
            env: str = "calvin-like", figure_name: str = "experts_replay.png") -> str:
     scenes = s["scenes"]
-    title = "# Scripted experts" if env == "calvin-like" else "# Scripted experts in calvin_env (CALVIN's own simulator)"
+    title = ("# Scripted experts" if env == "calvin-like"
+             else "# Scripted experts in calvin_env (CALVIN's own simulator)")
     judge = "our oracle (sim.oracle)" if env == "calvin-like" else "CALVIN's own task oracle (calvin_env's Tasks)"
     goal = GOALS[env]
     lines = [title, "", f"Command: `{command}`", "", f"Judge: {judge}.", "",
-             "Each cell: successes / attempts of the task's expert (attempted as the focus of a recording or as a lead-in "
+             "Each cell: successes / attempts of the task's expert "
+             "(attempted as the focus of a recording or as a lead-in "
              "to one, e.g. a lift before a place), over seeded random start states. Goal: at least "
              f"{goal:.0%} in every cell. Lengths are the annotated windows' frames (median / max).", "",
              "| task | " + " | ".join(scenes) + " | length (median / max) |", "|---|" + "---|" * len(scenes) + "---|"]
@@ -157,7 +159,8 @@ def report(s: dict, command: str, dataset: Path | None, seconds: float, timed: P
         summ = dataset / "summary.json"
         if summ.is_file():
             d = json.loads(summ.read_text())
-            lines += ["## The default data set", "", f"`{d['command']}`: {d['frames']} frames, {d['windows']} annotated windows, "
+            lines += ["## The default data set", "",
+                      f"`{d['command']}`: {d['frames']} frames, {d['windows']} annotated windows, "
                       f"{d['bytes'] / 1e9:.2f} GB on disk, generated in {d['seconds'] / 60:.1f} minutes "
                       f"with {d['workers']} workers on this machine.", ""]
     if timed is not None:
@@ -261,8 +264,8 @@ def as_json(s: dict, command: str, dataset: Path | None, seconds: float, timed: 
     lengths = {}
     for (task, scene), ls in sorted(s["lengths"].items()):
         lengths.setdefault(task, {})[scene] = {"n": len(ls), "median": float(np.median(ls)), "max": int(max(ls))}
-    out = {"command": command, "env": env, "scenes": list(s["scenes"]), "goal_success": GOALS[env], "goal_replay": GOAL_REPLAY,
-           "cells": cells, "window_lengths": lengths,
+    out = {"command": command, "env": env, "scenes": list(s["scenes"]), "goal_success": GOALS[env],
+           "goal_replay": GOAL_REPLAY, "cells": cells, "window_lengths": lengths,
            "replay": {t: {"relative": v[0], "absolute": v[1], "windows": v[2]} for t, v in sorted(s["replay"].items())},
            "dead_ends": [{"task": t, "scene": sc, "recordings": n} for (t, sc), n in sorted(s["dead_ends"].items())],
            "recording_seconds": seconds}
@@ -284,7 +287,8 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
     ap.add_argument("--work", help="folder for the resumable JSONL of results (default runs/expert_report[_calvin])")
-    ap.add_argument("--out", help="the report (default results/experts.md; with --env calvin results/calvin_experts.md)")
+    ap.add_argument("--out",
+                    help="the report (default results/experts.md; with --env calvin results/calvin_experts.md)")
     ap.add_argument("--dataset", help="a data set made by sim.demos.collect, to report its size and generation time")
     ap.add_argument("--timed", help="summary.json of a build of the default preset timed on a quiet machine")
     args = ap.parse_args(argv)
@@ -295,7 +299,8 @@ def main(argv=None) -> int:
         except (OSError, ValueError) as e:
             ap.error(f"--timed {args.timed!r}: not a readable summary.json of sim.demos.collect ({e})")
         if missing:
-            ap.error(f"--timed {args.timed!r}: a summary.json of sim.demos.collect has {', '.join(missing)}; this one has not")
+            ap.error(f"--timed {args.timed!r}: a summary.json of sim.demos.collect has {', '.join(missing)}; "
+                     "this one has not")
     if args.env not in ENVS:
         ap.error(f"--env {args.env!r}: choose one of {', '.join(ENVS)}")
     scenes = [s.strip() for s in args.scenes.split(",") if s.strip()]

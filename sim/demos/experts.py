@@ -274,7 +274,8 @@ def plan_stack(world, rng) -> list[Waypoint] | None:
         yaw_now = float(world.robot_obs()[5])
         # preferably aligned with the base (the finger axis across its short side), else across it
         aligned = _nearest([float((base_yaw + k * np.pi + np.pi) % (2 * np.pi) - np.pi) for k in (0, 1)], yaw_now)
-        across = _nearest([float((base_yaw + np.pi / 2 + k * np.pi + np.pi) % (2 * np.pi) - np.pi) for k in (0, 1)], yaw_now)
+        across = _nearest([float((base_yaw + np.pi / 2 + k * np.pi + np.pi) % (2 * np.pi) - np.pi) for k in (0, 1)],
+                          yaw_now)
         for g in aligned + across:
             if hand_clear(world, pos[0], pos[1], top, g, ignore=(color, str(base))):
                 return _release(world, rng, color, np.array([pos[0], pos[1], top]), g)

@@ -22,6 +22,7 @@ from sim import state as S
 from sim.start_states import random_scene_obs
 from sim.tasks import TASKS
 from sim.world import DeskWorld, PhysicsBlowUp
+from sim.defaults import BLOCK_COLORS
 
 HOLDING_TASKS = ("place_in_slider", "place_in_drawer", "stack_block")
 MAX_TASK_STEPS = 320
@@ -175,7 +176,7 @@ def _start_ok(focus: str, world: DeskWorld, rng: np.random.Generator) -> bool:
     if not planner_of(world).start_ok(focus, world, state):
         return False
     if focus in ("stack_block", "unstack_block"):  # a block to lift and another on the table to stack on
-        on_table = [c for c in ("red", "blue", "pink") if state.contacts[c] == {"table"}]
+        on_table = [c for c in BLOCK_COLORS if state.contacts[c] == {"table"}]
         return len(on_table) >= 2 and any(_feasible(f"lift_{c}_block_table", world, rng) for c in on_table)
     return bool(planner_of(world).lead_in_lifts(focus, _feasible_lifts(world, rng), world))
 

@@ -18,7 +18,7 @@ class ReachChecker:
         self.upper = np.array([i[9] for i in info])
 
     def reachable(self, pos, yaw: float, start_joints=None, tol: float = 0.004, iterations: int = 8) -> bool:
-        """True if IK (from ``start_joints``, default neutral) reaches ``pos`` within ``tol`` inside the joint limits."""
+        """True if IK (from ``start_joints``, default neutral) reaches ``pos`` within ``tol`` inside the joint limits."""  # noqa: E501
         p, uid = self.p, self.uid
         q = NEUTRAL_JOINTS if start_joints is None else np.asarray(start_joints)
         for j in range(7):
@@ -29,7 +29,8 @@ class ReachChecker:
         ranges = (self.upper - self.lower).tolist() + [0.0, 0.0, 0.0, 0.04, 0.04]
         for _ in range(iterations):
             sol = p.calculateInverseKinematics(uid, TCP_LINK, list(pos), quat, lowerLimits=lower, upperLimits=upper,
-                                               jointRanges=ranges, restPoses=NEUTRAL_JOINTS.tolist() + [0, 0, 0, 0.04, 0.04],
+                                               jointRanges=ranges,
+                                               restPoses=NEUTRAL_JOINTS.tolist() + [0, 0, 0, 0.04, 0.04],
                                                maxNumIterations=50, residualThreshold=1e-5)
             sol = np.clip(np.array(sol[:7]), self.lower, self.upper)
             for j in range(7):

@@ -39,7 +39,8 @@ def replay_actions(world: DeskWorld, task: str, robot_obs: np.ndarray, scene_obs
     return False, None
 
 
-def replay_window(world: DeskWorld, split: CalvinSplit, window, mode: str = "relative", slack: int = 30) -> tuple[bool, int | None]:
+def replay_window(world: DeskWorld, split: CalvinSplit, window, mode: str = "relative",
+                  slack: int = 30) -> tuple[bool, int | None]:
     """Replay an annotated window of a data-set split with its stored actions."""
     key = ACTION_KEYS.get(mode)
     if key is None:

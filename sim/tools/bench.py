@@ -63,7 +63,8 @@ def measure(steps: int, seed: int, scene: str = "D") -> dict[str, tuple[float, f
     out["render_static"] = _time(lambda i: w.render_static(), steps)
     out["render_static_direct"] = _time(lambda i: w.render_static(composite=False), max(steps // 4, 10))
     out["render_gripper"] = _time(lambda i: w.render_gripper(), steps)
-    out["physics_and_renders"] = _time(lambda i: (reset_every(i), w.step(acts[i]), w.render_static(), w.render_gripper()), steps)
+    out["physics_and_renders"] = _time(lambda i: (reset_every(i), w.step(acts[i]), w.render_static(),
+                                                  w.render_gripper()), steps)
     out["env_step"] = _time(lambda i: (reset_every(i), env.step(acts[i])), steps)
     env.close()
     return out
@@ -148,7 +149,8 @@ def report(parts: dict[str, float], parallel: dict[int, float], command: str, ca
                   f"machine type, so about {sps / CALVIN_ENV_STEPS_PER_S:.1f}x")
     lines += [
         "",
-        f"Control steps per second with both cameras, one process: **{sps:.1f}** wall-clock ({sps_cpu:.1f} by CPU time) "
+        f"Control steps per second with both cameras, one process: **{sps:.1f}** wall-clock "
+        f"({sps_cpu:.1f} by CPU time) "
         f"(goal: at least {GOAL_STEPS_PER_S:.0f}; {versus}). The composite static render is {ratio:.1f}x faster than a "
         "direct render of the same image (both measured in this run).",
     ]
@@ -182,7 +184,8 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--calvin yes: {why}")
     parts = measure(args.steps, args.seed)
     calvin = measure_calvin(args.steps, args.seed) if args.calvin != "no" and why is None else None
-    parallel = {n: parallel_steps_per_s(n, args.steps, args.seed) for n in sorted({1, args.processes}) if args.processes}
+    parallel = {n: parallel_steps_per_s(n, args.steps, args.seed) for n in sorted({1, args.processes})
+                if args.processes}
     text = report(parts, parallel, command.strip(), calvin)
     print(text)
     if args.out:
@@ -200,12 +203,15 @@ def main(argv: list[str] | None = None) -> int:
         ours, theirs = 1.0 / parts["env_step"][0], 1.0 / calvin["calvin_wrapper_step"][0]
         insert_between_markers(args.performance, "\n".join([
             "## The two simulators side by side", "",
-            f"Command: `{command.strip()}` (the whole table: {args.out or 'its output'}). One process, scene D, the same "
+            f"Command: `{command.strip()}` (the whole table: {args.out or 'its output'}). "
+            "One process, scene D, the same "
             "seeded random relative actions, both cameras, in one run:", "",
             "| simulator | control steps per second (env.step, wall) |", "|---|---|",
             f"| ours (sim.env: physics, composite static render, gripper render, oracle snapshot) | {ours:.1f} |",
-            f"| calvin_env (its PlayTableSimEnv.step through sim.calvin, with CALVIN's task oracle) | {theirs:.1f} |", "",
-            f"Ours is {ours / theirs:.1f}x faster here."]), "<!-- sim.tools.bench: begin -->", "<!-- sim.tools.bench: end -->")
+            "| calvin_env (its PlayTableSimEnv.step through sim.calvin, with CALVIN's task oracle) | "
+            f"{theirs:.1f} |", "",
+            f"Ours is {ours / theirs:.1f}x faster here."]),
+            "<!-- sim.tools.bench: begin -->", "<!-- sim.tools.bench: end -->")
     return 0
 
 

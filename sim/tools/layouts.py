@@ -24,9 +24,10 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from sim.defaults import BLOCK_COLORS
 
 SIZES = ("small", "middle", "big")
-COLORS = ("red", "blue", "pink")
+COLORS = BLOCK_COLORS
 TABLE_X = (-0.22, 0.32)  # where A-D's reset boxes lie
 BOX_WIDTH = (0.32, 0.42)
 BUTTON_CLEARANCE = 0.12

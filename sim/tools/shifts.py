@@ -3,7 +3,8 @@
     python -m sim.tools.shifts [--scene D] [--shifts all] [--out results/shifts]
     python -m sim.tools.shifts --randomizations all --scene A     # training renders' domain randomisation
 
-One state of the scene (a seeded random reset, the robot at its neutral pose), rendered clean and under each shift at severities 1 and 2, both views: ``<out>/<shift>.png``
+One state of the scene (a seeded random reset, the robot at its neutral pose), rendered clean and \
+under each shift at severities 1 and 2, both views: ``<out>/<shift>.png``
 per shift and ``<out>/all.png`` with every shift's severity 2 side by side. ``--randomizations``
 draws instead eight random draws of each named domain randomisation (sim/randomizations, for
 training renders) in a training scene: ``<out>/randomization_<name>.png``.

@@ -1,0 +1,57 @@
+"""Every report an experiment file makes is rewritten from the kept runs and must equal the committed one.
+
+Reads committed files only (results/experiments/*.toml, results/runs/..., the reports): no data set, no
+simulator, so it is fast. A report that differs was edited by hand or made from runs that were not kept;
+remake it with ``python -m policy.experiment report FILE`` from kept runs.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+FILES = sorted((ROOT / "results" / "experiments").glob("*.toml"))
+
+
+def test_there_are_experiment_files():
+    assert FILES, "results/experiments/ holds no experiment file"
+
+
+@pytest.mark.parametrize("path", FILES, ids=[p.stem for p in FILES])
+def test_committed_reports_follow_from_the_kept_runs(path, tmp_path, monkeypatch):
+    from policy import experiment as ex
+
+    monkeypatch.chdir(ROOT)  # the file's paths are the repository's
+    exp = ex.load(path.relative_to(ROOT))
+    written = ex.write_reports(exp, root=tmp_path)
+    outs = {w.relative_to(tmp_path) for w in written}
+    assert {r.out for r in exp.reports} <= outs, "a report has no kept run"
+    for rep in exp.reports:
+        if rep.options.get("readme"):  # the README block it writes is the one committed
+            marker = ex.readme_marker(rep)
+            readme = rep.options["readme"]
+            assert _block(tmp_path / readme, marker) == _block(ROOT / readme, marker), (
+                f"the block {marker!r} of {readme} does not follow from the kept runs of {path.name}")
+    for rel in sorted(outs):
+        committed, fresh = ROOT / rel, tmp_path / rel
+        assert committed.is_file(), f"{rel} is not committed"
+        assert fresh.read_text() == committed.read_text(), (
+            f"{rel} does not follow from the kept runs of {path.name}; remake it with "
+            f"python -m policy.experiment report {path.relative_to(ROOT)}")
+
+
+def _block(path: Path, marker: str) -> str:
+    text = path.read_text()
+    begin, end = f"<!-- {marker}: begin -->", f"<!-- {marker}: end -->"
+    assert begin in text and end in text, f"{path} has no block {marker!r}"
+    return text[text.index(begin):text.index(end)]
+
+
+def test_the_published_figures_in_the_results_index_are_the_report_tools():
+    """results/README.md quotes the paper's and CALVIN baselines' published figures from policy.tools.report."""
+    from policy.tools.report import published
+
+    block = _block(ROOT / "results" / "README.md", "policy.tools.report published")
+    assert block.split("-->", 1)[1].strip() == "\n".join(published(("tasks", "neutral", "chains"))).strip()
