@@ -5,6 +5,7 @@
     python -m policy.experiment status FILE                                             # done / planned
     python -m policy.experiment report FILE                                             # from kept runs only
     python -m policy.experiment keep FILE                                               # keep partial runs too
+    python -m policy.experiment restore FILE                                            # kept runs back to runs/
 
 A file (see results/experiments/README.md for the whole format)::
 
@@ -20,6 +21,11 @@ A file (see results/experiments/README.md for the whole format)::
     protocol = ["tasks", "neutral", "chains"]
     episodes = { tasks = 10, neutral = 1000, chains = 1000 }    # per protocol, or one number
     name = "{segmenter}-{protocol}"         # the run folder's name (default: the list fields' values)
+
+    [[run]]                                 # one run, named (its fields as a grid's, no lists)
+    name = "lcbc-neutral"
+    policy = "lcbc"
+    protocol = "neutral"
 
     [[report]]
     kind = "compare"                        # policy.tools.compare: runs side by side, paired tests
@@ -55,9 +61,9 @@ REPORTS: dict[str, str] = {
     "compare": "policy.tools.compare:experiment_report",
     "shift_runs": "policy.tools.shift_runs:experiment_report",
 }
-TOP_KEYS = ("title", "description", "runs", "defaults", "grid", "report")
+TOP_KEYS = ("title", "description", "runs", "defaults", "grid", "run", "report")
 GRID_KEYS = ("name", "episodes")
-REPORT_KEYS = {"compare": ("kind", "out", "subset", "runs", "labels", "readme"),
+REPORT_KEYS = {"compare": ("kind", "out", "subset", "runs", "labels", "readme", "choose"),
                "shift_runs": ("kind", "out", "runs", "segmenters", "tasks_shifts", "search", "seed", "neutral",
                               "tasks_per", "shifts", "layouts", "layout_segmenters", "versus", "protocols")}
 
@@ -162,6 +168,15 @@ def load(path: str | Path) -> Experiment:
             except ConfigError as e:
                 raise ExperimentError(str(e)) from None
             runs.append(Run(name, cfg.with_(out=str(Path(doc["runs"]) / name))))
+    for k, table in enumerate(doc.get("run", [])):  # one run each, named
+        where = f"{path} [[run]] {k + 1}"
+        if not isinstance(table.get("name"), str) or not table["name"]:
+            raise ExperimentError(f"{where}: a [[run]] needs a name (its folder under {doc['runs']})")
+        try:
+            cfg = EvalConfig.from_dict({**defaults, **{k2: v for k2, v in table.items() if k2 != "name"}}, where=where)
+        except ConfigError as e:
+            raise ExperimentError(str(e)) from None
+        runs.append(Run(table["name"], cfg.with_(out=str(Path(doc["runs"]) / table["name"]))))
     names = [r.name for r in runs]
     twice = sorted({n for n in names if names.count(n) > 1})
     if twice:
@@ -344,10 +359,11 @@ def main(argv=None) -> int:
     sub = ap.add_subparsers(dest="command", required=True)
     for name, text in (("run", "run what is missing"), ("status", "each run's episodes, done and planned"),
                        ("report", "write the reports from kept runs only"),
-                       ("keep", "keep every run's small files under results/, partial ones too")):
+                       ("keep", "keep every run's small files under results/, partial ones too"),
+                       ("restore", "put kept runs back under runs/ where their live folder is missing")):
         p = sub.add_parser(name, help=text)
         p.add_argument("file", help="an experiment file (results/experiments/*.toml)")
-        if name in ("run", "status", "keep"):
+        if name in ("run", "status", "keep", "restore"):
             p.add_argument("--only", action="append", help="run names or patterns (repeatable; default: every run)")
         if name == "run":
             p.add_argument("--workers", type=int, help="worker processes per run (default: EvalConfig's)")
@@ -369,6 +385,10 @@ def main(argv=None) -> int:
         if args.command == "keep":
             kept = [r.name for r in runs if keep(exp, r)]
             print(f"kept {len(kept)} runs under {exp.kept_dir}")
+            return 0
+        if args.command == "restore":
+            back = [r.name for r in runs if restore(exp, r)]
+            print(f"restored {len(back)} runs under {exp.runs_dir}")
             return 0
         if args.command == "status":
             for row in status_rows(exp, runs):

@@ -298,7 +298,7 @@ def report(runs: Path, beside, experts: Path, subset: dict[str, int], out: Path,
         else:
             text.append(f"No look-alike run of these segmenters under {', '.join(map(str, beside))} "
                         "holds the subset (e.g. "
-                        "results/jobs/search_seed1.sh hsv).\n")
+                        "python -m policy.experiment run results/experiments/segmenters_seed1.toml --only 'hsv-*').\n")
     body = "\n".join(text).rstrip() + "\n"
     out.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out, body)

@@ -466,9 +466,33 @@ def experiment_report(runs: list[tuple[str, Path]], out: Path, options: dict[str
                          "with counts >= 1")
     folders = [f"{labels[name]}={folder}" if name in labels else str(folder) for name, folder in runs]
     readme = options.get("readme")
-    write_report(folders, dict(subset), Path(out), made_by, Path(readme) if readme else None,
-                 marker=options.get("marker"))
+    report = write_report(folders, dict(subset), Path(out), made_by, Path(readme) if readme else None,
+                          marker=options.get("marker"))
+    if options.get("choose"):
+        from sim.cache import atomic_write_text
+
+        order = list(dict.fromkeys(labels.get(name, name) for name, _ in runs))
+        atomic_write_text(Path(out), Path(out).read_text() + choice(report["runs"], order, options["choose"]))
     return [Path(out), Path(out).with_suffix(".json")]
+
+
+def choice(summaries: list[dict], order: list[str], note: str = "") -> str:
+    """A report's choice among its rows, by a rule fixed before the runs: the most successes over every
+    protocol's episodes pooled; a tie goes to the row listed first (the simpler candidate)."""
+    won: dict[str, list[int]] = {}
+    for r in summaries:
+        w = won.setdefault(r["segmenter"], [0, 0])
+        w[0] += round(r["success_rate"] * r["episodes"]) if r["episodes"] else 0
+        w[1] += r["episodes"]
+    ranked = [k for k in order if k in won]
+    best = max(ranked, key=lambda k: (won[k][0], -ranked.index(k)))
+    lines = ["", "## The choice", "",
+             "Rule: the most successes over every protocol's episodes pooled; a tie goes to the simpler candidate "
+             "(listed first in the experiment file).", "",
+             "| candidate | successes / episodes (pooled) |", "|---|---|"]
+    lines += [f"| {k} | {won[k][0]} / {won[k][1]} |" for k in ranked]
+    lines += ["", f"Chosen: **{best}**" + (f", {note}" if isinstance(note, str) and note else "") + "."]
+    return "\n".join(lines) + "\n"
 
 
 def main(argv=None) -> int:
