@@ -5,7 +5,8 @@
     policy = make_policy("lcbc", weights="policy/weights/lcbc.pt", scene="D")   # the learned baseline
 
 ``make_policy`` returns a ``policy.base.Policy``; the protocols drive it without knowing which
-kind it is. ``POLICIES`` lists the kinds.
+kind it is. It builds the two built-in kinds from objects (an index, a segmenter) for the benchmarks;
+runs build every registered kind (``policy.policies``) through ``policy.runner.run_eval``.
 """
 
 from __future__ import annotations
@@ -13,12 +14,11 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-POLICIES = ("search", "lcbc")
-
-
 def check_policy(kind: str) -> str:
-    if kind not in POLICIES:
-        raise ValueError(f"unknown policy {kind!r}; choose one of: {', '.join(POLICIES)}")
+    """``kind`` if it is a registered policy (policy.policies), else a ValueError listing them."""
+    from policy.policies import get_policy_kind
+
+    get_policy_kind(kind)
     return kind
 
 

@@ -41,7 +41,7 @@ class RunConfig:
     search_live_scene: bool = False
     instructions: str = "test"
     shift: dict | None = None  # sim.shift_spec.Shift.identity() of the live cameras' shift; None: clean
-    policy: str = "search"  # policy.factory.POLICIES
+    policy: str = "search"  # a registered policy kind (policy.policies)
     policy_identity: dict | None = None  # lcbc: policy.lcbc.policy.weights_identity and the execution
     env: str = "calvin-like"  # policy.factory.ENVS
     data_identity: dict | None = None  # data_identity(): the searched and the start-state splits' content
