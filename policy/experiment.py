@@ -60,12 +60,15 @@ KEPT_FILES = ("config.json", "summary.json", "summary.md")
 REPORTS: dict[str, str] = {
     "compare": "policy.tools.compare:experiment_report",
     "shift_runs": "policy.tools.shift_runs:experiment_report",
+    "scaling": "policy.tools.scaling:experiment_report",
 }
 TOP_KEYS = ("title", "description", "runs", "defaults", "grid", "run", "report")
 GRID_KEYS = ("name", "episodes")
 REPORT_KEYS = {"compare": ("kind", "out", "subset", "runs", "labels", "readme", "choose"),
                "shift_runs": ("kind", "out", "runs", "segmenters", "tasks_shifts", "search", "seed", "neutral",
-                              "tasks_per", "shifts", "layouts", "layout_segmenters", "versus", "protocols")}
+                              "tasks_per", "shifts", "layouts", "layout_segmenters", "versus", "protocols"),
+               "scaling": ("kind", "out", "runs", "sizes", "segmenters", "presets", "lcbc", "tasks_per", "neutral",
+                           "seed", "protocols")}
 
 
 class ExperimentError(ValueError):

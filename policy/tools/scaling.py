@@ -169,19 +169,39 @@ def costs(k: int, seg: str, args) -> dict:
             "search_ms_p95": float(np.percentile(ms, 95)) if ms else None}
 
 
-def collect_results(args, sizes) -> dict:
+DATA_RECORD = "data.json"  # per size, beside its runs: the data set's build, windows and the measured costs
+
+
+def data_record(args, k: int) -> Path:
+    """Where size k's data record is kept: ``<runs>/x<k>/data.json`` (kept with the runs, so that a report
+    of kept runs needs neither the data set nor its mask indexes)."""
+    return Path(args.runs) / f"x{k}" / DATA_RECORD
+
+
+def collect_results(args, sizes, report_only: bool = False) -> dict:
+    """Per size: the runs' success, and the data set's build, windows and costs. The costs (index size, its
+    build time, the searches' wall times) are measured where the data set is here, unless ``report_only``
+    and a data record is kept: then the record is read (a report rebuilt from kept runs builds no index);
+    a size measured here is recorded."""
     from policy.run_config import data_build
     from policy.stats import wilson
     from policy.validate import read_fold
+    from sim.cache import atomic_write_text
 
     out: dict = {"sizes": {}}
     outcomes: dict[tuple[int, str, str], dict[int, bool]] = {}
     for k in sizes:
         data = data_folder(k, args.base)
-        if not (data / "training").is_dir():
+        record = data_record(args, k)
+        kept = json.loads(record.read_text()) if record.is_file() else None
+        if report_only and kept is not None:
+            entry = {"data": kept["data"], "build": kept["build"], "windows": kept["windows"], "runs": {}, "costs": {}}
+        elif (data / "training").is_dir():
+            kept = None
+            entry = {"data": str(data), "build": data_build(data) or "", "windows": windows_of(data), "runs": {},
+                     "costs": {}}
+        else:
             continue
-        build = data_build(data) or ""
-        entry = {"data": str(data), "build": build, "windows": windows_of(data), "runs": {}, "costs": {}}
         for _, who, protocol, cfg in jobs(args, [k]):
             rows = read_fold(Path(cfg.out))
             n, s = len(rows), sum(bool(r["success"]) for r in rows)
@@ -194,10 +214,17 @@ def collect_results(args, sizes) -> dict:
             if not ran:  # its runs build its index: a report of what has run builds none
                 entry["costs"][seg] = {"pending": f"no {seg} run of this size yet"}
                 continue
+            if kept is not None and seg in kept.get("costs", {}):
+                entry["costs"][seg] = kept["costs"][seg]
+                continue
             try:
                 entry["costs"][seg] = costs(k, seg, args)
             except (ValueError, FileNotFoundError) as e:
                 entry["costs"][seg] = {"error": str(e)}
+        if kept is None and any("index_disk_mb" in c for c in entry["costs"].values()):
+            record.parent.mkdir(parents=True, exist_ok=True)
+            atomic_write_text(record, json.dumps({x: entry[x] for x in ("data", "build", "windows", "costs")},
+                                                 indent=1) + "\n")
         out["sizes"][str(k)] = entry
     planned = {"tasks": args.tasks_per * (len(args.tasks.split(",")) if args.tasks else n_tasks()),
                "neutral": args.neutral}
@@ -431,7 +458,26 @@ def chart(res: dict, args, path: Path) -> None:
     plt.close(fig)
 
 
-def main(argv=None) -> int:
+def experiment_report(runs: list[tuple[str, Path]], out: Path, options: dict, made_by: str) -> list[Path]:
+    """An experiment file's ``scaling`` report (policy.experiment): the report of the kept runs under
+    ``<kept>/x<k>/`` (run name ``x<k>/<who>-<protocol>``) and their data records, written to ``out`` and
+    its JSON. ``options``: this tool's settings by their long names (sizes, segmenters, presets, lcbc,
+    tasks_per, neutral, seed, protocols). Returns the text files written."""
+    roots = {Path(f).parent.parent for _, f in runs}
+    if len(roots) != 1:
+        raise ValueError(f"{out}: a scaling report reads the runs of one folder, got {sorted(map(str, roots))}")
+    argv = []
+    for key, value in options.items():
+        if value is True:
+            argv.append(f"--{key.replace('_', '-')}")
+        elif value is not False:
+            argv += [f"--{key.replace('_', '-')}", ",".join(map(str, value)) if isinstance(value, list) else str(value)]
+    if main([*argv, "--runs", str(roots.pop()), "--out", str(out), "--report-only"], made_by=made_by) != 0:
+        raise ValueError(f"{out}: the scaling report could not be written (see above)")
+    return [Path(out), Path(out).with_suffix(".json")]
+
+
+def main(argv=None, made_by: str | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m policy.tools.scaling", description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", default="1,2,4", help="data-set sizes in multiples of the default (default 1,2,4)")
     ap.add_argument("--segmenters", default="hsv,oracle")
@@ -492,13 +538,14 @@ def main(argv=None) -> int:
                 run_eval(cfg)
             except ConfigError as e:
                 ap.error(str(e))
-    command = "python -m policy.tools.scaling " + shlex.join(sys.argv[1:] if argv is None else list(argv))
-    res = collect_results(args, sizes)
+    command = made_by or "python -m policy.tools.scaling " + shlex.join(sys.argv[1:] if argv is None else list(argv))
+    res = collect_results(args, sizes, report_only=args.report_only and not args.run)
     res.update(command=command, seed=args.seed, segmenters=args.segmenters, presets=args.presets)
     from sim.cache import atomic_write_text
 
     out = Path(args.out)
-    atomic_write_text(out, markdown(res, args, command.replace(" --run", " --report-only").replace(" --build", "")))
+    atomic_write_text(out, markdown(res, args, command if made_by else
+                                    command.replace(" --run", " --report-only").replace(" --build", "")))
     atomic_write_text(out.with_suffix(".json"), json.dumps(res, indent=1, default=str) + "\n")
     chart(res, args, out.with_suffix(".png"))
     print(f"wrote {out}")
