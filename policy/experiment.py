@@ -61,6 +61,7 @@ REPORTS: dict[str, str] = {
     "compare": "policy.tools.compare:experiment_report",
     "shift_runs": "policy.tools.shift_runs:experiment_report",
     "scaling": "policy.tools.scaling:experiment_report",
+    "calvin": "policy.tools.calvin_report:experiment_report",
 }
 TOP_KEYS = ("title", "description", "runs", "defaults", "grid", "run", "report")
 GRID_KEYS = ("name", "episodes")
@@ -68,7 +69,8 @@ REPORT_KEYS = {"compare": ("kind", "out", "subset", "runs", "labels", "readme", 
                "shift_runs": ("kind", "out", "runs", "segmenters", "tasks_shifts", "search", "seed", "neutral",
                               "tasks_per", "shifts", "layouts", "layout_segmenters", "versus", "protocols"),
                "scaling": ("kind", "out", "runs", "sizes", "segmenters", "presets", "lcbc", "tasks_per", "neutral",
-                           "seed", "protocols")}
+                           "seed", "protocols"),
+               "calvin": ("kind", "out", "runs", "beside", "experts", "subset")}
 
 
 class ExperimentError(ValueError):

@@ -29,7 +29,7 @@ from typing import Any
 
 from policy.stats import wilson
 from policy.tools.compare import chart, compare, load_run, paired_tests, pairs_table, parse_subset, table
-from sim.defaults import DEFAULT_DATA
+from sim.defaults import CALVIN_DATA, DEFAULT_DATA
 
 DEFAULT_SUBSET = "tasks=3,neutral=200,chains=100"  # issue 23's sizes: 3 per task, 200 neutral, 100 chains
 
@@ -232,14 +232,35 @@ def frames_of(data: Path) -> int | None:
     return n or None
 
 
+DATA_RECORD = "data.json"  # beside the calvin_env runs: what the report reads of the data sets when they are not here
+
+
+def data_facts(runs: Path) -> tuple[int | None, str | None]:
+    """(training frames of the calvin_env data set, the look-alike's data build) for the report: read off
+    the data sets where they are here (and recorded in ``<runs>/data.json``), else off that record, so
+    that the report of kept runs is the same on a machine without the data sets."""
+    record = Path(runs) / DATA_RECORD
+    kept = json.loads(record.read_text()) if record.is_file() else {}
+    frames = frames_of(Path(CALVIN_DATA)) or kept.get("calvin_training_frames")
+    build = current_build() or kept.get("look_alike_build")
+    if frames and build and kept != {"calvin_training_frames": frames, "look_alike_build": build}:
+        if Path(runs).is_dir():
+            from sim.cache import atomic_write_text
+
+            atomic_write_text(record, json.dumps({"calvin_training_frames": frames, "look_alike_build": build},
+                                                 indent=1) + "\n")
+    return frames, build
+
+
 def report(runs: Path, beside, experts: Path, subset: dict[str, int], out: Path, cmd: str,
            segmenters: Path = Path("results/calvin_segmenters")) -> dict[str, Any]:
     from sim.cache import atomic_write_text
 
     calvin = run_folders(runs, "calvin")
+    frames, build = data_facts(runs)
     beside = [beside] if isinstance(beside, (str, Path)) else list(beside)
     text = ["# The search policy in CALVIN's own simulator (calvin_env)", "",
-            f"Made by `{cmd}`. CALVIN's simulator (calvin_env, MIT licence; README \"CALVIN's own simulator\") "
+            f"Made by `{cmd}`. CALVIN's simulator (calvin_env, MIT licence; sim/README.md \"CALVIN's own simulator\") "
             "runs CALVIN's four scenes and judges with CALVIN's task oracle; the demonstrations searched are our "
             "scripted experts' recordings in calvin_env's A, B and C (`python -m sim.demos.collect --env calvin`), "
             "not CALVIN's teleoperated data (517 GB, not available here), so no figure here is comparable with "
@@ -250,7 +271,7 @@ def report(runs: Path, beside, experts: Path, subset: dict[str, int], out: Path,
         cfg = config(f)
         ran.setdefault(base(cfg["segmenter"]), []).append(cfg["protocol"])
     text += ["## Segmenters' masks in calvin_env (scenes A-C)", "",
-             *segmenters_section(segmenters, frames_of(Path("data/calvin_env")), ran)]
+             *segmenters_section(segmenters, frames, ran)]
     result: dict[str, Any] = {"command": cmd, "subset": subset, "calvin": [], "beside": [], "pairs": []}
     text += ["## The search policy in calvin_env's scene D (zero-shot)", ""]
     if not calvin:
@@ -274,7 +295,7 @@ def report(runs: Path, beside, experts: Path, subset: dict[str, int], out: Path,
         if pairs:
             text += ["Paired tests between calvin_env's runs (b - a; exact McNemar, Holm over each protocol's "
                      "pairs):", "", pairs_table(pairs).rstrip(), ""]
-        near = beside_folders(calvin, beside, sub, prefer=current_build())
+        near = beside_folders(calvin, beside, sub, prefer=build)
         # one at a time: beside runs are not paired with each other, and may be on other data builds
         looks = [s for f in near for p in [config(f)["protocol"]] for s in compare([f], {p: sub[p]})]
         cal_tasks = next((s.get("tasks") for s in ours if s["protocol"] == "tasks" and s.get("tasks")), None)
@@ -306,6 +327,21 @@ def report(runs: Path, beside, experts: Path, subset: dict[str, int], out: Path,
     atomic_write_text(out.with_suffix(".json"), json.dumps({**result, "calvin": strip(result["calvin"]),
                                                             "beside": strip(result["beside"])}, indent=1))
     return result
+
+
+def experiment_report(runs: list[tuple[str, Path]], out: Path, options: dict, made_by: str) -> list[Path]:
+    """An experiment file's ``calvin`` report (policy.experiment): the report of the kept calvin_env runs
+    ``runs`` (one folder) beside the look-alike's kept runs under ``options["beside"]`` (kept folders,
+    ``results/runs/...``), written to ``out`` and its JSON. Returns the text files written."""
+    folders = {Path(f).parent for _, f in runs}
+    if len(folders) != 1:
+        raise ValueError(f"{out}: a calvin report reads the runs of one folder, got {sorted(map(str, folders))}")
+    beside = [Path(b) for b in options.get("beside", [])]
+    subset = parse_subset(options["subset"]) if isinstance(options.get("subset"), str) else \
+        dict(options.get("subset") or parse_subset(DEFAULT_SUBSET))
+    report(folders.pop(), beside, Path(options.get("experts", "results/calvin_experts.json")), subset, Path(out),
+           made_by)
+    return [Path(out), Path(out).with_suffix(".json")]
 
 
 def main(argv=None) -> int:
