@@ -106,7 +106,7 @@ def test_report_without_runs_says_what_to_run_and_bad_subset_is_an_error(tmp_pat
     out = tmp_path / "calvin.md"
     assert main(["--runs", str(tmp_path / "none"), "--experts", str(_experts(tmp_path / "e.json")),
                  "--out", str(out)]) == 0
-    assert "results/jobs/calvin_d.sh" in out.read_text()
+    assert "python -m policy.experiment run results/experiments/calvin.toml" in out.read_text()
     assert exit_code(main, ["--subset", "walks=3", "--out", str(out)]) == 2
     assert "unknown protocol 'walks'" in capsys.readouterr().err
 

@@ -1,6 +1,7 @@
 """python -m policy.tools.calvin_report: results/calvin.md, the project in CALVIN's own simulator.
 
-    python -m policy.tools.calvin_report                       # after results/jobs/calvin_d.sh
+    python -m policy.experiment report results/experiments/calvin.toml   # from the kept runs (the usual way)
+    python -m policy.tools.calvin_report                       # from runs/calvin
     python -m policy.tools.calvin_report --runs runs/calvin --beside runs/eval,runs/shifts,runs/scaling/x1 \
 --out results/calvin.md
 
@@ -275,8 +276,9 @@ def report(runs: Path, beside, experts: Path, subset: dict[str, int], out: Path,
     result: dict[str, Any] = {"command": cmd, "subset": subset, "calvin": [], "beside": [], "pairs": []}
     text += ["## The search policy in calvin_env's scene D (zero-shot)", ""]
     if not calvin:
-        text.append(f"No calvin_env run under {runs} yet: run `results/jobs/calvin_d.sh` (oracle, then hsv with "
-                    "thresholds fitted on calvin_env's A-C frames; resumable), then this command.\n")
+        text.append(f"No calvin_env run under {runs} yet: run `python -m policy.experiment run "
+                    "results/experiments/calvin.toml` (oracle, then hsv with thresholds fitted on calvin_env's A-C "
+                    "frames; resumable), then this command.\n")
     else:
         protos = {config(f)["protocol"] for f in calvin}
         sub = {p: k for p, k in subset.items() if p in protos}
