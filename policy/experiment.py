@@ -63,7 +63,10 @@ REPORTS: dict[str, str] = {
     "scaling": "policy.tools.scaling:experiment_report",
     "calvin": "policy.tools.calvin_report:experiment_report",
 }
-TOP_KEYS = ("title", "description", "runs", "defaults", "grid", "run", "report")
+TOP_KEYS = ("title", "description", "runs", "defaults", "step", "grid", "run", "report")
+STEP_KEYS = ("name", "command", "creates", "keep")
+#: a training step's small files, kept beside the runs (its weights are not: a recipe retrains bit for bit)
+STEP_FILES = ("report.json", "history.json", "curve.png")
 GRID_KEYS = ("name", "episodes")
 REPORT_KEYS = {"compare": ("kind", "out", "subset", "runs", "labels", "readme", "choose"),
                "shift_runs": ("kind", "out", "runs", "segmenters", "tasks_shifts", "search", "seed", "neutral",
@@ -84,6 +87,17 @@ class Run:
 
 
 @dataclass(frozen=True)
+class Step:
+    """A command that makes what runs need (a data set, trained weights), run before the runs when what it
+    ``creates`` is missing; ``keep``: a folder whose small files (STEP_FILES) are kept under results/."""
+
+    name: str
+    command: tuple[str, ...]  # a python -m command's arguments, after "python -m"
+    creates: str
+    keep: str | None = None
+
+
+@dataclass(frozen=True)
 class Report:
     kind: str
     out: Path
@@ -97,6 +111,7 @@ class Experiment:
     runs_dir: Path  # live run folders (runs/...)
     runs: tuple[Run, ...]
     reports: tuple[Report, ...]
+    steps: tuple[Step, ...] = ()
 
     @property
     def kept_dir(self) -> Path:
@@ -204,7 +219,22 @@ def load(path: str | Path) -> Experiment:
             if not any(fnmatch.fnmatchcase(n, p) for n in names):
                 raise ExperimentError(f"{where}: no run matches {p!r}; the runs: {', '.join(names)}")
         reports.append(Report(kind, Path(rep["out"]), options))
-    return Experiment(path, doc.get("title", path.stem), Path(doc["runs"]), tuple(runs), tuple(reports))
+    steps = []
+    for k, table in enumerate(doc.get("step", [])):
+        where = f"{path} [[step]] {k + 1}"
+        bad = sorted(set(table) - set(STEP_KEYS))
+        if bad:
+            raise ExperimentError(f"{where}: unknown key(s) {', '.join(bad)}; valid: {', '.join(STEP_KEYS)}")
+        command = table.get("command")
+        if not (isinstance(command, list) and command and all(isinstance(x, str) for x in command)):
+            raise ExperimentError(f"{where}: command must be a list of strings, the arguments after "
+                                  f"`python -m` (e.g. [\"policy.tools.train_lcbc\", \"--fold\", \"C\"])")
+        if not isinstance(table.get("creates"), str):
+            raise ExperimentError(f"{where}: creates (the file the step makes; it is skipped when it exists) "
+                                  "is missing")
+        steps.append(Step(table.get("name", command[0]), tuple(command), table["creates"], table.get("keep")))
+    return Experiment(path, doc.get("title", path.stem), Path(doc["runs"]), tuple(runs), tuple(reports),
+                      tuple(steps))
 
 
 LIST_FIELDS = ("tasks", "search_scenes")  # EvalConfig fields whose value is a list: an axis of them is a list of lists
@@ -288,6 +318,45 @@ def status_rows(exp: Experiment, runs=None) -> list[dict[str, Any]]:
 
 
 # ----------------------------------------------------------------------------------------- commands
+def keep_step(step: Step) -> bool:
+    """Keep a step's small files (STEP_FILES of its ``keep`` folder, under runs/) at results/<folder>."""
+    from sim.cache import atomic_write_bytes
+
+    if not step.keep or not Path(step.keep).is_dir():
+        return False
+    dst = Path("results") / step.keep
+    dst.mkdir(parents=True, exist_ok=True)
+    for name in STEP_FILES:
+        if (Path(step.keep) / name).is_file():
+            atomic_write_bytes(dst / name, (Path(step.keep) / name).read_bytes())
+    return True
+
+
+def run_steps(exp: Experiment, runs: list[Run]) -> None:
+    """Run, in the file's order, each step whose output is missing and that ``runs`` need: a step whose
+    ``creates`` a run's field names (its weights, say) runs for those runs only; any other step (a data
+    set's build, whose marker file no run names) runs for every selection."""
+    import subprocess
+
+    def named(rs) -> set[str]:
+        return {v for r in rs for v in r.cfg.as_dict().values() if isinstance(v, str)}
+
+    chosen, every = named(runs), named(exp.runs)
+    needed = [s for s in exp.steps if s.creates in chosen or s.creates not in every]
+    for step in needed:
+        if Path(step.creates).exists():
+            continue
+        print(f"== step {step.name}: python -m {' '.join(step.command)}", file=sys.stderr)
+        try:
+            rc = subprocess.run([sys.executable, "-m", *step.command]).returncode
+        finally:
+            keep_step(step)
+        if rc != 0:
+            raise ExperimentError(f"step {step.name} failed (exit {rc}): python -m {' '.join(step.command)}")
+        if not Path(step.creates).exists():
+            raise ExperimentError(f"step {step.name} ended without creating {step.creates}")
+
+
 def run_all(exp: Experiment, runs: list[Run], **how: Any) -> int:
     """Run every run of ``runs`` that is not complete; ``how``: EvalConfig fields of how runs are made
     (workers, executor, address, limit). Keeps each run as it finishes, and the one at hand when stopped."""
@@ -300,6 +369,7 @@ def run_all(exp: Experiment, runs: list[Run], **how: Any) -> int:
 
     old = signal.signal(signal.SIGTERM, stop)
     try:
+        run_steps(exp, runs)
         for k, run in enumerate(runs):
             if restore(exp, run):
                 print(f"{run.name}: restored from {exp.kept(run)}", file=sys.stderr)
@@ -389,7 +459,8 @@ def main(argv=None) -> int:
         runs = exp.select(args.only)
         if args.command == "keep":
             kept = [r.name for r in runs if keep(exp, r)]
-            print(f"kept {len(kept)} runs under {exp.kept_dir}")
+            steps = [s.name for s in exp.steps if keep_step(s)]
+            print(f"kept {len(kept)} runs under {exp.kept_dir}" + (f" and {len(steps)} steps' files" if steps else ""))
             return 0
         if args.command == "restore":
             back = [r.name for r in runs if restore(exp, r)]

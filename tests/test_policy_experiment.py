@@ -136,3 +136,31 @@ def test_a_stopped_run_is_kept_and_resumes_without_duplicates(project, tmp_path,
     assert ex.main(["run", str(project), "--only", "hsv-neutral"]) == 0
     ids = [r["id"] for r in rf.read_rows(tmp_path / "runs" / "toy" / "hsv-neutral" / rf.RESULT_FILE)]
     assert sorted(ids) == [0, 1]
+
+
+def test_a_step_makes_what_is_missing_once_and_a_step_that_makes_nothing_is_an_error(project, tmp_path):
+    text = project.read_text().replace("[defaults]", """[[step]]
+name = "pack"
+command = ["zipfile", "-c", "made.zip", "results/experiments/toy.toml"]
+creates = "made.zip"
+
+[defaults]""", 1)
+    project.write_text(text)
+    exp = ex.load(project)
+    assert [s.name for s in exp.steps] == ["pack"]
+    ex.run_steps(exp, [])
+    made = tmp_path / "made.zip"
+    stamp = made.stat().st_mtime_ns
+    ex.run_steps(exp, list(exp.runs))  # present: not run again
+    assert made.stat().st_mtime_ns == stamp
+    project.write_text(text.replace('creates = "made.zip"', 'creates = "other.zip"'))
+    with pytest.raises(ex.ExperimentError, match="step pack ended without creating other.zip"):
+        ex.run_steps(ex.load(project), [])
+    project.write_text(text.replace('"-c", "made.zip", "results/experiments/toy.toml"]', '"--bogus"]'))
+    with pytest.raises(ex.ExperimentError, match=r"step pack failed \(exit 2\): python -m zipfile --bogus"):
+        (tmp_path / "made.zip").unlink()
+        ex.run_steps(ex.load(project), [])
+    project.write_text(text.replace('command = ["zipfile", "-c", "made.zip", "results/experiments/toy.toml"]',
+                                    'command = "zipfile -c made.zip"'))
+    with pytest.raises(ex.ExperimentError, match="command must be a list of strings"):
+        ex.load(project)

@@ -76,7 +76,7 @@ def test_bad_sizes_and_no_action_are_clear_errors(capsys):
     assert exit_code(scaling.main, ["--sizes", "0", "--report-only"]) == 2
     assert "multiples >= 1" in capsys.readouterr().err
     assert exit_code(scaling.main, ["--sizes", "1,2"]) == 2
-    assert "give --build, --run or --report-only" in capsys.readouterr().err
+    assert "give --build, --run, --train-lcbc or --report-only" in capsys.readouterr().err
 
 
 def test_the_learned_baseline_reuses_the_shipped_weights_only_on_their_own_build(tiny, tmp_path, monkeypatch):

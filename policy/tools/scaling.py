@@ -499,6 +499,8 @@ def main(argv=None, made_by: str | None = None) -> int:
                                            "--instructions; it must be the one 1x was made with, which collect checks)")
     ap.add_argument("--run", action="store_true", help="run what is missing (after --build)")
     ap.add_argument("--report-only", action="store_true")
+    ap.add_argument("--train-lcbc", action="store_true", help="train the learned baseline on each size (its "
+                    "runs/.../x<k>/lcbc-train/weights.pt; resumable) and stop: what an experiment file's step runs")
     args = ap.parse_args(argv)
     try:
         sizes = sorted({int(x) for x in args.sizes.split(",") if x.strip()})
@@ -521,8 +523,12 @@ def main(argv=None, made_by: str | None = None) -> int:
             parse_search(p)
     except ValueError as e:
         ap.error(str(e))
+    if args.train_lcbc:
+        for k in sorted(sizes):
+            train_lcbc(k, args)
+        return 0
     if not (args.build or args.run or args.report_only):
-        ap.error("give --build, --run or --report-only")
+        ap.error("give --build, --run, --train-lcbc or --report-only")
     if args.build or args.run:
         for k in sorted(sizes):
             build(k, args.base, args.workers, smaller=(1, *sizes), instructions=args.instructions)
