@@ -141,6 +141,7 @@ def load(path: str | Path) -> Experiment:
     import tomllib
 
     from policy.eval_config import ConfigError, EvalConfig
+    from policy.run_folder import slug
 
     path = Path(path)
     if not path.is_file():
@@ -176,8 +177,8 @@ def load(path: str | Path) -> Experiment:
                 episodes = episodes[proto]
             if episodes is not None:
                 fields["episodes"] = episodes
-            values = {k: _slug(str(v)) for k, v in fields.items()}
-            values.update({f"{k}_stem": _slug(Path(str(v)).stem) for k, v in fields.items() if isinstance(v, str)})
+            values = {k: slug(str(v)) for k, v in fields.items()}
+            values.update({f"{k}_stem": slug(Path(str(v)).stem) for k, v in fields.items() if isinstance(v, str)})
             try:
                 name = template.format(**values)
             except KeyError as e:
@@ -245,12 +246,6 @@ def _is_axis(key: str, value: Any) -> bool:
     if not isinstance(value, list):
         return False
     return key not in LIST_FIELDS or all(isinstance(v, list) for v in value)
-
-
-def _slug(text: str) -> str:
-    from policy.run_folder import slug
-
-    return slug(text)
 
 
 # ----------------------------------------------------------------------------------------- keeping

@@ -55,7 +55,7 @@ _SETUPS: dict[EvalConfig, Any] = {}  # this process's parsed policy setups, by c
 def policy_setup(cfg: EvalConfig):
     """The PolicySetup of ``cfg``, parsed once per process (a worker run in the main process reuses the
     main process's)."""
-    key = replace(cfg, out=None, workers=1, videos=0, executor="local", address=None)
+    key = _setup_key(cfg)
     if key not in _SETUPS:
         from policy.policies import get_policy_kind
 
@@ -63,8 +63,13 @@ def policy_setup(cfg: EvalConfig):
     return _SETUPS[key]
 
 
+def _setup_key(cfg: EvalConfig) -> EvalConfig:
+    """The config without how its run is made (folder, workers, videos, executor): what a setup depends on."""
+    return replace(cfg, out=None, workers=1, videos=0, executor="local", address=None)
+
+
 def _remember(run: ResolvedEval) -> None:
-    _SETUPS[replace(run.cfg, out=None, workers=1, videos=0, executor="local", address=None)] = run.setup
+    _SETUPS[_setup_key(run.cfg)] = run.setup
 
 
 def _init_worker(w: WorkerSetup) -> None:
