@@ -55,3 +55,28 @@ def test_the_published_figures_in_the_results_index_are_the_report_tools():
 
     block = _block(ROOT / "results" / "README.md", "policy.tools.report published")
     assert block.split("-->", 1)[1].strip() == "\n".join(published(("tasks", "neutral", "chains"))).strip()
+
+
+def test_the_preset_sweep_follows_from_its_kept_outcomes(tmp_path):
+    """results/validation.md's sweep section is redrawn from validation.json's per-episode outcomes alone."""
+    import shutil
+
+    from policy.tools import sweep
+
+    md = tmp_path / "validation.md"
+    shutil.copy(ROOT / "results" / "validation.md", md)
+    shutil.copy(ROOT / "results" / "validation.json", tmp_path / "validation.json")
+    sweep.redraw(md)
+    marker = "policy.tools.sweep"
+    assert _block(md, marker) == _block(ROOT / "results" / "validation.md", marker), (
+        "results/validation.md's sweep section does not follow from results/validation.json")
+    assert (tmp_path / "validation.json").read_text() == (ROOT / "results" / "validation.json").read_text()
+
+
+def test_archived_reports_are_marked_and_cited_by_nothing_current():
+    archive = ROOT / "results" / "archive"
+    reports = sorted(p for p in archive.glob("*.md") if p.name != "README.md")
+    index = (archive / "README.md").read_text()
+    for p in reports:
+        assert "**Archived: not regenerable.**" in p.read_text(), f"{p.name} does not say it is archived"
+        assert f"]({p.name})" in index, f"results/archive/README.md does not list {p.name}"

@@ -3,6 +3,7 @@
     python -m policy.tools.sweep --segmenter hsv                 # every field of `ours_dev`, one at a time
     python -m policy.tools.sweep --fields switch_margin,give_up  # a few fields
     python -m policy.tools.sweep --report-only                   # the report of what has run so far
+    python -m policy.tools.sweep --redraw                        # the report from its JSON's kept outcomes
 
 Each setting is the base preset (``--base``, default ``ours_dev``: the values first picked by looking
 at scene D, which this sweep re-made; ``ours`` holds its result) with one field changed
@@ -196,6 +197,30 @@ def report(results: list[dict], base_spec: str, chosen: dict, validated: dict | 
            title="# Validation: choices made on A, B, C alone (leave one scene out)")
 
 
+def redraw(md_path: Path) -> Path:
+    """Re-write the report's section at ``md_path`` from its JSON alone (the kept per-episode outcomes of
+    every setting, the command and protocol it records): no run folder and no data set is read. What
+    the regeneration test calls; returns the JSON's path."""
+    json_path = md_path.with_suffix(".json")
+    old = json.loads(json_path.read_text())
+    results, validated = [], None
+    for row in old["settings"]:
+        r = {k: row[k] for k in ("name", "spec", "field", "value", "kind", "folder")}
+        if row.get("outcomes") is None:
+            r.update(summary=None, outcomes={})
+        else:
+            per_fold = {f: {"both": v} for f, v in row["per_fold"].items()}
+            r.update(outcomes={k: bool(v) for k, v in row["outcomes"].items()},
+                     summary={"complete": row["complete"], "smoke": row.get("smoke", False),
+                              "pooled": row["pooled"], "per_fold": per_fold})
+        if r["kind"] == "validated":
+            validated = r
+        else:
+            results.append(r)
+    report(results, old["base"], old["chosen"], validated, old["command"], md_path, json_path, old["protocol"])
+    return json_path
+
+
 def _pct(r) -> str:
     return f"{100 * r['rate']:.1f} [{100 * r['ci95'][0]:.0f}, {100 * r['ci95'][1]:.0f}]" if r["episodes"] else "-"
 
@@ -291,6 +316,8 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--tasks", help="a subset of tasks (a quick look; the report then says SMOKE)")
     ap.add_argument("--out", default="results/validation.md")
     ap.add_argument("--report-only", action="store_true", help="write the report of what has run; run nothing")
+    ap.add_argument("--redraw", action="store_true", help="re-write --out's section from its JSON alone (the kept "
+                    "outcomes; no run folder or data set is read); run nothing")
     ap.add_argument("--train-fingerprint", help="the train phrasings' sha-256 (lang.instructions.fingerprint) the runs "
                     "were made with, when not today's lang/data/train.json (e.g. a sweep run from an older checkout)")
     return ap
@@ -307,6 +334,11 @@ def _fail(msg: str) -> int:
 
 def main(argv=None) -> int:
     args = parse_args(argv)
+    if args.redraw:
+        if not Path(args.out).with_suffix(".json").is_file():
+            return _fail(f"--redraw: {Path(args.out).with_suffix('.json')} does not exist (the JSON a sweep wrote)")
+        print(f"{args.out}: redrawn from {redraw(Path(args.out))}")
+        return 0
     from policy.config import parse_search
 
     fields = [f.strip() for f in args.fields.split(",") if f.strip()] if args.fields else list(GRID)
