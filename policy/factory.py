@@ -11,8 +11,6 @@ runs build every registered kind (``policy.policies``) through ``policy.runner.r
 
 from __future__ import annotations
 
-from pathlib import Path
-from typing import Any
 
 def check_policy(kind: str) -> str:
     """``kind`` if it is a registered policy (policy.policies), else a ValueError listing them."""
@@ -52,27 +50,15 @@ def make_env(scene: str = "D", segmenter=None, *, segmentation: bool | None = No
     return CalvinLikeEnv(scene, action_mode="mixed", segmentation=segmentation, shift=shift)
 
 
-def make_policy(kind: str = "search", *, index: str | Path | Any = None, segmenter=None, search: Any = "paper",
-                scene: str = "D", search_scenes=None, search_live: bool = False, weights: str | Path | None = None,
-                execution: str = "ensemble"):
-    """A policy of ``kind`` for live scene ``scene``.
+def make_policy(kind: str = "search", *, scene: str = "D", search_live: bool = False, **objects):
+    """A policy of the registered ``kind`` for live scene ``scene``, from Python objects: each kind's
+    ``build`` names what it takes (policy.policies).
 
     search: ``index`` (a mask-index folder or a MaskIndex), ``segmenter`` (a Segmenter), ``search``
-    (a preset spec such as ``ours:alpha=0.8``, or a SearchConfig). lcbc: ``weights`` (a file of
-    policy.tools.train_lcbc; default the shipped ones) and ``execution`` (policy.lcbc.policy.EXECUTIONS).
-    ``search_live`` allows either to use the live scene's own data (an ablation, not zero-shot)."""
-    check_policy(kind)
-    if kind == "lcbc":
-        from policy.lcbc.policy import DEFAULT_WEIGHTS, LCBCPolicy
+    (a preset spec such as ``ours:alpha=0.8``, or a SearchConfig), ``search_scenes``. lcbc: ``weights``
+    (a file of policy.tools.train_lcbc; default the shipped ones) and ``execution``
+    (policy.lcbc.policy.EXECUTIONS). ``search_live`` allows either to use the live scene's own data (an
+    ablation, not zero-shot)."""
+    from policy.policies import get_policy_kind
 
-        return LCBCPolicy.load(weights or DEFAULT_WEIGHTS, live_scene=scene, allow_live=search_live,
-                               execution=execution)
-    if index is None:
-        raise ValueError("the search policy needs an index (a mask-index folder or a MaskIndex)")
-    from policy.config import SearchConfig, parse_search
-    from policy.index import MaskIndex
-    from policy.search_policy import SearchPolicy
-
-    ix = index if isinstance(index, MaskIndex) else MaskIndex(index)
-    cfg = search if isinstance(search, SearchConfig) else parse_search(search)
-    return SearchPolicy(ix, segmenter, cfg, live_scene=scene, search_scenes=search_scenes, search_live=search_live)
+    return get_policy_kind(kind).build(scene=scene, search_live=search_live, **objects)

@@ -161,3 +161,37 @@ def test_every_console_script_names_a_main_function():
     for name, target in scripts.items():
         module, _, func = target.partition(":")
         assert callable(getattr(importlib.import_module(module), func)), name
+
+
+from policy.policies.base import PolicyKind  # noqa: E402
+
+
+class Configured(PolicyKind):
+    """A toy kind run through configs only (no ``build``)."""
+
+    name = "configured"
+
+    def parse(self, cfg):
+        raise NotImplementedError
+
+
+def test_make_policy_asks_the_registry():
+    """make_policy has no per-kind branch: an unknown kind names the choices; a kind that offers no
+    ``build`` says it runs through configs only; the shipped learned baseline builds by name."""
+    import pytest
+
+    from policy.factory import make_policy
+    from policy.lcbc.policy import LCBCPolicy
+    from policy.policies import register_policy, unregister_policy
+
+    with pytest.raises(ValueError, match="unknown policy 'nope'; choose one of: search, lcbc"):
+        make_policy("nope")
+    register_policy("configured", Configured)
+    try:
+        with pytest.raises(TypeError, match="'configured' is built through policy.runner.run_eval only"):
+            make_policy("configured")
+    finally:
+        unregister_policy("configured")
+    assert isinstance(make_policy("lcbc", scene="D"), LCBCPolicy)
+    with pytest.raises(ValueError, match="needs an index"):
+        make_policy("search", scene="D")

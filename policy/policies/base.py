@@ -76,3 +76,9 @@ class PolicyKind(ABC):
     @abstractmethod
     def parse(self, cfg) -> PolicySetup:
         """Validate this kind's options of ``cfg`` (a ValueError names the bad value and the choices)."""
+
+    def build(self, *, scene: str, search_live: bool = False, **objects):
+        """The policy.base.Policy from Python objects (``policy.factory.make_policy``: benchmarks and
+        notebooks that hold an index or weights already). A kind that is only run through configs
+        need not offer it."""
+        raise TypeError(f"policy {self.name!r} is built through policy.runner.run_eval only, not make_policy")

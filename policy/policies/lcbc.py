@@ -54,6 +54,14 @@ class LCBCKind(PolicyKind):
     options = {"weights": "a weights file of policy.tools.train_lcbc (default: the shipped policy/weights/lcbc.pt)",
                "execution": "how its action chunks are played: ensemble (default), chunk or step"}
 
+    def build(self, *, scene: str, search_live: bool = False, weights=None, execution: str = "ensemble"):
+        """``weights``: a file of policy.tools.train_lcbc (default the shipped ones); ``execution``: one of
+        policy.lcbc.policy.EXECUTIONS."""
+        from policy.lcbc.policy import DEFAULT_WEIGHTS, LCBCPolicy
+
+        return LCBCPolicy.load(weights or DEFAULT_WEIGHTS, live_scene=scene, allow_live=search_live,
+                               execution=execution)
+
     def parse(self, cfg) -> LCBCSetup:
         from pathlib import Path
 

@@ -64,6 +64,20 @@ class SearchKind(PolicyKind):
                "search": "the search preset spec (policy.config.PRESETS)",
                "search_scenes": "the training scenes whose windows are searched"}
 
+    def build(self, *, scene: str, search_live: bool = False, index=None, segmenter=None, search="paper",
+              search_scenes=None):
+        """``index``: a mask-index folder or a MaskIndex; ``segmenter``: a Segmenter; ``search``: a preset
+        spec (``ours:alpha=0.8``) or a SearchConfig."""
+        if index is None:
+            raise ValueError("the search policy needs an index (a mask-index folder or a MaskIndex)")
+        from policy.config import SearchConfig, parse_search
+        from policy.index import MaskIndex
+        from policy.search_policy import SearchPolicy
+
+        ix = index if isinstance(index, MaskIndex) else MaskIndex(index)
+        cfg = search if isinstance(search, SearchConfig) else parse_search(search)
+        return SearchPolicy(ix, segmenter, cfg, live_scene=scene, search_scenes=search_scenes, search_live=search_live)
+
     def parse(self, cfg) -> SearchSetup:
         from policy.config import parse_search
         from segmenters.registry import from_spec

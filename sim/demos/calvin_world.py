@@ -35,7 +35,6 @@ FAR = np.array([0.0, 0.0, -5.0])
 SHELF_YAW = 0.1  # rad: how far a block on the shelf turns from square
 DOOR_AT_END = 0.5  # how often a random start has the sliding door at one of its ends
 HAND_HALF_LENGTH = 0.11  # m: half the Panda hand's length along its fingers' closing axis, with a little room
-# where blocks wait while the table is probed
 
 
 @dataclass(eq=False)
