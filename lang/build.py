@@ -25,11 +25,14 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
+import numpy as np
+
 from lang.encoders import DEFAULT_ENCODER, ENCODERS, TextEncoder, encoder_identity, load_encoder, resolve_encoder
 from lang.finetune import FinetuneConfig, finetune
 from lang.gate import InDomainGate, calibrate_threshold, fold_ids, leave_fold_out_scores, nearest_similarity
 from lang.instructions import OOD_TRAIN_PATH, TRAIN_PATH, fingerprint, flatten, load_instructions, load_ood, validate
 from lang.router import FORMAT_VERSION, InstructionRouter
+from lang.spelling import Speller, SpellerSettings
 
 _MEMO: dict[str, InstructionRouter] = {}
 
@@ -41,6 +44,10 @@ def default_cache_dir() -> Path:
     return cache_dir()
 
 
+GATE_CALIBRATIONS = ("clean", "typed")
+TYPED_CALIBRATION_SEED = 2000  # lang.typos seed of the typed calibration phrasings (held-out sets use 0)
+
+
 @dataclass(frozen=True)
 class RouterSettings:
     """Everything besides encoder and instruction sets that changes a fitted router."""
@@ -50,6 +57,11 @@ class RouterSettings:
     n_init: int = 10  # K-Means restarts
     gate_folds: int = 3  # leave-fold-out in-domain scores for the gate's threshold
     gate_rule: str = "no_false_reject"  # lang.gate.calibrate_threshold's rule
+    #: spelling repair before routing (lang.spelling; None: route the text as typed)
+    spelling: SpellerSettings | None = SpellerSettings()
+    #: the gate's in-domain calibration scores: "clean" (the train phrasings, leave-fold-out) or
+    #: "typed" (also the same phrasings with 1 and 2 typing errors of every kind, repaired)
+    gate_calibration: str = "clean"
 
     def __post_init__(self) -> None:
         from lang.gate import GATE_RULES
@@ -60,10 +72,14 @@ class RouterSettings:
             raise ValueError(f"n_init must be >= 1, got {self.n_init}")
         if self.gate_folds < 2:
             raise ValueError(f"gate_folds must be >= 2, got {self.gate_folds}")
+        if self.gate_calibration not in GATE_CALIBRATIONS:
+            raise ValueError(f"unknown gate_calibration {self.gate_calibration!r}; choose one of: "
+                             f"{', '.join(GATE_CALIBRATIONS)}")
 
     def as_dict(self) -> dict:
         d = asdict(self)
         d["finetune"] = None if self.finetune is None else self.finetune.asdict()
+        d["spelling"] = None if self.spelling is None else self.spelling.as_dict()
         return d
 
 
@@ -112,8 +128,20 @@ def build_router(encoder: TextEncoder, instructions: Mapping[str, list[str]], oo
     t0 = time.perf_counter()
     base_emb = encoder.encode(texts)
     base_encode_s = time.perf_counter() - t0
-    in_scores = leave_fold_out_scores(base_emb, fold_ids(instructions, settings.gate_folds, settings.seed))
-    ood_scores = nearest_similarity(encoder.encode(list(ood_train)), base_emb)
+    folds = fold_ids(instructions, settings.gate_folds, settings.seed)
+    in_scores = leave_fold_out_scores(base_emb, folds)
+    speller = None if settings.spelling is None else Speller.from_instructions(instructions, settings.spelling)
+    repair = (lambda xs: list(xs)) if speller is None else (lambda xs: [speller.correct(x) for x in xs])
+    if settings.gate_calibration == "typed":  # mistyped phrasings, repaired, against the other folds
+        from lang.typos import KINDS, corrupt
+
+        typed = [(corrupt(t, k, n, seed=TYPED_CALIBRATION_SEED), i) for i, t in enumerate(texts)
+                 for k in KINDS for n in (1, 2)]
+        sims = encoder.encode(repair(t for t, _ in typed)) @ base_emb.T
+        rows = folds[[i for _, i in typed]]
+        sims[rows[:, None] == folds[None, :]] = -np.inf
+        in_scores = np.concatenate([in_scores, sims.max(axis=1)])
+    ood_scores = nearest_similarity(encoder.encode(repair(ood_train)), base_emb)
     calibration = calibrate_threshold(in_scores, ood_scores, settings.gate_rule)
     gate = InDomainGate(base_emb, calibration["threshold"])
     log(f"  gate threshold {gate.threshold:.4f} (in-domain min {calibration['in_domain_min']:.4f}, "
@@ -133,6 +161,7 @@ def build_router(encoder: TextEncoder, instructions: Mapping[str, list[str]], oo
     router = InstructionRouter.fit(emb, labels, tasks=list(instructions), encoder_ref=ref, gate=gate,
                                    gate_encoder_ref=base_ref, seed=settings.seed, n_init=settings.n_init,
                                    encoder=final_encoder)
+    router.speller = speller
     fit_s = time.perf_counter() - t0
     router.info.update({
         "encoder": encoder.identity,

@@ -22,7 +22,8 @@ TEST_PATH = DATA_DIR / "test.json"
 OOD_PATH = DATA_DIR / "ood.json"  # out-of-domain probes: reporting only
 OOD_TRAIN_PATH = DATA_DIR / "ood_train.json"  # out-of-domain sentences that calibrate the gate
 OOD_HELDOUT_PATH = DATA_DIR / "ood_heldout.json"  # out-of-domain sentences for the gate's held-out rates
-TEST_INDEPENDENT_PATH = DATA_DIR / "test_independent.json"  # a second test set, written apart from train
+DEV_PATH = DATA_DIR / "dev_independent.json"  # written apart from train; its misses chose train phrasings: development
+TEST_FRESH_PATH = DATA_DIR / "test_fresh.json"  # written apart from everything, typos as typed: held out, no choice
 
 MIN_TRAIN_PER_TASK = 10
 MIN_TEST_PER_TASK = 3
@@ -112,6 +113,22 @@ def load_train(path: str | Path = TRAIN_PATH) -> InstructionSet:
 def load_test(path: str | Path = TEST_PATH) -> InstructionSet:
     """The held-out test set: at least MIN_TEST_PER_TASK phrasings per task."""
     return load_instructions(path, min_per_task=MIN_TEST_PER_TASK)
+
+
+def load_fresh(path: str | Path = TEST_FRESH_PATH) -> tuple[InstructionSet, dict[str, list[int]]]:
+    """The fresh held-out set: ``({task: [phrasing, ...]}, {task: [its writer's count of typing errors, ...]})``
+    from ``{"about": ..., "tasks": {task: [{"text", "typos"}, ...]}}``."""
+    path = Path(path)
+    data = _read_json(path, "instruction file")
+    if not (isinstance(data, dict) and isinstance(data.get("tasks"), dict)):
+        shape = '{"about": ..., "tasks": {task: [{"text", "typos"}, ...]}}'
+        raise InstructionSetError(f"{path}: expected {shape}")
+    bad = [(t, x) for t, xs in data["tasks"].items() for x in (xs if isinstance(xs, list) else [xs])
+           if not (isinstance(x, dict) and isinstance(x.get("text"), str) and isinstance(x.get("typos"), int))]
+    if bad:
+        raise InstructionSetError(f"{path}: task {bad[0][0]!r}: {bad[0][1]!r} is not {{\"text\": str, \"typos\": int}}")
+    texts = validate({t: [x["text"] for x in xs] for t, xs in data["tasks"].items()}, source=str(path))
+    return texts, {t: [x["typos"] for x in xs] for t, xs in data["tasks"].items()}
 
 
 def load_ood(path: str | Path = OOD_PATH) -> list[str]:

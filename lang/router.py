@@ -9,14 +9,18 @@ instruction with the base encoder against the train phrasings; below its calibra
 the answer is ``unknown``. ``route`` returns ``(task or "unknown", confidence)`` where the
 confidence is that gate score (cosine similarity to the nearest train phrasing, base encoder).
 
-Saved as a folder: ``router.json`` (tasks, mapping, threshold, settings, encoder references),
-``centroids.npy`` and ``gate_refs.npy``; a fine-tuned encoder lives inside as ``encoder/``.
+With a ``speller`` (lang.spelling) each instruction's mistyped words are repaired first, and both
+encoders and the gate see the repaired text.
+
+Saved as a folder: ``router.json`` (tasks, mapping, threshold, settings, encoder references, the
+speller's vocabulary and settings), ``centroids.npy`` and ``gate_refs.npy``; a fine-tuned encoder
+lives inside as ``encoder/``.
 """
 
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -24,6 +28,7 @@ import numpy as np
 
 from lang.encoders import TextEncoder, load_encoder
 from lang.gate import InDomainGate
+from lang.spelling import Speller, SpellerSettings, english_words
 
 UNKNOWN = "unknown"
 FORMAT_VERSION = 2
@@ -70,6 +75,7 @@ class Route:
     confidence: float  # gate score: cosine to the nearest train phrasing (base encoder)
     cluster_task: str  # the K-Means cluster's task, even when rejected
     cluster_similarity: float  # cosine to that cluster's centroid (routing encoder)
+    text: str | None = None  # what was routed: the instruction after spelling repair (None: not recorded)
 
 
 @dataclass
@@ -85,6 +91,7 @@ class InstructionRouter:
     info: dict[str, Any] = field(default_factory=dict)
     encoder: TextEncoder | None = field(default=None, repr=False)
     gate_encoder: TextEncoder | None = field(default=None, repr=False)
+    speller: Speller | None = field(default=None, repr=False)  # repairs typing errors before routing
 
     @property
     def threshold(self) -> float:
@@ -138,12 +145,18 @@ class InstructionRouter:
         """A :class:`Route` per instruction."""
         if isinstance(instructions, str):
             raise TypeError("expected a list of instructions, not a single string")
-        texts = list(instructions)
+        texts = self.repair(instructions)
         emb = self.get_encoder().encode(texts)
         gate_emb = None
         if self.gate is not None and self.gate_encoder_ref not in (None, self.encoder_ref):
             gate_emb = self.get_gate_encoder().encode(texts)
-        return self.route_embeddings(emb, gate_emb)
+        return [replace(r, text=t) for r, t in zip(self.route_embeddings(emb, gate_emb), texts)]
+
+    def repair(self, instructions: Sequence[str]) -> list[str]:
+        """The instructions as the encoders see them: spelling repaired when the router has a speller."""
+        if self.speller is None:
+            return list(instructions)
+        return [self.speller.correct(t) for t in instructions]
 
     def route_batch(self, instructions: Sequence[str]) -> list[tuple[str, float]]:
         """(task or "unknown", confidence) for each instruction."""
@@ -180,6 +193,8 @@ class InstructionRouter:
             "encoder_ref": self.encoder_ref,
             "gate_threshold": None if self.gate is None else self.gate.threshold,
             "gate_encoder_ref": self.gate_encoder_ref,
+            "spelling": None if self.speller is None else {"settings": self.speller.settings.as_dict(),
+                                                           "vocabulary": dict(sorted(self.speller.vocab.items()))},
             "info": self.info,
         }
         (folder / "router.json").write_text(json.dumps(meta, indent=2) + "\n")
@@ -201,7 +216,13 @@ class InstructionRouter:
         gate = None
         if meta["gate_threshold"] is not None:
             gate = InDomainGate(np.load(folder / "gate_refs.npy").astype(np.float32), float(meta["gate_threshold"]))
+        speller = None
+        if meta.get("spelling"):
+            settings = SpellerSettings.from_dict(meta["spelling"]["settings"])
+            speller = Speller(meta["spelling"]["vocabulary"], english_words() if settings.keep_english else frozenset(),
+                              settings)
         return cls(
+            speller=speller,
             tasks=list(meta["tasks"]),
             centroids=np.load(folder / "centroids.npy").astype(np.float32),
             cluster_to_task=np.asarray(meta["cluster_to_task"], dtype=np.int64),

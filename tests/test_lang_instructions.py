@@ -125,11 +125,11 @@ def test_flatten_and_fingerprint():
 def test_the_independent_test_set_and_the_ood_sets_are_disjoint_from_each_other_and_from_train():
     from collections import Counter
 
-    from lang.instructions import (OOD_HELDOUT_PATH, OOD_PATH, OOD_TRAIN_PATH, TEST_INDEPENDENT_PATH,
+    from lang.instructions import (OOD_HELDOUT_PATH, OOD_PATH, OOD_TRAIN_PATH, DEV_PATH,
                                    load_ood_kinds)
 
     train, test = load_train(), load_test()
-    indep = load_instructions(TEST_INDEPENDENT_PATH, min_per_task=3, tasks=TASKS)
+    indep = load_instructions(DEV_PATH, min_per_task=3, tasks=TASKS)
     check_disjoint(train, indep)
     check_disjoint(test, indep)
     cal, cal_kinds = load_ood_kinds(OOD_TRAIN_PATH)

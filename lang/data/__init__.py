@@ -12,9 +12,18 @@
   objects of six kinds (household tasks, questions, chit-chat, near misses such as "open the
   window", gibberish, objects not on the desk), written apart from the train set. Disjoint from
   ``ood.json`` and ``ood_heldout.json``.
-- ``test_independent.json``: a second test set, ``{task: [phrasing, ...]}``, 185 phrasings written
-  by someone who saw only the task list and the task descriptions, never ``train.json`` (exact
-  duplicates of train or test phrasings were then dropped). Reporting only.
+- ``dev_independent.json`` (was ``test_independent.json``): ``{task: [phrasing, ...]}``, 185 phrasings
+  written by someone who saw only the task list and the task descriptions, never ``train.json``.
+  It is a development set now, not a held-out one: its misses chose new train phrasings, 20 of
+  its sentences were dropped from train, and the gate's rule changed after its rates were seen.
+- ``test_fresh.json``: ``{"about", "tasks": {task: [{"text", "typos"}, ...]}}``, 166 phrasings
+  written (issue 61) by a helper that saw only the task list and descriptions, about half with
+  typing errors as typed (``typos``: its count). Fixed before any router scored it; held out and
+  used for no choice (``lang.instructions.load_fresh``).
+- The mistyped held-out sets are not files: ``lang.typos.corrupted_set`` makes them from
+  ``test.json`` and ``dev_independent.json`` (seed 0; six kinds, 1-3 errors per phrasing), the
+  same on every machine (a test pins their fingerprint). Cross-validation on train corrupts the
+  held-out folds with seed 1000 + fold, never seed 0.
 - ``ood_heldout.json``: ``[{"text", "kind"}, ...]``, 201 unrelated sentences of the same six kinds,
   written apart from the calibration sentences, for the gate's false-accept rate on sentences it was not calibrated on.
   Reporting only.

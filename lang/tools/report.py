@@ -23,7 +23,7 @@ import numpy as np
 
 from lang.build import RouterSettings, get_router
 from lang.encoders import DEFAULT_ENCODER
-from lang.instructions import (OOD_HELDOUT_PATH, OOD_PATH, OOD_TRAIN_PATH, TEST_INDEPENDENT_PATH, TEST_PATH, TRAIN_PATH,
+from lang.instructions import (OOD_HELDOUT_PATH, OOD_PATH, OOD_TRAIN_PATH, DEV_PATH, TEST_PATH, TRAIN_PATH,
                                check_disjoint, flatten, load_instructions, load_ood, load_ood_kinds, normalize)
 from lang.metrics import accuracy, clustering_scores
 from lang.router import UNKNOWN, nearest_centroid
@@ -303,7 +303,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--ood", default=str(OOD_PATH), help="out-of-domain probes (reporting only)")
     p.add_argument("--ood-train", default=str(OOD_TRAIN_PATH),
                    help="out-of-domain sentences that calibrate the gate: a file, or several joined by commas")
-    p.add_argument("--test-independent", default=str(TEST_INDEPENDENT_PATH),
+    p.add_argument("--test-independent", default=str(DEV_PATH),
                    help="a second held-out test set, written apart from train (reporting only)")
     p.add_argument("--ood-heldout", default=str(OOD_HELDOUT_PATH),
                    help="held-out out-of-domain sentences for the gate's false-accept rate (reporting only)")

@@ -1,0 +1,161 @@
+"""Spelling repair before routing: mistyped words put back to the train phrasings' words.
+
+    speller = Speller.from_instructions(load_train())
+    speller.correct("tunr teh light off")      # 'turn the light off'
+    speller.correct("pushthe red block left")  # 'push the red block left'
+
+Only word tokens (runs of letters) change; spaces, digits, punctuation and case of the words that
+stay are kept, so a cleanly typed instruction comes back unchanged and is embedded exactly as
+before. The sentence encoder is uncased, so shouting needs no repair. Per word, in order:
+
+1. a word of the train phrasings' vocabulary stays;
+2. a word that splits into two or more vocabulary words (``thedrawer``, ``youopenthe``) is split
+   (``split_joined``), the split with the fewest pieces, then the most frequent pieces;
+3. a real English word (a whole word of the base encoder's WordPiece vocabulary) that is not in
+   the train vocabulary stays (``keep_english``): "sandwich" is not a misspelt "switch", so
+   out-of-domain sentences keep their words and the gate still sees them as unrelated;
+4. otherwise the nearest vocabulary word by optimal-string-alignment distance (a swap of two
+   neighbouring letters counts one edit; rapidfuzz), within ``max_edits`` for the word's length,
+   the most frequent on a tie, replaces it; with none that near it stays as typed.
+
+The settings were chosen by cross-validation on the train phrasings alone (``python -m
+lang.tools.typo_select``, results/lang/typo_selection.md).
+"""
+
+from __future__ import annotations
+
+import re
+from collections import Counter
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+from typing import Iterable, Mapping
+
+_WORD = re.compile(r"[A-Za-z]+")
+#: a piece of one or two letters splits off a joined word only when the train phrasings use it this
+#: often ("a", "to", "on", "up"), so ``drawre`` is not read as ``draw re``
+SHORT_PIECE_MIN_COUNT = 10
+
+
+@dataclass(frozen=True)
+class SpellerSettings:
+    """What changes a repair. ``max_edits``: the edits allowed for words of length 1-3, 4-5 and
+    6 or more (0 turns correction off for that length)."""
+
+    max_edits: tuple[int, int, int] = (1, 1, 2)
+    split_joined: bool = True
+    keep_english: bool = True
+    first_letter: bool = True  # on a tie, prefer a word with the typed first letter
+
+    def __post_init__(self) -> None:
+        if len(self.max_edits) != 3 or any((not isinstance(k, int)) or k < 0 or k > 3 for k in self.max_edits):
+            raise ValueError(f"max_edits must be three integers in 0..3 (lengths 1-3, 4-5, 6+), got {self.max_edits!r}")
+
+    def edits_for(self, n: int) -> int:
+        return self.max_edits[0] if n <= 3 else self.max_edits[1] if n <= 5 else self.max_edits[2]
+
+    @classmethod
+    def from_dict(cls, d: Mapping) -> "SpellerSettings":
+        return cls(max_edits=tuple(d["max_edits"]), split_joined=bool(d["split_joined"]),
+                   keep_english=bool(d["keep_english"]), first_letter=bool(d.get("first_letter", True)))
+
+    def as_dict(self) -> dict:
+        return {"max_edits": list(self.max_edits), "split_joined": self.split_joined, "keep_english": self.keep_english,
+                "first_letter": self.first_letter}
+
+
+def vocabulary(texts: Iterable[str]) -> Counter:
+    """Lower-cased word tokens of ``texts`` with their counts."""
+    return Counter(w.lower() for t in texts for w in _WORD.findall(t))
+
+
+@lru_cache(maxsize=4)
+def english_words(vocab_file: str | None = None) -> frozenset[str]:
+    """Whole alphabetic words of a WordPiece ``vocab.txt`` (default: the base MiniLM's), about 21,700."""
+    if vocab_file is None:
+        from lang.encoders import DEFAULT_ENCODER, resolve_encoder
+
+        vocab_file = str(resolve_encoder(DEFAULT_ENCODER)[1] / "vocab.txt")
+    words = Path(vocab_file).read_text(encoding="utf-8").split("\n")
+    return frozenset(w for w in (x.strip() for x in words) if w.isascii() and w.isalpha())
+
+
+@dataclass
+class Speller:
+    """Repairs words against ``vocab`` (word -> count); see the module docstring."""
+
+    vocab: Mapping[str, int]
+    english: frozenset[str] = frozenset()
+    settings: SpellerSettings = SpellerSettings()
+    _words: list[str] = field(init=False, repr=False)
+    _memo: dict[str, str] = field(init=False, repr=False, default_factory=dict)
+
+    def __post_init__(self) -> None:
+        # most frequent first, so the first of equally near candidates is the most frequent
+        self._words = sorted(self.vocab, key=lambda w: (-self.vocab[w], w))
+        self._longest = max((len(w) for w in self._words), default=0)
+
+    @classmethod
+    def from_instructions(cls, instructions: Mapping[str, list[str]], settings: SpellerSettings = SpellerSettings(),
+                          english: frozenset[str] | None = None) -> "Speller":
+        """A speller over the words of ``{task: [phrasing, ...]}`` (the train set)."""
+        if english is None:
+            english = english_words() if settings.keep_english else frozenset()
+        return cls(vocabulary(p for ps in instructions.values() for p in ps), english, settings)
+
+    # ------------------------------------------------------------------ words
+    def _split(self, w: str) -> list[str] | None:
+        """``w`` as two or more vocabulary words: fewest pieces, then the highest least-frequent piece."""
+        n = len(w)
+        best: list[tuple[int, int, list[str]] | None] = [None] * (n + 1)
+        best[0] = (0, 10**9, [])
+        for i in range(1, n + 1):
+            for j in range(max(0, i - self._longest), i):
+                if best[j] is None:
+                    continue
+                piece = w[j:i]
+                if self.vocab.get(piece, 0) < (1 if len(piece) >= 3 else SHORT_PIECE_MIN_COUNT):
+                    continue
+                pieces, least, words = best[j]
+                cand = (pieces + 1, min(least, self.vocab[piece]), words + [piece])
+                if best[i] is None or (cand[0], -cand[1]) < (best[i][0], -best[i][1]):
+                    best[i] = cand
+        return best[n][2] if best[n] is not None and best[n][0] >= 2 else None
+
+    def _nearest(self, w: str) -> str | None:
+        """The nearest vocabulary word within the edits allowed; among equally near ones a word with
+        the same letters (a swap), then (``first_letter``) one with the same first letter (the first
+        is rarely the one mistyped), then the most frequent."""
+        k = self.settings.edits_for(len(w))
+        if k == 0:
+            return None
+        from rapidfuzz.distance import OSA
+        from rapidfuzz.process import extract
+
+        hits = extract(w, self._words, scorer=OSA.distance, score_cutoff=k, limit=None)
+        if not hits:
+            return None
+        letters = sorted(w)
+        first = self.settings.first_letter
+        return min(hits, key=lambda h: (h[1], sorted(h[0]) != letters, first and h[0][0] != w[0], -self.vocab[h[0]],
+                                        h[0]))[0]
+
+    def correct_word(self, word: str) -> str:
+        """The repair of one word token (see the module docstring); the word itself when none applies."""
+        low = word.lower()
+        if low in self._memo:
+            out = self._memo[low]
+        else:
+            out = low
+            if low not in self.vocab:
+                pieces = self._split(low) if self.settings.split_joined else None
+                if pieces:
+                    out = " ".join(pieces)
+                elif not (self.settings.keep_english and low in self.english):
+                    out = self._nearest(low) or low
+            self._memo[low] = out
+        return word if out == low else out
+
+    def correct(self, text: str) -> str:
+        """``text`` with each mistyped word repaired; the rest kept as typed."""
+        return _WORD.sub(lambda m: self.correct_word(m.group()), text)
