@@ -97,6 +97,10 @@ class TextEncoder:
     path: Path
     model: Any = field(repr=False)
     batch_size: int = 64
+    #: "torch" (sentence-transformers) or "onnx" (the same transformer exported once, run by onnxruntime
+    #: on one thread; mean pooling; embeddings equal to torch's within 1e-5, tested)
+    runtime: str = "torch"
+    session: Any = field(default=None, repr=False)
 
     @property
     def dim(self) -> int:
@@ -115,20 +119,92 @@ class TextEncoder:
         texts = list(texts)
         if not texts:
             return np.zeros((0, self.dim), dtype=np.float32)
-        emb = self.model.encode(
-            texts, batch_size=self.batch_size, convert_to_numpy=True, normalize_embeddings=True, show_progress_bar=False
-        )
+        if self.session is not None:
+            step = self.batch_size
+            emb = np.concatenate([self._onnx(texts[i:i + step]) for i in range(0, len(texts), step)])
+        else:
+            emb = self.model.encode(texts, batch_size=self.batch_size, convert_to_numpy=True, normalize_embeddings=True,
+                                    show_progress_bar=False)
         emb = np.asarray(emb, dtype=np.float32)
         norms = np.linalg.norm(emb, axis=1, keepdims=True)
         return emb / np.maximum(norms, 1e-12)
 
 
-def load_encoder(name_or_path: str | os.PathLike = DEFAULT_ENCODER, *, num_threads: int | None = 1) -> TextEncoder:
+    def _onnx(self, texts: list[str]) -> np.ndarray:
+        x = self.model.tokenizer(texts, padding=True, truncation=True, max_length=self.model.max_seq_length,
+                                 return_tensors="np")
+        feed = {k: x[k].astype(np.int64) for k in ONNX_INPUTS if k in x}
+        if "token_type_ids" not in feed:
+            feed["token_type_ids"] = np.zeros_like(feed["input_ids"])
+        hidden = self.session.run(None, feed)[0]
+        mask = x["attention_mask"][..., None].astype(np.float32)
+        return (hidden * mask).sum(axis=1) / np.maximum(mask.sum(axis=1), 1e-9)
+
+
+ONNX_INPUTS = ("input_ids", "attention_mask", "token_type_ids")
+RUNTIMES = ("torch", "onnx")
+
+
+def _mean_pooled(model) -> bool:
+    """Whether a SentenceTransformer is transformer -> mean pooling (-> normalize), what the ONNX runtime runs."""
+    mods = [type(m).__name__ for m in model]
+    pooling = model[1] if len(mods) > 1 else None
+    cfg = getattr(pooling, "get_config_dict", lambda: {})()
+    mean = cfg.get("pooling_mode_mean_tokens") or cfg.get("pooling_mode") == "mean"
+    others = [k for k, v in cfg.items() if k.startswith("pooling_mode_") and k != "pooling_mode_mean_tokens" and v]
+    return mods[:2] == ["Transformer", "Pooling"] and bool(mean) and not others and set(mods[2:]) <= {"Normalize"}
+
+
+def _onnx_session(model, path: Path, num_threads: int | None):
+    """An onnxruntime session of ``model``'s transformer, exported once per model folder into the cache."""
+    import onnxruntime as ort
+    import torch
+
+    from sim.cache import cache_dir
+
+    out = cache_dir() / "lang" / "onnx" / f"{path.name[:40]}-{folder_fingerprint(path)[:16]}.onnx"
+    if not out.is_file():
+        bert = model[0].auto_model.eval()
+
+        class Hidden(torch.nn.Module):
+            def __init__(self, m):
+                super().__init__()
+                self.m = m
+
+            def forward(self, input_ids, attention_mask, token_type_ids):
+                return self.m(input_ids=input_ids, attention_mask=attention_mask,
+                              token_type_ids=token_type_ids).last_hidden_state
+
+        x = model.tokenizer(["open the drawer"], return_tensors="pt")
+        args = tuple(x[k] if k in x else torch.zeros_like(x["input_ids"]) for k in ONNX_INPUTS)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = out.with_name(f".{out.name}.{os.getpid()}.partial")
+        import warnings
+
+        with warnings.catch_warnings(), torch.inference_mode():
+            warnings.simplefilter("ignore")
+            torch.onnx.export(Hidden(bert), args, str(tmp), input_names=list(ONNX_INPUTS), output_names=["hidden"],
+                              dynamic_axes={k: {0: "batch", 1: "tokens"} for k in (*ONNX_INPUTS, "hidden")},
+                              opset_version=17, dynamo=False)
+        os.replace(tmp, out)
+    so = ort.SessionOptions()
+    so.intra_op_num_threads = num_threads or 0
+    so.inter_op_num_threads = 1
+    so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    return ort.InferenceSession(str(out), so, providers=["CPUExecutionProvider"])
+
+
+def load_encoder(name_or_path: str | os.PathLike = DEFAULT_ENCODER, *, num_threads: int | None = 1,
+                 runtime: str = "torch") -> TextEncoder:
     """Load an encoder by registered name or folder path, offline, on the CPU.
 
     ``num_threads`` sets torch's intra-op threads (1 by default: small models run 5-10x
     faster with 1 thread than with 2 on the project's 2-core machines); None leaves it alone.
+    ``runtime="onnx"`` runs the transformer with onnxruntime (exported on first use into the cache;
+    4-5x faster for one sentence); a model whose pooling is not mean pooling stays on torch.
     """
+    if runtime not in RUNTIMES:
+        raise EncoderError(f"unknown encoder runtime {runtime!r}; choose one of: {', '.join(RUNTIMES)}")
     name, path = resolve_encoder(name_or_path)
     set_offline()
     import torch
@@ -147,4 +223,7 @@ def load_encoder(name_or_path: str | os.PathLike = DEFAULT_ENCODER, *, num_threa
         raise EncoderError(
             f"could not load a sentence-transformers model from {path}: {type(exc).__name__}: {exc}"
         ) from exc
-    return TextEncoder(name=name, path=path, model=model)
+    enc = TextEncoder(name=name, path=path, model=model)
+    if runtime == "onnx" and _mean_pooled(model):
+        enc.runtime, enc.session = "onnx", _onnx_session(model, path, num_threads)
+    return enc

@@ -31,6 +31,7 @@ from lang.gate import InDomainGate
 from lang.spelling import Speller, SpellerSettings, english_words
 
 UNKNOWN = "unknown"
+ROUTING_RUNTIME = "onnx"  # lang.encoders runtime of a loaded router's encoders (fitting and fine-tuning use torch)
 FORMAT_VERSION = 2
 
 
@@ -168,14 +169,14 @@ class InstructionRouter:
 
     def get_encoder(self) -> TextEncoder:
         if self.encoder is None:
-            self.encoder = load_encoder(self.encoder_ref)
+            self.encoder = load_encoder(self.encoder_ref, runtime=ROUTING_RUNTIME)
         return self.encoder
 
     def get_gate_encoder(self) -> TextEncoder:
         if self.gate_encoder_ref in (None, self.encoder_ref):
             return self.get_encoder()
         if self.gate_encoder is None:
-            self.gate_encoder = load_encoder(self.gate_encoder_ref)
+            self.gate_encoder = load_encoder(self.gate_encoder_ref, runtime=ROUTING_RUNTIME)
         return self.gate_encoder
 
     # ------------------------------------------------------------------ storage

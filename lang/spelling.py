@@ -156,6 +156,10 @@ class Speller:
             self._memo[low] = out
         return word if out == low else out
 
+    def cache_clear(self) -> None:
+        """Forget the repairs made so far (they are memoised per word)."""
+        self._memo.clear()
+
     def correct(self, text: str) -> str:
         """``text`` with each mistyped word repaired; the rest kept as typed."""
         return _WORD.sub(lambda m: self.correct_word(m.group()), text)

@@ -75,7 +75,11 @@ def test_report_writes_markdown_json_and_plots(tmp_path):
                                 "lift_red_block_table": ["lift up the red cube"]}))
     ood = tmp_path / "ood.json"
     ood.write_text(json.dumps(["make me a sandwich", "tell me a joke"]))
-    test2 = tmp_path / "test_independent.json"
+    fresh = tmp_path / "fresh.json"
+    fresh.write_text(json.dumps({"about": "tiny", "tasks": {
+        "open_drawer": [{"text": "opne the drawre", "typos": 2}], "turn_on_led": [{"text": "led on please", "typos": 0}],
+        "lift_red_block_table": [{"text": "pick up the red cube", "typos": 0}]}}))
+    test2 = tmp_path / "dev_independent.json"
     test2.write_text(json.dumps({"open_drawer": ["could you open the drawer"], "turn_on_led": ["light up the led"],
                                  "lift_red_block_table": ["raise the red cube"]}))
     held = tmp_path / "ood_heldout.json"
@@ -83,7 +87,7 @@ def test_report_writes_markdown_json_and_plots(tmp_path):
                                 {"text": "which planet has the most moons", "kind": "question"}]))
     out = tmp_path / "out"
     assert report.main(["--variants", "raw", "--train", str(train), "--test", str(test), "--ood", str(ood),
-                        "--test-independent", str(test2), "--ood-heldout", str(held),
+                        "--dev", str(test2), "--fresh", str(fresh), "--ood-heldout", str(held),
                         "--out", str(out), "--cache-dir", str(tmp_path / "cache")]) == 0
     data = json.loads((out / "clustering.json").read_text())
     (row,) = data["rows"]
@@ -91,16 +95,24 @@ def test_report_writes_markdown_json_and_plots(tmp_path):
     assert row["train"]["ari"] == 1.0 and row["test"]["routing_accuracy"] == 1.0 and row["ood"]["rejected"] == 1.0
     assert 0 < row["train"]["silhouette"] <= 1
     sets = row["test_sets"]
-    assert set(sets) == {"test.json", "test_independent.json"} and sets["test_independent.json"]["n"] == 3
+    assert set(sets) == {"test.json", "dev_independent.json"} and sets["dev_independent.json"]["n"] == 3
     assert sets["test.json"]["accuracy"] == 1.0 and sets["test.json"]["lifts"] == [1, 1]
     lo, hi = sets["test.json"]["ci95"]
     assert 0.4 < lo < 1.0 and hi == 1.0
     gate = row["gate"]
-    assert gate["false_reject"]["n"] == 6 and gate["false_accept"]["n"] == 4  # both test sets; probes + held-out
+    assert gate["false_reject"]["n"] == 9 and gate["false_accept"]["n"] == 4  # three sets; probes + held-out
+    fr = row["fresh"]
+    assert (fr["all"]["n"], fr["clean"]["n"], fr["with typos"]["n"]) == (3, 2, 1)
+    typed = row["mistyped"]["test.json"]
+    assert set(typed["per_errors"]) == {"1", "2", "3"} and len(typed["cells"]) == 18
+    assert all(c["n"] == 3 and 0 <= c["accuracy"] <= 1 for c in typed["cells"].values())
+    assert row["routing_time"]["p50_ms"] > 0 and row["spelling"]["split_joined"] is True
     assert set(gate["false_accept"]["per_kind"]) == {"household", "question", "probe (ood.json)"}
     md = (out / "clustering.md").read_text()
     assert "Command: `python -m lang.tools.report --variants raw" in md and "| minilm raw |" in md and "0.943" in md
-    assert "## Both test sets" in md and "| minilm raw | test_independent.json | 3 |" in md
+    assert "## Both earlier test sets" in md and "| minilm raw | dev_independent.json | 3 |" in md
+    assert "## Mistyped instructions" in md and "| swap |" in md and "## The fresh held-out set" in md
+    assert "## Routing time" in md
     assert "## The gate on held-out sentences" in md
     assert (out / "pca_minilm_raw.png").stat().st_size > 10_000
     build._MEMO.clear()

@@ -73,3 +73,15 @@ def test_fingerprint_changes_with_the_files(tmp_path):
     assert folder_fingerprint(tmp_path) == before
     (tmp_path / "config.json").write_text('{"a": 2}')
     assert folder_fingerprint(tmp_path) != before
+
+
+def test_the_onnx_runtime_gives_torch_embeddings(minilm, tmp_path, monkeypatch):
+    """runtime="onnx" exports the transformer once into the cache and embeds as torch does."""
+    monkeypatch.setenv("SEARCH_POLICY_CACHE", str(tmp_path))
+    fast = load_encoder("minilm", runtime="onnx")
+    assert fast.runtime == "onnx" and list((tmp_path / "lang" / "onnx").glob("*.onnx"))
+    texts = ["open the drawer", "could you please switch off the yellow lamp?", "x", "tunr teh light off " * 30]
+    np.testing.assert_allclose(fast.encode(texts), minilm.encode(texts), atol=1e-5)
+    assert fast.encode([]).shape == (0, 384)
+    with pytest.raises(EncoderError, match="unknown encoder runtime 'tpu'; choose one of: torch, onnx"):
+        load_encoder("minilm", runtime="tpu")

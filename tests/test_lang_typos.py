@@ -98,4 +98,5 @@ def test_the_speller_settings_switch_each_step_off():
     assert _speller(keep_english=False).correct("make") == "make"  # nothing within one edit of it
     with pytest.raises(ValueError, match="max_edits must be three integers"):
         SpellerSettings(max_edits=(1, 2))
-    assert SpellerSettings.from_dict(SpellerSettings(max_edits=(0, 1, 2)).as_dict()) == SpellerSettings(max_edits=(0, 1, 2))
+    s = SpellerSettings(max_edits=(0, 1, 2), first_letter=False)
+    assert SpellerSettings.from_dict(s.as_dict()) == s

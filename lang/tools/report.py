@@ -23,8 +23,9 @@ import numpy as np
 
 from lang.build import RouterSettings, get_router
 from lang.encoders import DEFAULT_ENCODER
-from lang.instructions import (OOD_HELDOUT_PATH, OOD_PATH, OOD_TRAIN_PATH, DEV_PATH, TEST_PATH, TRAIN_PATH,
-                               check_disjoint, flatten, load_instructions, load_ood, load_ood_kinds, normalize)
+from lang.instructions import (DEV_PATH, OOD_HELDOUT_PATH, OOD_PATH, OOD_TRAIN_PATH, TEST_FRESH_PATH, TEST_PATH,
+                               TRAIN_PATH, check_disjoint, flatten, load_fresh, load_instructions, load_ood,
+                               load_ood_kinds, normalize)
 from lang.metrics import accuracy, clustering_scores
 from lang.router import UNKNOWN, nearest_centroid
 
@@ -92,6 +93,75 @@ def gate_rates(router, in_domain: list[str], ood: list[str], kinds: list[str]) -
             "ood_conf_max": float(max(r[1] for r in ood_routes))}
 
 
+VARIANTS = {"raw": "raw", "finetuned": "fine-tuned", "plain": "fine-tuned, no spelling repair"}
+ERRORS = (1, 2, 3)
+TYPO_SEED = 0  # the seed that defines the mistyped held-out sets (cross-validation uses 1000 + fold)
+
+
+def mistyped_sets(router, sets: dict[str, dict]) -> dict:
+    """Accuracy (gate on; an ``unknown`` counts as wrong) and rejections on each base set corrupted
+    with 1, 2 and 3 errors of each kind (lang.typos, seed ``TYPO_SEED``), with 95 % Wilson intervals;
+    and pooled over the kinds per number of errors."""
+    from lang.typos import KINDS, corrupted_set
+
+    out: dict = {}
+    for name, data in sets.items():
+        cells, pooled = {}, {n: [0, 0, 0] for n in ERRORS}
+        for kind in KINDS:
+            for n in ERRORS:
+                texts, labels = flatten(corrupted_set(data, kind, n, seed=TYPO_SEED))
+                routes = router.route_batch(texts)
+                k = sum(r[0] == y for r, y in zip(routes, labels))
+                rej = sum(r[0] == UNKNOWN for r in routes)
+                cells[f"{kind}:{n}"] = {"n": len(texts), "correct": k, "accuracy": k / len(texts),
+                                        "ci95": wilson(k, len(texts)), "rejected": rej,
+                                        "errors": [{"instruction": x, "task": y, "routed": r[0]}
+                                                   for x, y, r in zip(texts, labels, routes) if r[0] != y][:20]}
+                pooled[n][0] += k
+                pooled[n][1] += len(texts)
+                pooled[n][2] += rej
+        out[name] = {"cells": cells, "per_errors": {
+            str(n): {"n": v[1], "correct": v[0], "accuracy": v[0] / v[1], "ci95": wilson(v[0], v[1]), "rejected": v[2]}
+            for n, v in pooled.items()}}
+    return out
+
+
+def fresh_set(router, data: dict, typos: dict) -> dict:
+    """The fresh held-out set, all of it and split by whether its writer typed errors into a phrasing."""
+    texts, labels = flatten(data)
+    counts = [c for t in data for c in typos[t]]
+    routes = router.route_details(texts)
+    out = {}
+    for part, keep in (("all", lambda c: True), ("clean", lambda c: c == 0), ("with typos", lambda c: c > 0)):
+        idx = [i for i, c in enumerate(counts) if keep(c)]
+        k = sum(routes[i].task == labels[i] for i in idx)
+        out[part] = {"n": len(idx), "correct": k, "accuracy": k / max(len(idx), 1), "ci95": wilson(k, len(idx)),
+                     "rejected": sum(routes[i].task == UNKNOWN for i in idx)}
+    out["errors"] = [{"instruction": texts[i], "repaired": routes[i].text, "task": labels[i], "routed": routes[i].task,
+                      "confidence": round(routes[i].confidence, 4)}
+                     for i in range(len(texts)) if routes[i].task != labels[i]]
+    return out
+
+
+def routing_time(router, sentences: list[str], repeats: int = 3) -> dict:
+    """Milliseconds per instruction routed one at a time (``route``), this process (torch on one
+    thread): p50 / p95 over ``sentences`` x ``repeats``, and the spelling repair's share."""
+    router.route(sentences[0])  # load the encoders
+    per, rep = [], []
+    for _ in range(repeats):
+        for s in sentences:
+            t0 = time.perf_counter()
+            router.route(s)
+            per.append(1000 * (time.perf_counter() - t0))
+            if router.speller is not None:
+                router.speller.cache_clear()
+            t0 = time.perf_counter()
+            router.repair([s])
+            rep.append(1000 * (time.perf_counter() - t0))
+    return {"n": len(per), "p50_ms": float(np.percentile(per, 50)), "p95_ms": float(np.percentile(per, 95)),
+            "repair_p50_ms": float(np.percentile(rep, 50))}
+
+
 def evaluate(router, train: dict, test: dict, ood: list[str]) -> tuple[dict, dict]:
     """Numbers for one router, and the routing-space embeddings (for plots)."""
     enc, gate_enc = router.get_encoder(), router.get_gate_encoder()
@@ -100,11 +170,12 @@ def evaluate(router, train: dict, test: dict, ood: list[str]) -> tuple[dict, dic
     t0 = time.perf_counter()
     emb = enc.encode(texts)
     enc_s = time.perf_counter() - t0
-    temb, oemb = enc.encode(ttexts), enc.encode(ood)
+    rtexts, rood = router.repair(ttexts), router.repair(ood)  # what the router encodes (spelling repaired)
+    temb, oemb = enc.encode(rtexts), enc.encode(rood)
     if gate_enc is enc:
         gate = (emb, temb, oemb)
     else:
-        gate = (gate_enc.encode(texts), gate_enc.encode(ttexts), gate_enc.encode(ood))
+        gate = (gate_enc.encode(texts), gate_enc.encode(rtexts), gate_enc.encode(rood))
     ids, _ = nearest_centroid(emb, router.centroids)
     tids, _ = nearest_centroid(temb, router.centroids)
     train_routes = router.route_embeddings(emb, gate[0])
@@ -177,6 +248,71 @@ def _f(x) -> str:
     return "n/a" if x is None or (isinstance(x, float) and np.isnan(x)) else f"{x:.3f}"
 
 
+def _pct(c: dict) -> str:
+    return f"{100 * c['accuracy']:.1f} [{100 * c['ci95'][0]:.0f}, {100 * c['ci95'][1]:.0f}]"
+
+
+def _typo_sections(rows: list[dict], meta: dict) -> list[str]:
+    from lang.typos import KINDS
+
+    L = ["", "## Mistyped instructions", "",
+         "The held-out phrasings of test.json and dev_independent.json with 1, 2 and 3 typing errors of each kind "
+         f"(`lang.typos`, seed {TYPO_SEED}: swapped, dropped or doubled letters, a QWERTY neighbour, two words "
+         "joined, capitals and punctuation; the sets were fixed, and their fingerprint pinned by a test, before "
+         "any router scored them). Accuracy in % with the gate on (an `unknown` counts as wrong), 95 % Wilson "
+         "intervals. The spelling repair and the gate's calibration were chosen by cross-validation on train alone "
+         "([lang/typo_selection.md](lang/typo_selection.md)).", ""]
+    for r in rows:
+        m = r.get("mistyped")
+        if not m:
+            continue
+        L += [f"**{r['name']}**", "", "| kind | " + " | ".join(
+            f"{name}: {n} error{'s' if n > 1 else ''}" for name in m for n in ERRORS) + " |",
+              "|---" * (1 + len(m) * len(ERRORS)) + "|"]
+        for kind in KINDS:
+            L.append(f"| {kind} | " + " | ".join(_pct(m[name]["cells"][f"{kind}:{n}"]) for name in m for n in ERRORS)
+                     + " |")
+        L.append("| **all kinds** | " + " | ".join(_pct(m[name]["per_errors"][str(n)]) for name in m for n in ERRORS)
+                 + " |")
+        rej = {name: sum(c["rejected"] for c in m[name]["cells"].values()) for name in m}
+        tot = {name: sum(c["n"] for c in m[name]["cells"].values()) for name in m}
+        L += ["", "Rejected as unknown (false rejects) over all mistyped sets: "
+              + "; ".join(f"{name} {rej[name]} / {tot[name]} ({100 * rej[name] / tot[name]:.1f} %)" for name in m), ""]
+    L += ["## The fresh held-out set", "",
+          f"test_fresh.json ({meta.get('n_fresh', 0)} phrasings, 4-5 per task) was written for this report by a "
+          "helper session that saw only the task list with one-line descriptions, about half typed with errors "
+          "as they came out (its own count per phrasing). It was committed before any router scored it and is used "
+          "for no choice. Accuracy with 95 % Wilson intervals.", "",
+          "| encoder | all | clean as typed | with typos | rejected |", "|---|---|---|---|---|"]
+    for r in rows:
+        f = r.get("fresh")
+        if f:
+            L.append(f"| {r['name']} | {f['all']['correct']} / {f['all']['n']}: {_pct(f['all'])} | "
+                     f"{f['clean']['correct']} / {f['clean']['n']}: {_pct(f['clean'])} | "
+                     f"{f['with typos']['correct']} / {f['with typos']['n']}: {_pct(f['with typos'])} | "
+                     f"{f['all']['rejected']} |")
+    for r in rows:
+        f = r.get("fresh")
+        if f and f["errors"]:
+            def say(e: dict) -> str:
+                fixed = f" (repaired: \"{e['repaired']}\")" if e["repaired"] not in (None, e["instruction"]) else ""
+                return f"\"{e['instruction']}\"{fixed} ({e['task']}) -> {e['routed']}"
+
+            L += ["", f"Misrouted, {r['name']}: " + "; ".join(say(e) for e in f["errors"][:12])
+                  + (f"; ... {len(f['errors']) - 12} more in clustering.json" if len(f["errors"]) > 12 else "")]
+    L += ["", "## Routing time", "",
+          "Milliseconds per instruction routed one at a time (`router.route`), every 4th in-domain held-out "
+          "phrasing x 3, in the report's process (torch on one thread; both encoders, the gate and the repair). "
+          "The machine is shared, so these are this run's figures, not a benchmark.", "",
+          "| encoder | p50 ms | p95 ms | spelling repair p50 ms | goal (at most 5 ms) |", "|---|---|---|---|---|"]
+    for r in rows:
+        tm = r.get("routing_time")
+        if tm:
+            L.append(f"| {r['name']} | {tm['p50_ms']:.2f} | {tm['p95_ms']:.2f} | {tm['repair_p50_ms']:.3f} | "
+                     f"{'met' if tm['p50_ms'] <= 5 else 'not met'} |")
+    return L
+
+
 def write_markdown(rows: list[dict], command: str, out: Path, meta: dict) -> None:
     L = ["# Instruction clustering and routing", "", f"Command: `{command}`  ", f"Machine: {meta['machine']}, "
          f"torch threads 1. Train {meta['n_train']} phrasings, test {meta['n_test']} (held out: never fitted or tuned "
@@ -201,11 +337,14 @@ def write_markdown(rows: list[dict], command: str, out: Path, meta: dict) -> Non
                  f"{_f(r['ood']['rejected'])} |")
     L.append(f"| paper (GTE-base, fine-tuned; train) | {PAPER['silhouette']} | {PAPER['ari']} | {PAPER['nmi']} "
              "| | | | | 1.0 | | | |")
-    L += ["", "## Both test sets", "",
-          f"test.json ({meta['n_test']} phrasings, written with the train set, disjoint from it) and "
-          f"test_independent.json ({meta.get('n_test_independent', 0)} phrasings, written by someone who saw only the "
-          "task list and task descriptions, never train.json). Accuracy with 95 % Wilson intervals; an `unknown` "
-          "counts as wrong; rotations and lifts: routed to the right direction / location.", "",
+    L += ["", "## Both earlier test sets", "",
+          f"test.json ({meta['n_test']} phrasings, written with the train set, disjoint from it; held out) and "
+          f"dev_independent.json ({meta.get('n_dev', 0)} phrasings, written by someone who saw only the task list and "
+          "task descriptions, never train.json). dev_independent.json was called test_independent.json and reported "
+          "as held out; it is a **development set** now: its misses chose new train phrasings, 20 of its sentences "
+          "were dropped from train, and the gate's rule was changed after its rates had been seen, so its figures "
+          "are not held-out figures. Accuracy with 95 % Wilson intervals; an `unknown` counts as wrong; rotations "
+          "and lifts: routed to the right direction / location.", "",
           "| encoder | test set | n | accuracy | accuracy, no gate | rotations | lifts | rejected |",
           "|---|---|---|---|---|---|---|---|"]
     for r in rows:
@@ -224,8 +363,10 @@ def write_markdown(rows: list[dict], command: str, out: Path, meta: dict) -> Non
                       + "; ".join(f"{c['task']} -> {c['routed']} x{c['n']}" for c in t["confusions"][:15])
                       + (f"; ... {len(t['confusions']) - 15} more pairs in clustering.json"
                          if len(t["confusions"]) > 15 else "")]
+    L += _typo_sections(rows, meta)
     L += ["", "## The gate on held-out sentences", "",
-          f"False rejects: in-domain held-out phrasings (both test sets) answered `unknown`. False accepts: held-out "
+          "False rejects: in-domain phrasings (test.json, dev_independent.json and test_fresh.json, as typed) "
+          "answered `unknown`; the mistyped sets' rejections are in the mistyped table above. False accepts: held-out "
           "out-of-domain sentences (the ood.json probes and ood_heldout.json, "
           f"{meta.get('n_ood_heldout', 0)} written apart "
           f"from the {meta.get('n_ood_train', 0)} calibration sentences) not answered `unknown`. "
@@ -297,14 +438,18 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m lang.tools.report", description=__doc__.split("\n\n")[0])
     p.add_argument("--encoder", action="append", default=None,
                    help="encoder name or local folder; repeat for several (default: minilm)")
-    p.add_argument("--variants", default="raw,finetuned", help="comma list of raw, finetuned (default both)")
+    p.add_argument("--variants", default=",".join(VARIANTS),
+                   help=f"comma list of {', '.join(VARIANTS)} (default all; plain: fine-tuned, no spelling repair)")
     p.add_argument("--train", default=str(TRAIN_PATH))
     p.add_argument("--test", default=str(TEST_PATH))
     p.add_argument("--ood", default=str(OOD_PATH), help="out-of-domain probes (reporting only)")
     p.add_argument("--ood-train", default=str(OOD_TRAIN_PATH),
                    help="out-of-domain sentences that calibrate the gate: a file, or several joined by commas")
-    p.add_argument("--test-independent", default=str(DEV_PATH),
-                   help="a second held-out test set, written apart from train (reporting only)")
+    p.add_argument("--dev", "--test-independent", dest="dev", default=str(DEV_PATH),
+                   help="the development set (dev_independent.json: written apart from train, but its misses "
+                        "have guided choices; reported as development, not held out)")
+    p.add_argument("--fresh", default=str(TEST_FRESH_PATH),
+                   help="the fresh held-out set (test_fresh.json: typos as typed; used for no choice)")
     p.add_argument("--ood-heldout", default=str(OOD_HELDOUT_PATH),
                    help="held-out out-of-domain sentences for the gate's false-accept rate (reporting only)")
     p.add_argument("--out", default="results")
@@ -315,14 +460,17 @@ def main(argv: list[str] | None = None) -> int:
     command = " ".join(["python -m lang.tools.report",
                         *(shlex.quote(x) for x in (argv if argv is not None else sys.argv[1:]))])
     variants = [v.strip() for v in a.variants.split(",") if v.strip()]
-    bad = sorted(set(variants) - {"raw", "finetuned"})
+    bad = sorted(set(variants) - set(VARIANTS))
     if bad:
-        p.error(f"unknown variants {bad}; choose from: raw, finetuned")
+        p.error(f"unknown variants {bad}; choose from: {', '.join(VARIANTS)}")
     train = load_instructions(a.train, min_per_task=2)
     test = load_instructions(a.test, min_per_task=1, tasks=list(train))
     check_disjoint(train, test)
-    test2 = {t: v for t, v in load_instructions(a.test_independent, min_per_task=1).items() if t in train}
+    test2 = {t: v for t, v in load_instructions(a.dev, min_per_task=1).items() if t in train}
     check_disjoint(train, test2)
+    fresh, fresh_typos = load_fresh(a.fresh)
+    fresh = {t: v for t, v in fresh.items() if t in train}
+    check_disjoint(train, fresh)
     ood = load_ood(a.ood)
     held_ood, held_kinds = load_ood_kinds(a.ood_heldout)
     ood_train = [x for path in a.ood_train.split(",") if path.strip() for x in load_ood(path.strip())]
@@ -331,19 +479,26 @@ def main(argv: list[str] | None = None) -> int:
     if overlap:
         p.error(f"the held-out OOD sentences and the gate's OOD train sentences overlap: {sorted(overlap)[:5]}")
     gate_ood, gate_kinds = [*ood, *held_ood], [*(["probe (ood.json)"] * len(ood)), *held_kinds]
-    in_domain = [*flatten(test)[0], *flatten(test2)[0]]
+    in_domain = [*flatten(test)[0], *flatten(test2)[0], *flatten(fresh)[0]]
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     rows = []
     for enc in a.encoder or [DEFAULT_ENCODER]:
         for v in variants:
-            router = get_router(enc, v == "finetuned", instructions=train, ood_train=ood_train,
-                                settings=RouterSettings(seed=a.seed), cache_dir=a.cache_dir, rebuild=a.rebuild)
+            settings = RouterSettings(seed=a.seed) if v != "plain" else RouterSettings(seed=a.seed, spelling=None)
+            router = get_router(enc, v != "raw", instructions=train, ood_train=ood_train,
+                                settings=settings, cache_dir=a.cache_dir, rebuild=a.rebuild)
             row, emb = evaluate(router, train, test, ood)
-            row["test_sets"] = held_out_set(router, {"test.json": test, "test_independent.json": test2})
+            row["variant"] = v
+            row["spelling"] = None if settings.spelling is None else settings.spelling.as_dict()
+            row["gate_calibration_scores"] = settings.gate_calibration
+            row["test_sets"] = held_out_set(router, {"test.json": test, "dev_independent.json": test2})
+            row["fresh"] = fresh_set(router, fresh, fresh_typos)
+            row["mistyped"] = mistyped_sets(router, {"test.json": test, "dev_independent.json": test2})
             row["gate"] = gate_rates(router, in_domain, gate_ood, gate_kinds)
+            row["routing_time"] = routing_time(router, in_domain[::4])
             short = Path(enc).name if enc != DEFAULT_ENCODER else enc
-            row["name"] = f"{short} {'fine-tuned' if v == 'finetuned' else 'raw'}"
+            row["name"] = f"{short} {VARIANTS[v]}"
             row["plot"] = f"pca_{short}_{v}.png"
             plot_pca(emb, list(train), f"{row['name']}: PCA of train and test embeddings", out / row["plot"])
             rows.append(row)
@@ -352,7 +507,8 @@ def main(argv: list[str] | None = None) -> int:
                   f"OOD rejected {row['ood']['rejected']:.2f}", file=sys.stderr)
     meta = {"machine": platform.platform(), "n_train": sum(map(len, train.values())),
             "n_test": sum(map(len, test.values())), "n_ood": len(ood), "n_tasks": len(train),
-            "n_test_independent": sum(map(len, test2.values())), "n_ood_heldout": len(held_ood),
+            "n_dev": sum(map(len, test2.values())), "n_fresh": sum(map(len, fresh.values())),
+            "n_ood_heldout": len(held_ood),
             "n_ood_train": len(cal)}
     (out / "clustering.json").write_text(json.dumps({"command": command, **meta, "paper": PAPER, "rows": rows},
                                                     indent=2) + "\n")
