@@ -77,7 +77,8 @@ def test_report_writes_markdown_json_and_plots(tmp_path):
     ood.write_text(json.dumps(["make me a sandwich", "tell me a joke"]))
     fresh = tmp_path / "fresh.json"
     fresh.write_text(json.dumps({"about": "tiny", "tasks": {
-        "open_drawer": [{"text": "opne the drawre", "typos": 2}], "turn_on_led": [{"text": "led on please", "typos": 0}],
+        "open_drawer": [{"text": "opne the drawre", "typos": 2}],
+        "turn_on_led": [{"text": "led on please", "typos": 0}],
         "lift_red_block_table": [{"text": "pick up the red cube", "typos": 0}]}}))
     test2 = tmp_path / "dev_independent.json"
     test2.write_text(json.dumps({"open_drawer": ["could you open the drawer"], "turn_on_led": ["light up the led"],

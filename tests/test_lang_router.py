@@ -6,6 +6,7 @@ Uses a tiny three-task instruction set and the raw MiniLM encoder, so every test
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -172,3 +173,41 @@ def test_settings_are_validated():
         RouterSettings(gate_folds=1)
     with pytest.raises(ValueError, match="n_init"):
         RouterSettings(n_init=0)
+
+
+def test_a_router_with_a_speller_routes_typos_and_keeps_it_on_disk(minilm, tmp_path):
+    """The speller built from the train phrasings repairs before both encoders; save / load keeps it."""
+    router = get_router(minilm, finetune=False, instructions=TINY, settings=RAW, cache_dir=tmp_path,
+                        log=lambda m: None)
+    assert router.speller is not None and RAW.spelling is not None
+    clean, typed = router.route_details(["open the drawer"])[0], router.route_details(["opne teh drawre"])[0]
+    assert typed.text == "open the drawer" and (typed.task, typed.confidence) == (clean.task, clean.confidence)
+    meta = json.loads(next(tmp_path.rglob("router.json")).read_text())
+    assert meta["spelling"]["settings"] == RAW.spelling.as_dict() and "drawer" in meta["spelling"]["vocabulary"]
+    build._MEMO.clear()
+    plain = get_router(minilm, finetune=False, instructions=TINY, settings=replace(RAW, spelling=None),
+                       cache_dir=tmp_path, log=lambda m: None)
+    assert plain.speller is None and plain.route_details(["opne teh drawre"])[0].text == "opne teh drawre"
+    with pytest.raises(ValueError, match="unknown gate_calibration 'both'; choose one of: clean, typed"):
+        RouterSettings(gate_calibration="both")
+
+
+def test_the_typed_gate_calibration_scores_mistyped_train_phrasings_too(minilm, tmp_path):
+    clean = get_router(minilm, finetune=False, instructions=TINY, settings=RAW, cache_dir=tmp_path,
+                       log=lambda m: None)
+    typed = get_router(minilm, finetune=False, instructions=TINY, settings=replace(RAW, gate_calibration="typed"),
+                       cache_dir=tmp_path, log=lambda m: None)
+    n = sum(map(len, TINY.values()))
+    assert clean.info["gate_calibration"]["n_in_domain"] == n
+    assert typed.info["gate_calibration"]["n_in_domain"] == n * 13  # clean + 6 kinds x 1 and 2 errors
+    assert typed.threshold <= clean.threshold
+
+
+@pytest.mark.slow
+def test_the_shipped_router_routes_the_issues_typos(tmp_path):
+    """The examples of issue 61, through the shipped (fine-tuned) router: about 1.5 min to build."""
+    router = get_router(cache_dir=tmp_path, log=lambda m: None)
+    assert router.route("opne the drawre")[0] == "open_drawer"
+    assert router.route("tunr teh light off")[0] == "turn_off_lightbulb"
+    assert router.route("OPEN THE DRAWER")[0] == "open_drawer"
+    assert router.route("make me a sandwich")[0] == UNKNOWN
