@@ -46,6 +46,10 @@ class SpellerSettings:
     split_joined: bool = True
     keep_english: bool = True
     first_letter: bool = True  # on a tie, prefer a word with the typed first letter
+    #: use the train phrasings' word pairs: among equally near words prefer one that follows the word
+    #: before it or precedes the one after it in some train phrasing; and repair an English word that is
+    #: not in the vocabulary when a word within one edit of it does that (``pin block`` -> ``pink block``)
+    context: bool = False
 
     def __post_init__(self) -> None:
         if len(self.max_edits) != 3 or any((not isinstance(k, int)) or k < 0 or k > 3 for k in self.max_edits):
@@ -57,16 +61,26 @@ class SpellerSettings:
     @classmethod
     def from_dict(cls, d: Mapping) -> "SpellerSettings":
         return cls(max_edits=tuple(d["max_edits"]), split_joined=bool(d["split_joined"]),
-                   keep_english=bool(d["keep_english"]), first_letter=bool(d.get("first_letter", True)))
+                   keep_english=bool(d["keep_english"]), first_letter=bool(d.get("first_letter", True)),
+                   context=bool(d.get("context", False)))
 
     def as_dict(self) -> dict:
         return {"max_edits": list(self.max_edits), "split_joined": self.split_joined, "keep_english": self.keep_english,
-                "first_letter": self.first_letter}
+                "first_letter": self.first_letter, "context": self.context}
 
 
 def vocabulary(texts: Iterable[str]) -> Counter:
     """Lower-cased word tokens of ``texts`` with their counts."""
     return Counter(w.lower() for t in texts for w in _WORD.findall(t))
+
+
+def word_pairs(texts: Iterable[str]) -> frozenset[tuple[str, str]]:
+    """Neighbouring lower-cased word tokens of ``texts``."""
+    out = set()
+    for t in texts:
+        words = [w.lower() for w in _WORD.findall(t)]
+        out.update(zip(words, words[1:]))
+    return frozenset(out)
 
 
 @lru_cache(maxsize=4)
@@ -87,6 +101,7 @@ class Speller:
     vocab: Mapping[str, int]
     english: frozenset[str] = frozenset()
     settings: SpellerSettings = SpellerSettings()
+    pairs: frozenset[tuple[str, str]] = frozenset()  # the train phrasings' neighbouring words (``context``)
     _words: list[str] = field(init=False, repr=False)
     _memo: dict[str, str] = field(init=False, repr=False, default_factory=dict)
 
@@ -101,7 +116,8 @@ class Speller:
         """A speller over the words of ``{task: [phrasing, ...]}`` (the train set)."""
         if english is None:
             english = english_words() if settings.keep_english else frozenset()
-        return cls(vocabulary(p for ps in instructions.values() for p in ps), english, settings)
+        texts = [p for ps in instructions.values() for p in ps]
+        return cls(vocabulary(texts), english, settings, word_pairs(texts) if settings.context else frozenset())
 
     # ------------------------------------------------------------------ words
     def _split(self, w: str) -> list[str] | None:
@@ -122,23 +138,29 @@ class Speller:
                     best[i] = cand
         return best[n][2] if best[n] is not None and best[n][0] >= 2 else None
 
-    def _nearest(self, w: str) -> str | None:
-        """The nearest vocabulary word within the edits allowed; among equally near ones a word with
-        the same letters (a swap), then (``first_letter``) one with the same first letter (the first
-        is rarely the one mistyped), then the most frequent."""
-        k = self.settings.edits_for(len(w))
+    def _nearest(self, w: str, k: int | None = None, prev: str | None = None, nxt: str | None = None,
+                 need_context: bool = False) -> str | None:
+        """The nearest vocabulary word within ``k`` edits (default: the edits allowed for its length);
+        among equally near ones (``context``) one that pairs with a neighbour in the train phrasings, then
+        a word with the same letters (a swap), then (``first_letter``) one with the same first letter
+        (the first is rarely the one mistyped), then the most frequent. ``need_context``: only a word
+        that pairs with a neighbour."""
+        k = self.settings.edits_for(len(w)) if k is None else k
         if k == 0:
             return None
         from rapidfuzz.distance import OSA
         from rapidfuzz.process import extract
 
         hits = extract(w, self._words, scorer=OSA.distance, score_cutoff=k, limit=None)
+        paired = (lambda c: (prev, c) in self.pairs or (c, nxt) in self.pairs) if self.settings.context else None
+        if need_context:
+            hits = [h for h in hits if paired and paired(h[0])]
         if not hits:
             return None
         letters = sorted(w)
         first = self.settings.first_letter
-        return min(hits, key=lambda h: (h[1], sorted(h[0]) != letters, first and h[0][0] != w[0], -self.vocab[h[0]],
-                                        h[0]))[0]
+        return min(hits, key=lambda h: (h[1], bool(paired) and not paired(h[0]), sorted(h[0]) != letters,
+                                        first and h[0][0] != w[0], -self.vocab[h[0]], h[0]))[0]
 
     def correct_word(self, word: str) -> str:
         """The repair of one word token (see the module docstring); the word itself when none applies."""
@@ -162,4 +184,26 @@ class Speller:
 
     def correct(self, text: str) -> str:
         """``text`` with each mistyped word repaired; the rest kept as typed."""
-        return _WORD.sub(lambda m: self.correct_word(m.group()), text)
+        if not self.settings.context:
+            return _WORD.sub(lambda m: self.correct_word(m.group()), text)
+        spans = list(_WORD.finditer(text))
+        first = [self.correct_word(m.group()) for m in spans]  # without context
+        out = list(first)
+        for i, m in enumerate(spans):
+            low = m.group().lower()
+            if low in self.vocab:
+                continue
+            prev = first[i - 1].lower().split()[-1] if i else None
+            nxt = first[i + 1].lower().split()[0] if i + 1 < len(spans) else None
+            if " " in first[i]:
+                continue  # a joined word, split
+            if first[i] == m.group():  # kept: an English word, or nothing near
+                if self.settings.keep_english and low in self.english:
+                    out[i] = self._nearest(low, 1, prev, nxt, need_context=True) or m.group()
+            else:  # repaired: re-rank the equally near words by their neighbours
+                out[i] = self._nearest(low, None, prev, nxt) or first[i]
+        pieces, at = [], 0
+        for m, word in zip(spans, out):
+            pieces += [text[at:m.start()], word]
+            at = m.end()
+        return "".join(pieces) + text[at:]

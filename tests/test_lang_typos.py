@@ -100,3 +100,16 @@ def test_the_speller_settings_switch_each_step_off():
         SpellerSettings(max_edits=(1, 2))
     s = SpellerSettings(max_edits=(0, 1, 2), first_letter=False)
     assert SpellerSettings.from_dict(s.as_dict()) == s
+
+
+def test_context_uses_the_train_word_pairs():
+    train = {"lift_pink_block_table": ["lift the pink block", "pick up the pink block"],
+             "lift_red_block_table": ["lift the red block"], "open_drawer": ["open the drawer"]}
+    english = frozenset({"pin", "sandwich", "make", "me"})
+    plain = Speller.from_instructions(train, SpellerSettings(), english=english)
+    ctx = Speller.from_instructions(train, SpellerSettings(context=True), english=english)
+    assert plain.correct("lift the pin block") == "lift the pin block"  # an English word stays
+    assert ctx.correct("lift the pin block") == "lift the pink block"  # ... unless a near word pairs with "block"
+    assert ctx.correct("make me a sandwich") == "make me a sandwich"
+    assert ctx.correct("lift the rd block, now!") == "lift the red block, now!"
+    assert ctx.correct("OPEN THE DRAWER") == "OPEN THE DRAWER"

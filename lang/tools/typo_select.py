@@ -17,10 +17,13 @@ phrasings, rule ``no_false_reject``) or on repaired mistyped phrasings too (``ty
 phrasings with 1 and 2 errors of every kind, seed 2000 + fold, repaired, scored against the
 other sub-folds).
 
-The rule, fixed before the first run: among the candidates whose pooled false-accept rate is at
-most today's router's plus 2 points, the highest mean accuracy over the 18 mistyped sets (gate
-on, an ``unknown`` counts as wrong); a candidate within 0.2 points of the best that comes earlier
-in the list (the list runs from the simplest) wins.
+The two ``context`` candidates were added after the first run had chosen "corrects English
+words" (whose worst kind at two errors, dropped letters, stayed under the issue's 95 %); the rule
+did not change, and no held-out set had been scored. The rule, fixed before the first run: among
+the candidates whose pooled false-accept rate is at most today's router's plus 2 points, the
+highest mean accuracy over the 18 mistyped sets (gate on, an ``unknown`` counts as wrong); a
+candidate within 0.2 points of the best that comes earlier in the list (the list runs from the
+simplest) wins.
 """
 
 from __future__ import annotations
@@ -51,7 +54,10 @@ def candidates():
             ("edits 0/1/2", S(max_edits=(0, 1, 2))),
             ("edits 1/1/1", S(max_edits=(1, 1, 1))),
             ("edits 1/1/2, no split", S(split_joined=False)),
-            ("edits 1/1/2, corrects English words", S(keep_english=False))]
+            ("edits 1/1/2, corrects English words", S(keep_english=False)),
+            # added after the first run (its table is this one's first 16 rows): train word pairs as context
+            ("edits 1/1/2, context", S(context=True)),
+            ("edits 1/1/2, corrects English words, context", S(keep_english=False, context=True))]
 
 
 GATES = ("clean", "typed")
