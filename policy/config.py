@@ -37,6 +37,14 @@ class SearchConfig:
     sticky_relative once the policy has acted with relative actions in a subtask, never return to
                    absolute ones (an absolute target copied from another scene's demonstration can
                    pull the hand away from the object it already sees)
+
+    Candidate mechanisms (off in every preset; each measured on A-C against ``ours``, issue 58):
+    min_dwell      after a switch, no search for this many steps unless the trajectory runs out of
+                   actions (hysteresis against thrashing between near-equal matches; 0: off)
+    flat_search    search when the last this-many tracking scores all lie below ``low_score`` within
+                   ``threshold`` of each other (a flat, low score never moves the std rule; 0: off)
+    gripper_match  search only frames whose demonstration gripper (its last command) is open / closed
+                   as the live gripper's last command is (proprioception); all frames when none match
     """
 
     fraction: float = 0.2
@@ -55,6 +63,9 @@ class SearchConfig:
     sticky_relative: bool = False
     min_remaining: int = 0
     give_up: int = 0
+    min_dwell: int = 0
+    flat_search: int = 0
+    gripper_match: bool = False
 
     def __post_init__(self) -> None:
         if not 0.0 < self.fraction <= 1.0:
@@ -67,6 +78,10 @@ class SearchConfig:
             raise ValueError(f"alpha={self.alpha} must be in [0, 1]")
         if self.min_remaining < 0 or self.give_up < 0:
             raise ValueError(f"min_remaining={self.min_remaining} and give_up={self.give_up} must be >= 0")
+        if self.min_dwell < 0 or self.flat_search < 0:
+            raise ValueError(f"min_dwell={self.min_dwell} and flat_search={self.flat_search} must be >= 0")
+        if self.flat_search == 1:
+            raise ValueError("flat_search=1 is a search on every low score; give 0 (off) or at least 2 steps")
         if self.block_match not in BLOCK_MATCHES:
             raise ValueError(f"unknown block_match {self.block_match!r}; choose one of: {', '.join(BLOCK_MATCHES)}")
 

@@ -54,6 +54,14 @@ class Candidates:
     static_spans: np.ndarray | None = None  # policy.similarity.spans of the masks: tighter search bounds
     gripper_spans: np.ndarray | None = None
     order: AreaOrder | None = None  # the frames sorted by mask area: a search bounds only those near the live one
+    closed: np.ndarray | None = None  # per frame: the demonstration's last gripper command was "close"
+
+    def where(self, keep: np.ndarray) -> "Candidates":
+        """The frames where ``keep`` holds (their search bounds recomputed)."""
+        sb, gb = np.ascontiguousarray(self.static_bits[keep]), np.ascontiguousarray(self.gripper_bits[keep])
+        sa, ga = self.static_area[keep], self.gripper_area[keep]
+        return Candidates(self.rows[keep], self.window[keep], self.offset[keep], sb, sa, gb, ga, spans(sb), spans(gb),
+                          AreaOrder(ga, sa), None if self.closed is None else self.closed[keep])
 
 
 @dataclass
@@ -107,6 +115,7 @@ class SearchPolicy(Policy):
         self.live_scene, self.live_sizes = live.name, live.block_sizes
         self.search_scenes = searched_scenes(index, live.name, search_scenes, search_live=search_live)
         self._cands: dict[tuple, Candidates] = {}
+        self._gripper_cands: dict[tuple, Candidates] = {}
         self._windows_cache: dict[tuple, list[int]] = {}
         self.task: str | None = None
         self.trace: list[dict[str, Any]] = []
@@ -169,12 +178,27 @@ class SearchPolicy(Policy):
 
                 raise NoDemonstration(f"the index has no demonstration of task {task!r} (block {block!r}) to search")
             r = np.concatenate(rows)
+            offs = np.concatenate(off)
             ix = self.index
             sb, gb = np.ascontiguousarray(ix.static_bits[r]), np.ascontiguousarray(ix.gripper_bits[r])
             sa, ga = np.asarray(ix.static_area[r]), np.asarray(ix.gripper_area[r])
-            self._cands[key] = Candidates(r, np.concatenate(win), np.concatenate(off), sb, sa, gb, ga, spans(sb),
-                                          spans(gb), AreaOrder(ga, sa))
+            # the gripper command in force at each frame: the previous frame's (a window's first: its own)
+            closed = np.asarray(ix.actions[np.where(offs > 0, r - 1, r), 6]) < 0
+            self._cands[key] = Candidates(r, np.concatenate(win), offs, sb, sa, gb, ga, spans(sb),
+                                          spans(gb), AreaOrder(ga, sa), closed)
         return self._cands[key]
+
+    def searched_frames(self, robot_obs: np.ndarray | None) -> Candidates:
+        """The frames a search scores: every candidate, or with ``gripper_match`` those whose gripper
+        command matches the live one (all of them when none does)."""
+        if not self.config.gripper_match or robot_obs is None:
+            return self.cands
+        closed = bool(robot_obs[LAST_GRIPPER] < 0)
+        key = (self.task, self.block, closed)
+        if key not in self._gripper_cands:
+            keep = self.cands.closed == closed
+            self._gripper_cands[key] = self.cands.where(keep) if keep.any() else self.cands
+        return self._gripper_cands[key]
 
     # --------------------------------------------------------------------- episode
     def reset(self, task: str, obs: dict[str, np.ndarray], instruction: str = "") -> None:
@@ -196,6 +220,8 @@ class SearchPolicy(Policy):
         self.window: int | None = None
         self.i = 0
         self.history: list[float] = []
+        self.recent: list[float] = []  # the last ``flat_search`` tracking scores since the last search
+        self.since_switch = 0
         self.score = 0.0
         self.hold = False
         self.relative_seen = False
@@ -217,9 +243,9 @@ class SearchPolicy(Policy):
         gb, sb = pack(g), pack(s)
         return gb, int(popcount(gb[None])[0]), sb, int(popcount(sb[None])[0])
 
-    def search(self, live) -> Match:
+    def search(self, live, robot_obs: np.ndarray | None = None) -> Match:
         gb, ga, sb, sa = live
-        c = self.cands
+        c = self.searched_frames(robot_obs)
         t0 = time.perf_counter()
         # per trajectory the best offset, then the best trajectory: one argmax (branch and bound, exact)
         best, score = best_match(gb, ga, sb, sa, c.gripper_bits, c.gripper_area, c.static_bits, c.static_area,
@@ -243,8 +269,9 @@ class SearchPolicy(Policy):
         live = self.live_masks(obs)
         rec: dict[str, Any] = {"step": self.steps, "gripper_area": live[1], "static_area": live[3]}
         searched = switched = exhausted = False
+        robot_obs = obs.get("robot_obs")
         if self.window is None:
-            best = self.search(live)
+            best = self.search(live, robot_obs)
             searched = switched = True
             self._switch(best, obs, first=True)
             score = best.score
@@ -253,13 +280,18 @@ class SearchPolicy(Policy):
             score = self.track(live) if not exhausted else (self.history[-1] if self.history else 0.0)
             if not exhausted:
                 self.history = (self.history + [score])[-2:]
+                self.recent = (self.recent + [score])[-cfg.flat_search:] if cfg.flat_search else []
             std = abs(self.history[0] - self.history[1]) / 2 if len(self.history) == 2 else 0.0
             low = len(self.history) == 2 and all(h < cfg.low_score for h in self.history)
             thr = cfg.threshold_low if low else cfg.threshold
             lost = cfg.lost_search and len(self.history) == 2 and max(self.history) == 0.0
-            rec.update(std=std, threshold=thr)
-            if exhausted or std >= thr or lost:
-                best = self.search(live)
+            flat = (cfg.flat_search > 0 and len(self.recent) == cfg.flat_search and max(self.recent) < cfg.low_score
+                    and max(self.recent) - min(self.recent) < cfg.threshold)
+            dwelling = self.since_switch < cfg.min_dwell
+            rec.update(std=std, threshold=thr, flat=flat, dwelling=dwelling)
+            if exhausted or ((std >= thr or lost or flat) and not dwelling):
+                best = self.search(live, robot_obs)
+                self.recent = []
                 searched = True
                 rec["best"] = best.score
                 if exhausted and cfg.give_up:
@@ -292,11 +324,14 @@ class SearchPolicy(Policy):
         self.trace.append(rec)
         self.i += 1
         self.steps += 1
+        self.since_switch += 1
         return action, mode
 
     def _switch(self, best: Match, obs, first: bool = False) -> None:
         self.window, self.i = best.window, (0 if first else best.offset)
         self.history = []
+        self.recent = []
+        self.since_switch = 0
         self.hold = self.config.hold_grasp and is_grasping(obs["robot_obs"])
 
     # --------------------------------------------------------------------- summaries

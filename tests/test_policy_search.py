@@ -208,3 +208,52 @@ def test_min_remaining_keeps_the_last_frames_out_of_the_search(index):
     pol = _policy(index, min_remaining=4)
     c = pol.candidates("open_drawer", None)
     assert c.offset.max() == L - 1 - 4
+
+
+def test_min_dwell_holds_a_new_trajectory_for_its_steps(index):
+    """Right after a switch the std rule would search again; min_dwell waits (but not past the window's end)."""
+    for dwell, searched in ((0, True), (3, False)):
+        pol = _policy(index, min_dwell=dwell)
+        pol.reset("open_drawer", _obs(*_frame_masks(1, 0)))
+        for k in range(3):
+            pol.act(_obs(*_frame_masks(1, k)))
+        pol.act(_obs(*_frame_masks(0, 7)))  # a switch to window 0
+        assert pol.trace[-1]["switched"] and pol.window == 0
+        pol.act(_obs(*_frame_masks(0, 8)))
+        pol.act(_obs(*_frame_masks(1, 2)))  # diverges at once: a search, unless dwelling
+        assert pol.trace[-1]["searched"] is searched and pol.trace[-1]["dwelling"] is (not searched)
+    pol = _policy(index, min_dwell=100)
+    pol.reset("open_drawer", _obs(*_frame_masks(1, 0)))
+    for k in range(L + 1):
+        pol.act(_obs(*_frame_masks(1, min(k, L - 1))))
+    assert pol.trace[-1]["exhausted"] and pol.trace[-1]["searched"]  # running out still searches
+
+
+def test_flat_search_searches_when_the_score_stays_low_and_flat(index):
+    faint = _obs(np.zeros((200, 200), bool), np.zeros((84, 84), bool))
+    for n, expected in ((0, 0), (3, 2)):
+        pol = _policy(index, flat_search=n)
+        pol.reset("open_drawer", _obs(*_frame_masks(1, 0)))
+        pol.act(_obs(*_frame_masks(1, 0)))
+        for _ in range(6):  # score 0 each step: its std 0 never reaches a threshold
+            pol.act(faint)
+        assert sum(r["searched"] for r in pol.trace[1:]) == expected, n  # after 3 flat steps, then 3 more
+    with pytest.raises(ValueError, match="flat_search=1"):
+        SearchConfig(flat_search=1)
+    with pytest.raises(ValueError, match="min_dwell=-1"):
+        SearchConfig(min_dwell=-1)
+
+
+def test_gripper_match_searches_frames_whose_gripper_command_matches(index):
+    closed = np.zeros(15)
+    closed[14] = -1.0  # the live gripper's last command: close
+    pol = _policy(index, gripper_match=True)
+    pol.reset("open_drawer", _obs(*_frame_masks(1, 0), robot_obs=closed))
+    frames = pol.searched_frames(closed)
+    assert frames.closed.all() and set(frames.offset) == set(range(9, L))  # commands close from offset 8 on
+    assert pol.searched_frames(np.zeros(15)).offset.max() == 8
+    pol.act(_obs(*_frame_masks(1, 0), robot_obs=closed))
+    assert pol.i - 1 == 0 and pol.window in (0, 1)  # the first search replays from the window's start
+    off = _policy(index)
+    off.reset("open_drawer", _obs(*_frame_masks(1, 0)))
+    assert off.searched_frames(closed) is off.cands
