@@ -62,6 +62,7 @@ REPORTS: dict[str, str] = {
     "shift_runs": "policy.tools.shift_runs:experiment_report",
     "scaling": "policy.tools.scaling:experiment_report",
     "calvin": "policy.tools.calvin_report:experiment_report",
+    "search_ac": "policy.tools.search_ac:experiment_report",
 }
 TOP_KEYS = ("title", "description", "runs", "defaults", "step", "grid", "run", "report")
 STEP_KEYS = ("name", "command", "creates", "keep")
@@ -73,7 +74,8 @@ REPORT_KEYS = {"compare": ("kind", "out", "subset", "runs", "labels", "readme", 
                               "tasks_per", "shifts", "layouts", "layout_segmenters", "versus", "protocols"),
                "scaling": ("kind", "out", "runs", "sizes", "segmenters", "presets", "lcbc", "tasks_per", "neutral",
                            "seed", "protocols"),
-               "calvin": ("kind", "out", "runs", "beside", "experts", "subset")}
+               "calvin": ("kind", "out", "runs", "beside", "experts", "subset"),
+               "search_ac": ("kind", "out", "runs", "base", "references", "labels", "title")}
 
 
 class ExperimentError(ValueError):

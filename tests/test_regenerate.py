@@ -27,7 +27,11 @@ def test_committed_reports_follow_from_the_kept_runs(path, tmp_path, monkeypatch
     exp = ex.load(path.relative_to(ROOT))
     written = ex.write_reports(exp, root=tmp_path)
     outs = {w.relative_to(tmp_path) for w in written}
-    assert {r.out for r in exp.reports} <= outs, "a report has no kept run"
+    for rep in exp.reports:  # a report none of whose runs is kept yet (a planned experiment) is not committed
+        if rep.out not in outs:
+            kept = [r for r in exp.select(rep.options.get("runs")) if (exp.kept(r) / "config.json").is_file()]
+            assert not kept, f"{rep.out}: its kept runs wrote no report"
+            assert not (ROOT / rep.out).exists(), f"{rep.out} is committed but none of its runs is kept"
     for rep in exp.reports:
         if rep.options.get("readme"):  # the README block it writes is the one committed
             marker = ex.readme_marker(rep)
