@@ -131,8 +131,12 @@ def kept_rows(json_path: Path, protocol: dict, base_config: dict | None = None) 
     if not json_path.is_file():
         return {}
     old = json.loads(json_path.read_text())
-    if base_config is not None and old.get("base_config") not in (None, base_config):
-        return {}
+    if base_config is not None and old.get("base_config") is not None:
+        from policy.config import SearchConfig
+
+        defaults = SearchConfig().as_dict()  # fields added since the report was written take their defaults
+        if {**defaults, **old["base_config"]} != {**defaults, **base_config}:
+            return {}
     theirs, ours = dict(old.get("protocol") or {}), dict(protocol)
     # reports from before the train phrasings were fingerprinted were all made with this train.json
     theirs.setdefault("instructions", LEGACY_INSTRUCTIONS)
