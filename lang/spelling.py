@@ -18,7 +18,9 @@ before. The sentence encoder is uncased, so shouting needs no repair. Per word, 
    neighbouring letters counts one edit; rapidfuzz), within ``max_edits`` for the word's length,
    the most frequent on a tie, replaces it; with none that near it stays as typed.
 
-The settings were chosen by cross-validation on the train phrasings alone (``python -m
+With ``context`` (the default), the train phrasings' word pairs rank equally near words and repair
+an English word a near word would pair with (``pin block`` -> ``pink block``). The settings (the
+defaults here) were chosen by cross-validation on the train phrasings alone (``python -m
 lang.tools.typo_select``, results/lang/typo_selection.md).
 """
 
@@ -49,7 +51,7 @@ class SpellerSettings:
     #: use the train phrasings' word pairs: among equally near words prefer one that follows the word
     #: before it or precedes the one after it in some train phrasing; and repair an English word that is
     #: not in the vocabulary when a word within one edit of it does that (``pin block`` -> ``pink block``)
-    context: bool = False
+    context: bool = True
 
     def __post_init__(self) -> None:
         if len(self.max_edits) != 3 or any((not isinstance(k, int)) or k < 0 or k > 3 for k in self.max_edits):

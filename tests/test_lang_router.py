@@ -22,6 +22,12 @@ from tests.lang_helpers import TINY
 RAW = RouterSettings(finetune=None, gate_folds=2)
 
 
+def _same_routes(a, b):
+    """The same tasks, and confidences equal up to the runtimes' float rounding (torch or onnxruntime)."""
+    assert [t for t, _ in a] == [t for t, _ in b]
+    np.testing.assert_allclose([c for _, c in a], [c for _, c in b], atol=1e-5)
+
+
 @pytest.fixture(scope="module")
 def minilm():
     return load_encoder("minilm")
@@ -106,7 +112,7 @@ def test_cache_hit_loads_without_refitting(minilm, tmp_path, monkeypatch):
     np.testing.assert_array_equal(second.centroids, first.centroids)
     assert second.threshold == first.threshold
     probes = ["open the drawer please", "make me a sandwich"]
-    assert second.route_batch(probes) == first.route_batch(probes)
+    _same_routes(second.route_batch(probes), first.route_batch(probes))  # a loaded router embeds with onnxruntime
     assert get_router("minilm", finetune=False, instructions=TINY, settings=RAW, cache_dir=tmp_path) is second
 
 
@@ -155,7 +161,7 @@ def test_save_load_round_trip(minilm, tmp_path):
     assert loaded.threshold == 0.5
     np.testing.assert_array_equal(loaded.gate.refs, emb)
     probes = [*texts, "make me a sandwich"]
-    assert loaded.route_batch(probes) == router.route_batch(probes)
+    _same_routes(loaded.route_batch(probes), router.route_batch(probes))
     assert loaded.route("make me a sandwich")[0] == UNKNOWN
     with pytest.raises(FileNotFoundError, match="no router at"):
         InstructionRouter.load(tmp_path / "missing")

@@ -106,7 +106,7 @@ def test_context_uses_the_train_word_pairs():
     train = {"lift_pink_block_table": ["lift the pink block", "pick up the pink block"],
              "lift_red_block_table": ["lift the red block"], "open_drawer": ["open the drawer"]}
     english = frozenset({"pin", "sandwich", "make", "me"})
-    plain = Speller.from_instructions(train, SpellerSettings(), english=english)
+    plain = Speller.from_instructions(train, SpellerSettings(context=False), english=english)
     ctx = Speller.from_instructions(train, SpellerSettings(context=True), english=english)
     assert plain.correct("lift the pin block") == "lift the pin block"  # an English word stays
     assert ctx.correct("lift the pin block") == "lift the pink block"  # ... unless a near word pairs with "block"

@@ -45,7 +45,10 @@ TIE = 0.002
 
 
 def candidates():
-    from lang.spelling import SpellerSettings as S
+    from lang.spelling import SpellerSettings
+
+    def S(**kw):  # noqa: N802 - the candidates' settings, every field explicit
+        return SpellerSettings(**{"context": False, **kw})
 
     return [("none", None),
             ("edits 1/1/2", S()),
