@@ -27,7 +27,8 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
-from lang.encoders import DEFAULT_ENCODER, ENCODERS, TextEncoder, encoder_identity, load_encoder, resolve_encoder
+from lang.encoders import (DEFAULT_ENCODER, ENCODERS, RUNTIMES, TextEncoder, encoder_identity, load_encoder,
+                           resolve_encoder)
 from lang.finetune import FinetuneConfig, finetune
 from lang.gate import InDomainGate, calibrate_threshold, fold_ids, leave_fold_out_scores, nearest_similarity
 from lang.instructions import OOD_TRAIN_PATH, TRAIN_PATH, fingerprint, flatten, load_instructions, load_ood, validate
@@ -62,6 +63,9 @@ class RouterSettings:
     #: the gate's in-domain calibration scores: "clean" (the train phrasings, leave-fold-out) or
     #: "typed" (also the same phrasings with 1 and 2 typing errors of every kind, repaired)
     gate_calibration: str = "clean"
+    #: the encoders' runtime (lang.encoders.RUNTIMES) for every embedding the router is fitted on and
+    #: routes with; fine-tuning runs on torch. onnx-int8: about 4 ms per instruction on one core
+    runtime: str = "onnx-int8"
 
     def __post_init__(self) -> None:
         from lang.gate import GATE_RULES
@@ -72,6 +76,8 @@ class RouterSettings:
             raise ValueError(f"n_init must be >= 1, got {self.n_init}")
         if self.gate_folds < 2:
             raise ValueError(f"gate_folds must be >= 2, got {self.gate_folds}")
+        if self.runtime not in RUNTIMES:
+            raise ValueError(f"unknown runtime {self.runtime!r}; choose one of: {', '.join(RUNTIMES)}")
         if self.gate_calibration not in GATE_CALIBRATIONS:
             raise ValueError(f"unknown gate_calibration {self.gate_calibration!r}; choose one of: "
                              f"{', '.join(GATE_CALIBRATIONS)}")
@@ -124,9 +130,11 @@ def build_router(encoder: TextEncoder, instructions: Mapping[str, list[str]], oo
     texts, labels = flatten(instructions)
     base_ref = encoder.name if encoder.name in ENCODERS and encoder.path == resolve_encoder(encoder.name)[1] \
         else str(encoder.path)
+    # every embedding with the runtime the router will route with (fine-tuning itself runs on torch)
+    base = encoder if encoder.runtime == settings.runtime else load_encoder(encoder.path, runtime=settings.runtime)
     # the gate: base encoder, nearest train phrasing, threshold from train-side data only
     t0 = time.perf_counter()
-    base_emb = encoder.encode(texts)
+    base_emb = base.encode(texts)
     base_encode_s = time.perf_counter() - t0
     folds = fold_ids(instructions, settings.gate_folds, settings.seed)
     in_scores = leave_fold_out_scores(base_emb, folds)
@@ -137,23 +145,23 @@ def build_router(encoder: TextEncoder, instructions: Mapping[str, list[str]], oo
 
         typed = [(corrupt(t, k, n, seed=TYPED_CALIBRATION_SEED), i) for i, t in enumerate(texts)
                  for k in KINDS for n in (1, 2)]
-        sims = encoder.encode(repair(t for t, _ in typed)) @ base_emb.T
+        sims = base.encode(repair(t for t, _ in typed)) @ base_emb.T
         rows = folds[[i for _, i in typed]]
         sims[rows[:, None] == folds[None, :]] = -np.inf
         in_scores = np.concatenate([in_scores, sims.max(axis=1)])
-    ood_scores = nearest_similarity(encoder.encode(repair(ood_train)), base_emb)
+    ood_scores = nearest_similarity(base.encode(repair(ood_train)), base_emb)
     calibration = calibrate_threshold(in_scores, ood_scores, settings.gate_rule)
     gate = InDomainGate(base_emb, calibration["threshold"])
     log(f"  gate threshold {gate.threshold:.4f} (in-domain min {calibration['in_domain_min']:.4f}, "
         f"out-of-domain max {calibration['ood_max']:.4f})")
     ft_info = None
     if settings.finetune is None:
-        final_encoder, ref, emb, encode_s = encoder, base_ref, base_emb, base_encode_s
+        final_encoder, ref, emb, encode_s = base, base_ref, base_emb, base_encode_s
     else:
         log(f"  fine-tuning on {len(texts)} train phrasings ({settings.finetune.loss}, lr {settings.finetune.lr:g}, "
             f"{settings.finetune.epochs:g} epochs)")
         ft_info = finetune(instructions, folder / "encoder", encoder=encoder, config=settings.finetune)
-        final_encoder, ref = load_encoder(folder / "encoder"), "./encoder"
+        final_encoder, ref = load_encoder(folder / "encoder", runtime=settings.runtime), "./encoder"
         t0 = time.perf_counter()
         emb = final_encoder.encode(texts)
         encode_s = time.perf_counter() - t0
@@ -162,6 +170,7 @@ def build_router(encoder: TextEncoder, instructions: Mapping[str, list[str]], oo
                                    gate_encoder_ref=base_ref, seed=settings.seed, n_init=settings.n_init,
                                    encoder=final_encoder)
     router.speller = speller
+    router.runtime = settings.runtime
     fit_s = time.perf_counter() - t0
     router.info.update({
         "encoder": encoder.identity,
@@ -232,7 +241,7 @@ def get_router(
                 shutil.rmtree(tmp, ignore_errors=True)
         log(f"lang: router built in {router.info['build_seconds']} s")
     router = InstructionRouter.load(folder)
-    if isinstance(encoder, TextEncoder) and settings.finetune is None:
+    if isinstance(encoder, TextEncoder) and settings.finetune is None and encoder.runtime == settings.runtime:
         router.encoder = encoder
     _MEMO[memo_key] = router
     return router

@@ -97,8 +97,8 @@ class TextEncoder:
     path: Path
     model: Any = field(repr=False)
     batch_size: int = 64
-    #: "torch" (sentence-transformers) or "onnx" (the same transformer exported once, run by onnxruntime
-    #: on one thread; mean pooling; embeddings equal to torch's within 1e-5, tested)
+    #: "torch" (sentence-transformers), "onnx" (the same transformer exported once, run by onnxruntime
+    #: on one thread; mean pooling; embeddings equal to torch's within 1e-5, tested) or "onnx-int8"
     runtime: str = "torch"
     session: Any = field(default=None, repr=False)
 
@@ -142,7 +142,7 @@ class TextEncoder:
 
 
 ONNX_INPUTS = ("input_ids", "attention_mask", "token_type_ids")
-RUNTIMES = ("torch", "onnx")
+RUNTIMES = ("torch", "onnx", "onnx-int8")
 
 
 def _mean_pooled(model) -> bool:
@@ -155,8 +155,9 @@ def _mean_pooled(model) -> bool:
     return mods[:2] == ["Transformer", "Pooling"] and bool(mean) and not others and set(mods[2:]) <= {"Normalize"}
 
 
-def _onnx_session(model, path: Path, num_threads: int | None):
-    """An onnxruntime session of ``model``'s transformer, exported once per model folder into the cache."""
+def _onnx_session(model, path: Path, num_threads: int | None, int8: bool = False):
+    """An onnxruntime session of ``model``'s transformer, exported once per model folder into the cache
+    (``int8``: its weights quantized to 8 bits by onnxruntime's dynamic quantization, also cached)."""
     import onnxruntime as ort
     import torch
 
@@ -187,6 +188,22 @@ def _onnx_session(model, path: Path, num_threads: int | None):
                               dynamic_axes={k: {0: "batch", 1: "tokens"} for k in (*ONNX_INPUTS, "hidden")},
                               opset_version=17, dynamo=False)
         os.replace(tmp, out)
+    if int8:
+        q = out.with_name(out.stem + "-int8.onnx")
+        if not q.is_file():
+            import logging
+
+            from onnxruntime.quantization import QuantType, quantize_dynamic
+
+            tmp = q.with_name(f".{q.name}.{os.getpid()}.partial")
+            root, level = logging.getLogger(), logging.getLogger().level
+            root.setLevel(logging.ERROR)  # not its advice to pre-process the model first
+            try:
+                quantize_dynamic(str(out), str(tmp), weight_type=QuantType.QInt8)
+            finally:
+                root.setLevel(level)
+            os.replace(tmp, q)
+        out = q
     so = ort.SessionOptions()
     so.intra_op_num_threads = num_threads or 0
     so.inter_op_num_threads = 1
@@ -201,7 +218,10 @@ def load_encoder(name_or_path: str | os.PathLike = DEFAULT_ENCODER, *, num_threa
     ``num_threads`` sets torch's intra-op threads (1 by default: small models run 5-10x
     faster with 1 thread than with 2 on the project's 2-core machines); None leaves it alone.
     ``runtime="onnx"`` runs the transformer with onnxruntime (exported on first use into the cache;
-    4-5x faster for one sentence); a model whose pooling is not mean pooling stays on torch.
+    about 4x faster for one sentence; embeddings equal to torch's within 1e-5), ``"onnx-int8"`` with its
+    weights quantized to 8 bits (about 3x faster again; cosine to torch's embeddings about 0.99, so a
+    router is fitted and routes with the same runtime). A model whose pooling is not mean pooling stays
+    on torch.
     """
     if runtime not in RUNTIMES:
         raise EncoderError(f"unknown encoder runtime {runtime!r}; choose one of: {', '.join(RUNTIMES)}")
@@ -224,6 +244,6 @@ def load_encoder(name_or_path: str | os.PathLike = DEFAULT_ENCODER, *, num_threa
             f"could not load a sentence-transformers model from {path}: {type(exc).__name__}: {exc}"
         ) from exc
     enc = TextEncoder(name=name, path=path, model=model)
-    if runtime == "onnx" and _mean_pooled(model):
-        enc.runtime, enc.session = "onnx", _onnx_session(model, path, num_threads)
+    if runtime != "torch" and _mean_pooled(model):
+        enc.runtime, enc.session = runtime, _onnx_session(model, path, num_threads, int8=runtime == "onnx-int8")
     return enc

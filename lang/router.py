@@ -31,7 +31,6 @@ from lang.gate import InDomainGate
 from lang.spelling import Speller, SpellerSettings, english_words
 
 UNKNOWN = "unknown"
-ROUTING_RUNTIME = "onnx"  # lang.encoders runtime of a loaded router's encoders (fitting and fine-tuning use torch)
 FORMAT_VERSION = 2
 
 
@@ -93,6 +92,7 @@ class InstructionRouter:
     encoder: TextEncoder | None = field(default=None, repr=False)
     gate_encoder: TextEncoder | None = field(default=None, repr=False)
     speller: Speller | None = field(default=None, repr=False)  # repairs typing errors before routing
+    runtime: str = "torch"  # lang.encoders runtime its encoders embed with, when fitted and when routing
 
     @property
     def threshold(self) -> float:
@@ -169,14 +169,14 @@ class InstructionRouter:
 
     def get_encoder(self) -> TextEncoder:
         if self.encoder is None:
-            self.encoder = load_encoder(self.encoder_ref, runtime=ROUTING_RUNTIME)
+            self.encoder = load_encoder(self.encoder_ref, runtime=self.runtime)
         return self.encoder
 
     def get_gate_encoder(self) -> TextEncoder:
         if self.gate_encoder_ref in (None, self.encoder_ref):
             return self.get_encoder()
         if self.gate_encoder is None:
-            self.gate_encoder = load_encoder(self.gate_encoder_ref, runtime=ROUTING_RUNTIME)
+            self.gate_encoder = load_encoder(self.gate_encoder_ref, runtime=self.runtime)
         return self.gate_encoder
 
     # ------------------------------------------------------------------ storage
@@ -194,6 +194,7 @@ class InstructionRouter:
             "encoder_ref": self.encoder_ref,
             "gate_threshold": None if self.gate is None else self.gate.threshold,
             "gate_encoder_ref": self.gate_encoder_ref,
+            "runtime": self.runtime,
             "spelling": None if self.speller is None else {"settings": self.speller.settings.as_dict(),
                                                            "vocabulary": dict(sorted(self.speller.vocab.items()))},
             "info": self.info,
@@ -224,6 +225,7 @@ class InstructionRouter:
                               settings)
         return cls(
             speller=speller,
+            runtime=meta.get("runtime", "torch"),
             tasks=list(meta["tasks"]),
             centroids=np.load(folder / "centroids.npy").astype(np.float32),
             cluster_to_task=np.asarray(meta["cluster_to_task"], dtype=np.int64),
