@@ -189,7 +189,7 @@ def _onnx_session(model, path: Path, num_threads: int | None, int8: bool = False
                               opset_version=17, dynamo=False)
         os.replace(tmp, out)
     if int8:
-        q = out.with_name(out.stem + "-int8.onnx")
+        q = out.with_name(out.stem + "-int8pc.onnx")
         if not q.is_file():
             import logging
 
@@ -199,7 +199,9 @@ def _onnx_session(model, path: Path, num_threads: int | None, int8: bool = False
             root, level = logging.getLogger(), logging.getLogger().level
             root.setLevel(logging.ERROR)  # not its advice to pre-process the model first
             try:
-                quantize_dynamic(str(out), str(tmp), weight_type=QuantType.QInt8)
+                # per-channel 8-bit weights of the matrix products: cosine to fp32 about 0.99 (per-tensor: 0.95)
+                quantize_dynamic(str(out), str(tmp), weight_type=QuantType.QInt8, per_channel=True,
+                                 op_types_to_quantize=["MatMul"])
             finally:
                 root.setLevel(level)
             os.replace(tmp, q)
@@ -219,9 +221,9 @@ def load_encoder(name_or_path: str | os.PathLike = DEFAULT_ENCODER, *, num_threa
     faster with 1 thread than with 2 on the project's 2-core machines); None leaves it alone.
     ``runtime="onnx"`` runs the transformer with onnxruntime (exported on first use into the cache;
     about 4x faster for one sentence; embeddings equal to torch's within 1e-5), ``"onnx-int8"`` with its
-    weights quantized to 8 bits (about 3x faster again; cosine to torch's embeddings about 0.99, so a
-    router is fitted and routes with the same runtime). A model whose pooling is not mean pooling stays
-    on torch.
+    matrix products' weights quantized to 8 bits per channel (about 2x faster again; cosine to torch's
+    embeddings about 0.99, so a router is fitted and routes with the same runtime). A model whose
+    pooling is not mean pooling stays on torch.
     """
     if runtime not in RUNTIMES:
         raise EncoderError(f"unknown encoder runtime {runtime!r}; choose one of: {', '.join(RUNTIMES)}")

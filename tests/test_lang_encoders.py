@@ -90,7 +90,7 @@ def test_the_onnx_runtime_gives_torch_embeddings(minilm, tmp_path, monkeypatch):
 def test_the_int8_runtime_is_close_to_torch(minilm, tmp_path, monkeypatch):
     monkeypatch.setenv("SEARCH_POLICY_CACHE", str(tmp_path))
     q = load_encoder("minilm", runtime="onnx-int8")
-    assert q.runtime == "onnx-int8" and list((tmp_path / "lang" / "onnx").glob("*-int8.onnx"))
+    assert q.runtime == "onnx-int8" and list((tmp_path / "lang" / "onnx").glob("*-int8pc.onnx"))
     texts = ["open the drawer", "could you please switch off the yellow lamp?", "lift the red block off the shelf"]
     cos = (q.encode(texts) * minilm.encode(texts)).sum(axis=1)
-    assert cos.min() > 0.97  # 8-bit weights: close, not equal, so a router fits and routes with one runtime
+    assert cos.min() > 0.98  # 8-bit weights: close, not equal, so a router fits and routes with one runtime
