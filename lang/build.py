@@ -64,8 +64,10 @@ class RouterSettings:
     #: "typed" (also the same phrasings with 1 and 2 typing errors of every kind, repaired)
     gate_calibration: str = "clean"
     #: the encoders' runtime (lang.encoders.RUNTIMES) for every embedding the router is fitted on and
-    #: routes with; fine-tuning runs on torch. onnx-int8: about 4 ms per instruction on one core
-    runtime: str = "onnx-int8"
+    #: routes with; fine-tuning runs on torch. "onnx" (torch's embeddings within 1e-5): about 11 ms per
+    #: instruction on one core; "onnx-int8": about 5 ms, but its cross-validated false-accept rate is a
+    #: point higher, above the 20 % the router keeps to (results/lang/typo_selection_int8.md)
+    runtime: str = "onnx"
 
     def __post_init__(self) -> None:
         from lang.gate import GATE_RULES

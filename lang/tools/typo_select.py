@@ -89,7 +89,7 @@ class _Embed:
         return np.stack([self.memo[t] for t in texts]) if texts else np.zeros((0, 384), np.float32)
 
 
-def _fold_encoder(rest, fold: int, cache: Path, log):
+def _fold_encoder(rest, fold: int, cache: Path, log, runtime: str):
     from lang.encoders import load_encoder
     from lang.finetune import FinetuneConfig, finetune
     from lang.instructions import fingerprint
@@ -102,10 +102,10 @@ def _fold_encoder(rest, fold: int, cache: Path, log):
         tmp = folder.with_name(folder.name + ".partial")
         finetune(rest, tmp, config=FinetuneConfig())
         tmp.rename(folder)
-    return load_encoder(folder)
+    return load_encoder(folder, runtime=runtime)
 
 
-def run(log=print, cache: Path | None = None) -> dict:
+def run(log=print, cache: Path | None = None, runtime: str | None = None) -> dict:
     from lang.build import default_cache_dir
     from lang.crossval import split_folds
     from lang.encoders import DEFAULT_ENCODER, load_encoder
@@ -115,10 +115,13 @@ def run(log=print, cache: Path | None = None) -> dict:
     from lang.spelling import Speller, english_words
     from lang.typos import KINDS, corrupt
 
+    from lang.build import RouterSettings
+
     cache = cache or default_cache_dir()
+    runtime = runtime or RouterSettings().runtime  # the shipped router's: it is fitted and routes with it
     train, ood = load_train(), load_ood(OOD_TRAIN_PATH)
     ood_fold = _ood_folds(len(ood), 3)
-    base = load_encoder(DEFAULT_ENCODER)
+    base = load_encoder(DEFAULT_ENCODER, runtime=runtime)
     base_embed = _Embed(base)
     english = english_words()
     cands = candidates()
@@ -130,7 +133,7 @@ def run(log=print, cache: Path | None = None) -> dict:
     thresholds: dict = {}
     t_start = time.perf_counter()
     for f, (rest, held) in enumerate(split_folds(train, 3, 0)):
-        enc = _fold_encoder(rest, f, cache, log)
+        enc = _fold_encoder(rest, f, cache, log, runtime)
         embed = _Embed(enc)
         texts, labels = flatten(rest)
         htexts, hlabels = flatten(held)
@@ -194,6 +197,7 @@ def run(log=print, cache: Path | None = None) -> dict:
                                      "settings": chosen["settings"]},
             "rule": f"false accept <= today's + {FA_SLACK:.2f}; highest mean mistyped accuracy; earlier within {TIE}",
             "seconds": round(time.perf_counter() - t_start, 1), "n_train": sum(map(len, train.values())),
+            "runtime": runtime,
             "n_ood": len(ood)}
 
 
@@ -205,7 +209,8 @@ def markdown(res: dict) -> str:
              "Command: `python -m lang.tools.typo_select` (raw numbers: [typo_selection.json](typo_selection.json)). "
              f"3-fold cross-validation over the {res['n_train']} train phrasings and the {res['n_ood']} ood_train "
              "sentences (see the module docstring); no test set is read. Held-out folds corrupted with "
-             "lang.typos at seed 1000 + fold. Accuracy with the gate on (an `unknown` counts as wrong).", "",
+             "lang.typos at seed 1000 + fold. Accuracy with the gate on (an `unknown` counts as wrong). Encoders "
+             f"run with `{res.get('runtime', 'torch')}` (lang.encoders), as the shipped router does.", "",
              f"Rule (fixed before the run): {res['rule']}.", "",
              f"**Chosen: {ch['candidate']}, gate `{ch['gate']}`.**", "",
              "| candidate | gate | clean | " + " | ".join(f"{k} 1 / 2 / 3" for k in KINDS)
@@ -226,12 +231,14 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m lang.tools.typo_select", description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default=str(OUT))
     ap.add_argument("--cache-dir", default=None)
+    ap.add_argument("--runtime", default=None, help="the encoders' runtime (lang.encoders.RUNTIMES; default: the "
+                    "shipped router's, RouterSettings().runtime)")
     a = ap.parse_args(argv)
     import lang.encoders  # noqa: F401  (one torch thread, offline hub: set on import)
     from sim.cache import atomic_write_text
 
     res = run(log=lambda m: print(m, file=sys.stderr, flush=True),
-              cache=Path(a.cache_dir).expanduser() if a.cache_dir else None)
+              cache=Path(a.cache_dir).expanduser() if a.cache_dir else None, runtime=a.runtime)
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out.with_suffix(".json"), json.dumps(res, indent=1) + "\n")
