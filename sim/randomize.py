@@ -22,7 +22,11 @@ families and their keys (every range is [low, high], drawn uniformly):
 - ``distractors``: ``count`` (integers), ``size`` (metres, each side), and random colours (any
   hue); they stand on the table outside the scene's reset box, as a shift's distractors do.
 
-Nothing here reads a shift file: the evaluation shifts (sim/shifts) stay unseen by training.
+Nothing here reads a shift file. Whether the evaluation shifts (sim/shifts) stay unseen depends on
+the ranges: ``sim.shift_overlap`` lists every shift value that falls inside them, and a test refuses
+a randomisation with any, unless its file says why (``"overlaps_evaluation"``: the first ones, kept
+so the shipped ``weights=sim_rand`` recipes retrain bit for bit). The ``*_unseen`` files keep every
+evaluation value out.
 """
 
 from __future__ import annotations
@@ -58,6 +62,8 @@ class Randomization:
     description: str
     families: Mapping[str, Mapping[str, Any]]
     source: str = field(default="", compare=False)
+    #: why this randomisation's ranges may hold evaluation-shift values (sim.shift_overlap); None: they may not
+    overlaps_evaluation: str | None = field(default=None, compare=False)
 
     def identity(self) -> dict[str, Any]:
         return {"name": self.name, "families": json.loads(json.dumps(self.families, sort_keys=True))}
@@ -200,5 +206,8 @@ def load_randomization(spec: "str | Randomization | None") -> Randomization | No
         raise ValueError(f"{path}: not valid JSON ({e})") from e
     if not isinstance(data, dict):
         raise ValueError(f"{path}: expected an object with name, description and families")
+    flag = data.get("overlaps_evaluation")
+    if flag is not None and not (isinstance(flag, str) and flag.strip()):
+        raise ValueError(f"{path}: overlaps_evaluation must say why (a sentence), got {flag!r}")
     return Randomization(name=str(data.get("name") or path.stem), description=str(data.get("description", "")),
-                         families=_check(data, str(path)), source=str(path))
+                         families=_check(data, str(path)), source=str(path), overlaps_evaluation=flag)
