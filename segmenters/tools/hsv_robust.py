@@ -10,7 +10,8 @@ the three render sets of ``segmenters.tools.randomize_select``: ``aimed`` (clean
 ``demos`` (the scenes' demonstration frames, clean) and ``randomized`` (the aimed states under
 ``--val-randomize``, default ``all``, drawn with seed ``--val-seed``); the choice is the best mean
 macro IoU over the three sets and both views (the simpler one on a tie, ``none`` / 0 first).
-No shift file is read: the evaluation shifts of sim/shifts stay unseen. Writes the chosen params
+No shift file is read; with the default ``--val-randomize all`` the randomised set's ranges hold
+evaluation-shift values (sim/shift_overlap.py), so that set is not unseen. Writes the chosen params
 file (``--write``) and its section of ``--out`` (default results/randomization.md).
 """
 
