@@ -302,7 +302,8 @@ def _typo_sections(rows: list[dict], meta: dict) -> list[str]:
                   + (f"; ... {len(f['errors']) - 12} more in clustering.json" if len(f["errors"]) > 12 else "")]
     L += ["", "## Routing time", "",
           "Milliseconds per instruction routed one at a time (`router.route`), every 4th in-domain held-out "
-          "phrasing x 3, in the report's process (torch on one thread; both encoders, the gate and the repair). "
+          "phrasing x 3, in the report's process (the router's encoders on one thread, its runtime; both encoders, "
+          "the gate and the repair). "
           "The machine is shared, so these are this run's figures, not a benchmark.", "",
           "| encoder | p50 ms | p95 ms | spelling repair p50 ms | goal (at most 5 ms) |", "|---|---|---|---|---|"]
     for r in rows:
