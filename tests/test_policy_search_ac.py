@@ -54,3 +54,21 @@ def test_a_run_in_scene_d_or_a_missing_base_is_refused(tmp_path):
     a = [_run(tmp_path, "x/A-neutral", "paper", "A", "neutral", [1])]
     with pytest.raises(ValueError, match="the base setting 'ours' has no run; settings: paper"):
         search_ac.experiment_report(a, tmp_path / "r.md", {}, "me")
+
+
+def test_the_preset_rule_joins_single_field_winners_only_when_every_row_is_complete(tmp_path):
+    def rows(n):
+        runs = []
+        for scene in "ABC":
+            runs.append(_run(tmp_path / str(n), f"ours/{scene}", "ours", scene, "neutral", [0] * 20))
+            runs.append(_run(tmp_path / str(n), f"dwell/{scene}", "ours:min_dwell=8", scene, "neutral", [1] * 20))
+            runs.append(_run(tmp_path / str(n), f"flat/{scene}", "ours:flat_search=10", scene, "neutral", [0] * 20))
+            runs.append(_run(tmp_path / str(n), f"both/{scene}", "ours:min_dwell=8,flat_search=10", scene,
+                             "neutral", [1] * 20))
+        return search_ac.compare(search_ac.collect(runs), "ours")
+
+    chosen = search_ac.choose(rows(0), "ours")
+    assert chosen == {"spec": "ours:min_dwell=8", "joined": ["min_dwell"], "why": "the rule"}
+    partial = rows(1)
+    partial[0]["complete"] = False
+    assert search_ac.choose(partial, "ours")["spec"] is None

@@ -92,6 +92,34 @@ def compare(settings: dict[str, dict], base: str, references: tuple[str, ...] = 
     return rows
 
 
+def choose(rows: list[dict], base: str, alpha: float = 0.05) -> dict[str, Any]:
+    """The preset rule of results/experiments/search_ac.toml, fixed before its runs: a candidate that changes
+    one field of the base joins when it solves more tasks + neutral episodes than the base with Holm p <
+    ``alpha`` and its chains' mean length does not fall (the paired interval's upper end is above 0); the
+    chosen preset is the base with every such field. Nothing is chosen while a row is partial."""
+    from policy.config import parse_search
+
+    if not all(r["complete"] for r in rows):
+        return {"spec": None, "joined": [], "why": "not every setting is complete"}
+    base_cfg = parse_search(base).as_dict()
+    joined = []
+    for r in rows:
+        vs, ch = r.get("vs_base"), r.get("chains_vs_base")
+        if r["kind"] != "candidate" or not vs:
+            continue
+        changed = {k: v for k, v in parse_search(r["spec"]).as_dict().items() if base_cfg.get(k) != v}
+        if len(changed) != 1:
+            continue  # the combination row is reported, not a candidate of the rule
+        if vs["only_a"] > vs["only_b"] and vs.get("p_holm", 1.0) < alpha and (ch is None or ch["ci95"][1] > 0):
+            joined.append(changed)
+    if not joined:
+        return {"spec": base, "joined": [], "why": f"no single-field candidate beat {base} by the rule"}
+    from sim.specs import format_spec
+
+    fields = {k: v for c in joined for k, v in c.items()}
+    return {"spec": format_spec(base, fields), "joined": sorted(fields), "why": "the rule"}
+
+
 def markdown(rows: list[dict], base: str, made_by: str, title: str) -> str:
     L = [f"# {title}", "", f"Made by `{made_by}` (raw numbers in the JSON beside this file). Each setting runs "
          "the same episodes: live in one of A, B, C and searching the other two, tasks (3 rollouts per task), "
@@ -120,6 +148,10 @@ def markdown(rows: list[dict], base: str, made_by: str, title: str) -> str:
                  f"{_pct(n['successes'], n['episodes'])} | {_pct(both['successes'], both['episodes'])} | {delta} | "
                  f"{pair} | {p} | {chains} | {dch} | {r['searches_per_episode']:.0f} | "
                  f"{r['timeouts']} / {r['episodes']} |")
+    c = choose(rows, base)
+    L += ["", "**The preset by the rule** (results/experiments/search_ac.toml, fixed before the runs): "
+          + (f"`{c['spec']}`" + (f" (joined: {', '.join(c['joined'])})" if c["joined"] else f"; {c['why']}")
+             if c["spec"] else f"none yet: {c['why']}.")]
     return "\n".join(L) + "\n"
 
 
@@ -134,6 +166,7 @@ def experiment_report(runs: list[tuple[str, Path]], out: Path, options: dict[str
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     js = out.with_suffix(".json")
-    atomic_write_text(js, json.dumps({"made_by": made_by, "base": base, "rows": rows}, indent=1) + "\n")
+    atomic_write_text(js, json.dumps({"made_by": made_by, "base": base, "rows": rows, "chosen": choose(rows, base)},
+                                     indent=1) + "\n")
     atomic_write_text(out, markdown(rows, base, made_by, title))
     return [out, js]
