@@ -84,3 +84,11 @@ def test_archived_reports_are_marked_and_cited_by_nothing_current():
     for p in reports:
         assert "**Archived: not regenerable.**" in p.read_text(), f"{p.name} does not say it is archived"
         assert f"]({p.name})" in index, f"results/archive/README.md does not list {p.name}"
+
+
+def test_redraw_without_its_json_is_a_clear_error(tmp_path, capsys):
+    from policy.tools import sweep
+
+    with pytest.raises(SystemExit) as e:
+        sweep.main(["--redraw", "--out", str(tmp_path / "v.md")])
+    assert e.value.code == 2 and f"--redraw: {tmp_path / 'v.json'} does not exist" in capsys.readouterr().err
