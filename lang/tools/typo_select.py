@@ -109,7 +109,7 @@ def run(log=print, cache: Path | None = None, runtime: str | None = None) -> dic
     from lang.build import default_cache_dir
     from lang.crossval import split_folds
     from lang.encoders import DEFAULT_ENCODER, load_encoder
-    from lang.gate import calibrate_threshold, fold_ids, nearest_similarity
+    from lang.gate import calibrate_threshold, fold_ids, leave_fold_out_scores, nearest_similarity
     from lang.instructions import OOD_TRAIN_PATH, flatten, load_ood, load_train
     from lang.router import InstructionRouter
     from lang.spelling import Speller, english_words
@@ -140,6 +140,7 @@ def run(log=print, cache: Path | None = None, runtime: str | None = None) -> dic
         router = InstructionRouter.fit(embed(texts), labels, tasks=list(train), seed=0, n_init=10)
         refs = base_embed(texts)
         sub = fold_ids(rest, 3, 0)
+        clean_in = leave_fold_out_scores(refs, sub)  # the gate's calibration scores on the rest, as lang.build's
         cal_ood = [s for s, g in zip(ood, ood_fold) if g != f]
         test_ood = [s for s, g in zip(ood, ood_fold) if g == f]
         typed_cal = [(corrupt(t, k, n, seed=2000 + f), i) for i, t in enumerate(texts) for k in KINDS for n in (1, 2)]
@@ -147,10 +148,6 @@ def run(log=print, cache: Path | None = None, runtime: str | None = None) -> dic
         for name, settings in cands:
             speller = None if settings is None else Speller.from_instructions(rest, settings, english)
             fix = (lambda xs: list(xs)) if speller is None else (lambda xs: [speller.correct(x) for x in xs])
-            # gate calibration scores on the rest: leave-sub-fold-out
-            sims = refs @ refs.T
-            sims[sub[:, None] == sub[None, :]] = -np.inf
-            clean_in = sims.max(axis=1)
             ood_cal = nearest_similarity(base_embed(fix(cal_ood)), refs)
             tt = [t for t, _ in typed_cal]
             typed_emb = base_embed(fix(tt))
@@ -231,8 +228,10 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m lang.tools.typo_select", description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default=str(OUT))
     ap.add_argument("--cache-dir", default=None)
-    ap.add_argument("--runtime", default=None, help="the encoders' runtime (lang.encoders.RUNTIMES; default: the "
-                    "shipped router's, RouterSettings().runtime)")
+    from lang.encoders import RUNTIMES
+
+    ap.add_argument("--runtime", default=None, choices=RUNTIMES,
+                    help="the encoders' runtime (default: the shipped router's, RouterSettings().runtime)")
     a = ap.parse_args(argv)
     import lang.encoders  # noqa: F401  (one torch thread, offline hub: set on import)
     from sim.cache import atomic_write_text

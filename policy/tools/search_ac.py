@@ -41,10 +41,8 @@ def collect(runs: list[tuple[str, Path]], labels: dict[str, str] | None = None) 
             raise ValueError(f"{folder}: a run in scene D; the A-C comparison reads the training scenes only")
         label = (labels or {}).get(name) or cfg["search"]
         s = out.setdefault(label, {"outcomes": {}, "lengths": {}, "n": defaultdict(int), "planned": defaultdict(int),
-                                   "searches": [], "timeouts": 0, "episodes": 0, "spec": cfg["search"],
-                                   "runs": []})
+                                   "searches": [], "timeouts": 0, "episodes": 0, "spec": cfg["search"]})
         protocol, scene = cfg["protocol"], cfg["scene"]
-        s["runs"].append(name)
         s["planned"][protocol] += get_protocol(protocol).planned(int(cfg["episodes_arg"]), cfg.get("tasks"))
         for r in rows:
             key = f"{scene}:{protocol}:{r['id']}"
