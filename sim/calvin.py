@@ -152,47 +152,38 @@ def _import_quietly():
     return pte
 
 
-class _SegmentationKeeper:
-    """Stands in for the pybullet module in calvin_env's camera modules: the same calls, but each
-    getCameraImage also asks for link indices in its segmentation mask and keeps the mask, by image size."""
+def _pedestal_in_own_client() -> None:
+    """calvin_env's ``Robot.add_base_cylinder`` makes the robot's white pedestal without a
+    ``physicsClientId``, so it lands in the process's first client: the first env made in a process
+    gets one pedestal per env made, and every later env has none (its static camera then sees the floor
+    where CALVIN's renders show the pedestal, lower left). Replaced here, once per process, by the same
+    cylinder made in the robot's own client; a process's first env renders as before."""
+    import calvin_env.robot.robot as robot_module
 
-    def __init__(self, module) -> None:
-        self._module = module
-        self.masks: dict[tuple[int, int], np.ndarray] = {}
+    if getattr(robot_module.Robot.add_base_cylinder, "in_own_client", False):
+        return
 
-    def __getattr__(self, name):
-        return getattr(self._module, name)
+    def add_base_cylinder(self) -> None:
+        import pybullet as p
 
-    def getCameraImage(self, *args, **kwargs):  # noqa: N802 - pybullet's name
-        kwargs.setdefault("flags", self._module.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX)
-        image = self._module.getCameraImage(*args, **kwargs)
-        w, h = int(image[0]), int(image[1])
-        self.masks[(w, h)] = np.asarray(image[4], dtype=np.int64).reshape(h, w)
-        return image
+        pos = np.array(self.base_position, dtype=float)
+        pos[2] /= 2
+        angle = p.getEulerFromQuaternion(self.base_orientation)[2]
+        pos[:2] -= 0.05 * np.array([np.cos(angle), np.sin(angle)])
+        shape = p.createVisualShape(shapeType=p.GEOM_CYLINDER, rgbaColor=[1, 1, 1, 1], radius=0.13,
+                                    length=self.base_position[2], visualFramePosition=pos.tolist(),
+                                    physicsClientId=self.cid)
+        p.createMultiBody(baseVisualShapeIndex=shape, physicsClientId=self.cid)
 
-
-_KEEPER: _SegmentationKeeper | None = None
-
-
-def _keep_segmentation() -> _SegmentationKeeper:
-    """Put the keeper into calvin_env's camera modules (once per process; it only records)."""
-    global _KEEPER
-    if _KEEPER is None:
-        import pybullet
-
-        import calvin_env.camera.gripper_camera as gc
-        import calvin_env.camera.static_camera as sc
-
-        _KEEPER = _SegmentationKeeper(pybullet)
-        sc.p = gc.p = _KEEPER
-    return _KEEPER
+    add_base_cylinder.in_own_client = True
+    robot_module.Robot.add_base_cylinder = add_base_cylinder
 
 
 class CalvinEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
 
     def __init__(self, scene: str = "D", action_mode: str = "mixed", *, depth: bool = False, seed: int = 0,
-                 segmentation: bool = False) -> None:
+                 segmentation: bool = False, fast_render: bool = True) -> None:
         why = calvin_missing()
         if why:
             raise ValueError(f"the calvin env is not available: {why}")
@@ -202,18 +193,19 @@ class CalvinEnv(gym.Env):
         import hydra
 
         pte = _import_quietly()
+        _pedestal_in_own_client()
 
         # the copy in ../shared is not a git checkout; calvin_env only logs its commit
         pte.get_git_commit_hash = lambda path: "unknown"
         robot, scene_cfg, cameras, tasks = configs(scene)
         self.name, self.action_mode, self.depth, self.segmentation = scene, action_mode, depth, segmentation
-        self._keeper = _keep_segmentation() if segmentation else None
         self.env = pte.PlayTableSimEnv(robot_cfg=robot, seed=seed, use_vr=False, bullet_time_step=240.0,
                                        cameras=cameras, show_gui=False, scene_cfg=scene_cfg, use_scene_info=True,
                                        use_egl=False, control_freq=30)
         self.tasks = hydra.utils.instantiate(tasks)
         self.scene_cfg = scene_cfg
         self.perm = block_permutation(o.name for o in self.env.scene.movable_objects)
+        self._calls = self._register_cameras(fast_render)
         self.observation_space = spaces.Dict({
             "rgb_static": spaces.Box(0, 255, (200, 200, 3), np.uint8),
             "rgb_gripper": spaces.Box(0, 255, (84, 84, 3), np.uint8),
@@ -226,6 +218,27 @@ class CalvinEnv(gym.Env):
         self._obs = None
         self._limits = self._joint_limits()
         self._lut = self._part_lut() if segmentation else None
+
+    def _register_cameras(self, fast: bool):
+        """calvin_env's camera modules render this client through sim.calvin_render: faster, bit for bit
+        the same images (``fast``), and keeping the segmentation masks when asked."""
+        import pybullet as p
+
+        from sim.calvin_render import FastRender, camera_calls
+
+        calls = camera_calls()
+        cid = self.env.cid
+        fast_render = FastRender(p, cid, self.env.robot.robot_uid) if fast else None
+        calls.register(cid, fast_render, keep_segmentation=self.segmentation)
+        self.fast_render = fast_render
+        return calls
+
+    def part_mask(self, rgb: np.ndarray) -> np.ndarray:
+        """Our part ids of the last render of ``rgb``'s size (its camera), from that render call's segmentation."""
+        if not self.segmentation:
+            raise ValueError("this env renders no segmentation: make it with segmentation=True")
+        h, w = rgb.shape[:2]
+        return self._parts(self._calls.masks[(self.env.cid, w, h)], rgb)
 
     # ------------------------------------------------------------------ geometry from calvin_env
     def _joint_limits(self) -> dict[str, tuple[float, float]]:
@@ -307,14 +320,14 @@ class CalvinEnv(gym.Env):
 
         self.task, kind, value = reset_request(options)
         if kind == "stored":
-            self.env.reset(robot_obs=np.asarray(value[0], float), scene_obs=to_calvin(value[1], self.perm))
+            raw = self.env.reset(robot_obs=np.asarray(value[0], float), scene_obs=to_calvin(value[1], self.perm))
         elif kind == "symbolic":
-            self.env.reset(robot_obs=None,
-                           scene_obs=to_calvin(self.symbolic_scene_obs(value, self.np_random), self.perm))
+            raw = self.env.reset(robot_obs=None,
+                                 scene_obs=to_calvin(self.symbolic_scene_obs(value, self.np_random), self.perm))
         else:
-            self.env.reset()
+            raw = self.env.reset()
         self._start = self.env.get_info()
-        self._obs = self._observe(self.env.get_obs())
+        self._obs = self._observe(raw)
         return self._obs, self._info([])
 
     def step(self, action):
@@ -355,6 +368,8 @@ class CalvinEnv(gym.Env):
     def close(self) -> None:
         if getattr(self, "_closed", False):
             return
+        if hasattr(self, "_calls"):
+            self._calls.unregister(self.env.cid)
         with contextlib.redirect_stdout(io.StringIO()):  # calvin_env prints "disconnecting id ..."
             try:
                 self.env.close()
@@ -378,8 +393,7 @@ class CalvinEnv(gym.Env):
             obs["depth_gripper"] = np.asarray(raw["depth_obs"]["depth_gripper"], np.float32)
         if self.segmentation:
             for view in ("static", "gripper"):
-                h, w = obs[f"rgb_{view}"].shape[:2]
-                obs[f"seg_{view}"] = self._parts(self._keeper.masks[(w, h)], obs[f"rgb_{view}"])
+                obs[f"seg_{view}"] = self.part_mask(obs[f"rgb_{view}"])
         return obs
 
     def _info(self, done: list[str]) -> dict[str, Any]:

@@ -142,3 +142,27 @@ def test_eval_runs_the_search_policy_in_calvins_scene_d(calvin_tiny, tmp_path, m
     # the privileged oracle reads calvin_env's own segmentation
     assert exit_code(ev.main, [*argv[:2], "--segmenter", "oracle", *argv[4:-1], str(tmp_path / "o")]) == 0
     assert len((tmp_path / "o" / rf.RESULT_FILE).read_text().splitlines()) == 1
+
+
+def test_every_env_in_a_process_has_its_own_pedestal_and_renders_alike(env):
+    """calvin_env puts the robot's pedestal in the process's first client; sim.calvin makes it in each
+    env's own client, so a second env renders the same images as the first."""
+    import pybullet as p
+
+    from sim.calvin import CalvinEnv
+
+    other = CalvinEnv("D")
+    try:
+        a, _ = env.reset(seed=0, options={"symbolic": 7})
+        b, _ = other.reset(seed=0, options={"symbolic": 7})
+        for key in ("rgb_static", "rgb_gripper", "robot_obs", "scene_obs"):
+            assert np.array_equal(a[key], b[key]), key
+        for e in (env, other):
+            cid = e.env.cid
+            names = [p.getBodyInfo(p.getBodyUniqueId(i, physicsClientId=cid), physicsClientId=cid)[1]
+                     for i in range(p.getNumBodies(physicsClientId=cid))]
+            shapes = [p.getVisualShapeData(p.getBodyUniqueId(i, physicsClientId=cid), physicsClientId=cid)[0][2]
+                      for i in range(p.getNumBodies(physicsClientId=cid)) if names[i] == b""]
+            assert shapes == [p.GEOM_CYLINDER], names  # one pedestal each
+    finally:
+        other.close()

@@ -464,8 +464,7 @@ class CalvinWorld:
         if segmentation:  # our part ids, from the same render calls (sim.calvin's segmentation keeper)
             if not self.env.segmentation:
                 raise ValueError("this CalvinWorld renders no segmentation: make it with segmentation=True")
-            h, w = out["rgb"].shape[:2]
-            out["seg"] = self.env._parts(self.env._keeper.masks[(w, h)], out["rgb"])
+            out["seg"] = self.env.part_mask(out["rgb"])
         return out
 
     def close(self) -> None:
