@@ -7,8 +7,9 @@ of everything that changes the result, so a changed instruction file or setting 
 router and an evaluation never refits an existing one. Folders are built under a temporary
 name and renamed into place, so a reader never sees half a router.
 
-Building: calibrate the in-domain gate with the base encoder (lang.gate), fine-tune on all
-train phrasings (unless raw), embed them, fit K-Means and the Hungarian mapping.
+Building: fine-tune on all train phrasings (unless raw), embed them, calibrate the in-domain gate
+(lang.gate; in the routing encoder's space by default, else the base encoder's), fit K-Means and
+the Hungarian mapping.
 """
 
 from __future__ import annotations
@@ -46,6 +47,7 @@ def default_cache_dir() -> Path:
 
 
 GATE_CALIBRATIONS = ("clean", "typed")
+GATE_SPACES = ("routing", "base")
 TYPED_CALIBRATION_SEED = 2000  # lang.typos seed of the typed calibration phrasings (held-out sets use 0)
 
 
@@ -57,16 +59,19 @@ class RouterSettings:
     seed: int = 0  # K-Means and the gate's fold split
     n_init: int = 10  # K-Means restarts
     gate_folds: int = 3  # leave-fold-out in-domain scores for the gate's threshold
-    gate_rule: str = "no_false_reject"  # lang.gate.calibrate_threshold's rule
+    #: the gate's embedding space: "routing" (the encoder that routes: one encoder pass per instruction)
+    #: or "base" (the encoder as shipped: a second pass when the router is fine-tuned)
+    gate_space: str = "routing"
+    gate_rule: str = "ood_rate"  # lang.gate.calibrate_threshold's rule
+    gate_ood_rate: float = 0.15  # the rule "ood_rate"'s share of ood_train accepted
     #: spelling repair before routing (lang.spelling; None: route the text as typed)
     spelling: SpellerSettings | None = SpellerSettings()
     #: the gate's in-domain calibration scores: "clean" (the train phrasings, leave-fold-out) or
     #: "typed" (also the same phrasings with 1 and 2 typing errors of every kind, repaired)
     gate_calibration: str = "clean"
     #: the encoders' runtime (lang.encoders.RUNTIMES) for every embedding the router is fitted on and
-    #: routes with; fine-tuning runs on torch. "onnx" (torch's embeddings within 1e-5): about 11 ms per
-    #: instruction on one core; "onnx-int8": about 5 ms, but its cross-validated false-accept rate is a
-    #: point higher, above the 20 % the router keeps to (results/lang/typo_selection_int8.md)
+    #: routes with; fine-tuning runs on torch. "onnx" (torch's embeddings within 1e-5): about 5 ms per
+    #: encoder pass on one core; "onnx-int8": about half
     runtime: str = "onnx"
 
     def __post_init__(self) -> None:
@@ -80,6 +85,10 @@ class RouterSettings:
             raise ValueError(f"gate_folds must be >= 2, got {self.gate_folds}")
         if self.runtime not in RUNTIMES:
             raise ValueError(f"unknown runtime {self.runtime!r}; choose one of: {', '.join(RUNTIMES)}")
+        if self.gate_space not in GATE_SPACES:
+            raise ValueError(f"unknown gate_space {self.gate_space!r}; choose one of: {', '.join(GATE_SPACES)}")
+        if not 0.0 < self.gate_ood_rate < 1.0:
+            raise ValueError(f"gate_ood_rate must be between 0 and 1, got {self.gate_ood_rate!r}")
         if self.gate_calibration not in GATE_CALIBRATIONS:
             raise ValueError(f"unknown gate_calibration {self.gate_calibration!r}; choose one of: "
                              f"{', '.join(GATE_CALIBRATIONS)}")
@@ -134,28 +143,13 @@ def build_router(encoder: TextEncoder, instructions: Mapping[str, list[str]], oo
         else str(encoder.path)
     # every embedding with the runtime the router will route with (fine-tuning itself runs on torch)
     base = encoder if encoder.runtime == settings.runtime else load_encoder(encoder.path, runtime=settings.runtime)
-    # the gate: base encoder, nearest train phrasing, threshold from train-side data only
-    t0 = time.perf_counter()
-    base_emb = base.encode(texts)
-    base_encode_s = time.perf_counter() - t0
-    folds = fold_ids(instructions, settings.gate_folds, settings.seed)
-    in_scores = leave_fold_out_scores(base_emb, folds)
+    base_emb = base_encode_s = None
+    if settings.finetune is None or settings.gate_space == "base":
+        t0 = time.perf_counter()
+        base_emb = base.encode(texts)
+        base_encode_s = time.perf_counter() - t0
     speller = None if settings.spelling is None else Speller.from_instructions(instructions, settings.spelling)
     repair = (lambda xs: list(xs)) if speller is None else (lambda xs: [speller.correct(x) for x in xs])
-    if settings.gate_calibration == "typed":  # mistyped phrasings, repaired, against the other folds
-        from lang.typos import KINDS, corrupt
-
-        typed = [(corrupt(t, k, n, seed=TYPED_CALIBRATION_SEED), i) for i, t in enumerate(texts)
-                 for k in KINDS for n in (1, 2)]
-        sims = base.encode(repair(t for t, _ in typed)) @ base_emb.T
-        rows = folds[[i for _, i in typed]]
-        sims[rows[:, None] == folds[None, :]] = -np.inf
-        in_scores = np.concatenate([in_scores, sims.max(axis=1)])
-    ood_scores = nearest_similarity(base.encode(repair(ood_train)), base_emb)
-    calibration = calibrate_threshold(in_scores, ood_scores, settings.gate_rule)
-    gate = InDomainGate(base_emb, calibration["threshold"])
-    log(f"  gate threshold {gate.threshold:.4f} (in-domain min {calibration['in_domain_min']:.4f}, "
-        f"out-of-domain max {calibration['ood_max']:.4f})")
     ft_info = None
     if settings.finetune is None:
         final_encoder, ref, emb, encode_s = base, base_ref, base_emb, base_encode_s
@@ -167,9 +161,28 @@ def build_router(encoder: TextEncoder, instructions: Mapping[str, list[str]], oo
         t0 = time.perf_counter()
         emb = final_encoder.encode(texts)
         encode_s = time.perf_counter() - t0
+    # the gate: nearest train phrasing in its space, threshold from train-side data only
+    gate_encoder, gate_ref, gate_emb = ((final_encoder, ref, emb) if settings.gate_space == "routing"
+                                        else (base, base_ref, base_emb))
+    folds = fold_ids(instructions, settings.gate_folds, settings.seed)
+    in_scores = leave_fold_out_scores(gate_emb, folds)
+    if settings.gate_calibration == "typed":  # mistyped phrasings, repaired, against the other folds
+        from lang.typos import KINDS, corrupt
+
+        typed = [(corrupt(t, k, n, seed=TYPED_CALIBRATION_SEED), i) for i, t in enumerate(texts)
+                 for k in KINDS for n in (1, 2)]
+        sims = gate_encoder.encode(repair(t for t, _ in typed)) @ gate_emb.T
+        rows = folds[[i for _, i in typed]]
+        sims[rows[:, None] == folds[None, :]] = -np.inf
+        in_scores = np.concatenate([in_scores, sims.max(axis=1)])
+    ood_scores = nearest_similarity(gate_encoder.encode(repair(ood_train)), gate_emb)
+    calibration = calibrate_threshold(in_scores, ood_scores, settings.gate_rule, ood_rate=settings.gate_ood_rate)
+    gate = InDomainGate(gate_emb, calibration["threshold"])
+    log(f"  gate threshold {gate.threshold:.4f} ({settings.gate_space} space; in-domain min "
+        f"{calibration['in_domain_min']:.4f}, out-of-domain max {calibration['ood_max']:.4f})")
     t0 = time.perf_counter()
     router = InstructionRouter.fit(emb, labels, tasks=list(instructions), encoder_ref=ref, gate=gate,
-                                   gate_encoder_ref=base_ref, seed=settings.seed, n_init=settings.n_init,
+                                   gate_encoder_ref=gate_ref, seed=settings.seed, n_init=settings.n_init,
                                    encoder=final_encoder)
     router.speller = speller
     router.runtime = settings.runtime

@@ -54,10 +54,11 @@ def leave_fold_out_scores(emb: np.ndarray, folds: np.ndarray) -> np.ndarray:
     return sims.max(axis=1)
 
 
-GATE_RULES = ("no_false_reject", "min_errors")
+GATE_RULES = ("no_false_reject", "min_errors", "ood_rate")
 
 
-def calibrate_threshold(in_scores: np.ndarray, ood_scores: np.ndarray, rule: str = "min_errors") -> dict:
+def calibrate_threshold(in_scores: np.ndarray, ood_scores: np.ndarray, rule: str = "min_errors",
+                        ood_rate: float | None = None) -> dict:
     """The gate's threshold on calibration scores, by ``rule``:
 
     - ``min_errors``: minimise (share of in-domain rejected) + (share of OOD accepted). Candidates
@@ -67,6 +68,10 @@ def calibrate_threshold(in_scores: np.ndarray, ood_scores: np.ndarray, rule: str
       in-domain score and the highest out-of-domain score below it (or a little below the lowest
       in-domain score when none is). A rejected real instruction stops the robot; an accepted
       unrelated one is routed to some task, which a user sees at once.
+    - ``ood_rate``: accept ``ood_rate`` of the out-of-domain calibration scores: the threshold is their
+      (1 - ood_rate) quantile (numpy's linear interpolation). For a gate in the fine-tuned encoder's
+      space, whose in-domain calibration scores come from phrasings it was trained on (so too high to
+      say where held-out ones fall).
 
     Returns the threshold with the rates it gives on the calibration data.
     """
@@ -75,6 +80,14 @@ def calibrate_threshold(in_scores: np.ndarray, ood_scores: np.ndarray, rule: str
         raise ValueError(f"unknown gate rule {rule!r}; choose one of: {', '.join(GATE_RULES)}")
     if not len(in_scores) or not len(ood_scores):
         raise ValueError("calibration needs in-domain and out-of-domain scores")
+    if rule == "ood_rate":
+        if ood_rate is None or not 0.0 < ood_rate < 1.0:
+            raise ValueError(f"rule 'ood_rate' needs an ood_rate between 0 and 1, got {ood_rate!r}")
+        t = float(np.quantile(ood_scores, 1.0 - ood_rate))
+        return {"threshold": t, "rule": rule, "ood_rate": float(ood_rate),
+                "in_domain_rejected": float((in_scores < t).mean()), "ood_accepted": float((ood_scores >= t).mean()),
+                "gap": float(in_scores.min()) - t, "in_domain_min": float(in_scores.min()),
+                "ood_max": float(ood_scores.max()), "n_in_domain": int(len(in_scores)), "n_ood": int(len(ood_scores))}
     if rule == "no_false_reject":
         low = float(in_scores.min())
         below = ood_scores[ood_scores < low]

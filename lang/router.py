@@ -31,7 +31,7 @@ from lang.gate import InDomainGate
 from lang.spelling import Speller, SpellerSettings, english_words
 
 UNKNOWN = "unknown"
-FORMAT_VERSION = 2
+FORMAT_VERSION = 3
 
 
 def fit_kmeans(embeddings: np.ndarray, k: int, *, seed: int = 0, n_init: int = 10) -> tuple[np.ndarray, np.ndarray]:
@@ -196,7 +196,8 @@ class InstructionRouter:
             "gate_encoder_ref": self.gate_encoder_ref,
             "runtime": self.runtime,
             "spelling": None if self.speller is None else {"settings": self.speller.settings.as_dict(),
-                                                           "vocabulary": dict(sorted(self.speller.vocab.items()))},
+                                                           "vocabulary": dict(sorted(self.speller.vocab.items())),
+                                                           "pairs": sorted(map(list, self.speller.pairs))},
             "info": self.info,
         }
         (folder / "router.json").write_text(json.dumps(meta, indent=2) + "\n")
@@ -222,7 +223,7 @@ class InstructionRouter:
         if meta.get("spelling"):
             settings = SpellerSettings.from_dict(meta["spelling"]["settings"])
             speller = Speller(meta["spelling"]["vocabulary"], english_words() if settings.keep_english else frozenset(),
-                              settings)
+                              settings, frozenset(map(tuple, meta["spelling"].get("pairs", []))))
         return cls(
             speller=speller,
             runtime=meta.get("runtime", "torch"),

@@ -92,8 +92,9 @@ def test_finetuned_router_routes_and_caches_its_encoder(tmp_path):
     assert router.info["finetuned"] and router.info["finetune"]["steps"] > 0
     texts, labels = flatten(TINY)
     assert [t for t, _ in router.route_batch(texts)] == labels
-    # the gate scores with the base encoder, so unrelated sentences stay unknown after fine-tuning
-    assert router.gate_encoder_ref == "minilm" and router.encoder_ref == str((folder / "encoder").resolve())
+    # the gate scores in the fine-tuned encoder's space (one encoder pass per instruction), and unrelated
+    # sentences stay unknown after fine-tuning
+    assert router.gate_encoder_ref == router.encoder_ref == str((folder / "encoder").resolve())
     for probe in ("make me a sandwich", "what is the weather like today", "tell me a joke"):
         assert router.route(probe)[0] == "unknown", probe
     build._MEMO.clear()

@@ -80,9 +80,9 @@ def test_get_router_calibrates_a_gate_that_rejects_unrelated_instructions(minilm
 
     assert (cal["threshold"] == router.threshold and cal["n_in_domain"] == 12
             and cal["n_ood"] == len(load_ood(OOD_TRAIN_PATH)))
-    # the default rule rejects no in-domain calibration phrasing
-    assert (cal["rule"] == "no_false_reject" and cal["in_domain_rejected"] == 0.0
-            and router.threshold < cal["in_domain_min"])
+    # the default rule accepts 15 % of ood_train (here in the raw encoder's space, the one that routes)
+    assert cal["rule"] == "ood_rate" and abs(cal["ood_accepted"] - 0.15) < 0.01
+    assert router.gate_encoder_ref == router.encoder_ref
     texts, labels = flatten(TINY)
     assert [t for t, _ in router.route_batch(texts)] == labels
     task, conf = router.route("make me a sandwich")
@@ -217,3 +217,34 @@ def test_the_shipped_router_routes_the_issues_typos(tmp_path):
     assert router.route("tunr teh light off")[0] == "turn_off_lightbulb"
     assert router.route("OPEN THE DRAWER")[0] == "open_drawer"
     assert router.route("make me a sandwich")[0] == UNKNOWN
+
+
+def test_the_no_false_reject_rule_keeps_every_in_domain_calibration_phrasing(minilm, tmp_path):
+    router = get_router(minilm, finetune=False, instructions=TINY, settings=replace(RAW, gate_rule="no_false_reject"),
+                        cache_dir=tmp_path)
+    cal = router.info["gate_calibration"]
+    assert (cal["rule"] == "no_false_reject" and cal["in_domain_rejected"] == 0.0
+            and router.threshold < cal["in_domain_min"])
+    assert router.route("make me a sandwich")[0] == UNKNOWN
+
+
+def test_bad_gate_space_and_rate_are_named():
+    with pytest.raises(ValueError, match="unknown gate_space 'both'; choose one of: routing, base"):
+        RouterSettings(gate_space="both")
+    with pytest.raises(ValueError, match="gate_ood_rate must be between 0 and 1, got 1.5"):
+        RouterSettings(gate_ood_rate=1.5)
+
+
+def test_a_loaded_router_repairs_with_the_same_word_pairs_as_the_built_one(minilm, tmp_path):
+    """The speller's context (the train phrasings' word pairs) is saved with the router: a router read
+    back from its folder repairs as the one just built (it once came back without them)."""
+    from lang.router import InstructionRouter
+
+    build._MEMO.clear()
+    built = get_router(minilm, finetune=False, instructions=TINY, settings=RAW, cache_dir=tmp_path)
+    folder = next((tmp_path / "lang" / "routers").iterdir())
+    loaded = InstructionRouter.load(folder)
+    assert built.speller.pairs and loaded.speller.pairs == built.speller.pairs
+    for text in ("opne the drawre", "tunr teh light off", "pin block"):
+        assert loaded.speller.correct(text) == built.speller.correct(text)
+    build._MEMO.clear()

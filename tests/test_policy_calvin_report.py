@@ -146,3 +146,19 @@ def test_segmenters_section_reads_the_mask_benchmark_and_says_why_learned_ones_h
         if f.stem in ("grounded", "fastsam"):
             f.unlink()
     assert "no run" not in "\n".join(segmenters_section(folder, 100_000))
+
+
+def test_a_data_set_still_being_recorded_gives_no_frame_count(tmp_path, monkeypatch):
+    """The report's frame count (and its data record) comes only from a complete data set."""
+    import sim.demos.collect as collect
+    from policy.tools.calvin_report import frames_of
+
+    (tmp_path / "training").mkdir()
+    for i in range(3):
+        (tmp_path / "training" / f"episode_{i:07d}.npz").write_bytes(b"")
+    monkeypatch.setattr(collect, "is_complete", lambda out: False)
+    assert frames_of(tmp_path) is None
+    monkeypatch.setattr(collect, "is_complete", lambda out: True)
+    assert frames_of(tmp_path) == 3
+    monkeypatch.setattr(collect, "is_complete", lambda out: None)  # not ours: a real CALVIN folder
+    assert frames_of(tmp_path) == 3

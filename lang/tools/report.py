@@ -302,8 +302,8 @@ def _typo_sections(rows: list[dict], meta: dict) -> list[str]:
                   + (f"; ... {len(f['errors']) - 12} more in clustering.json" if len(f["errors"]) > 12 else "")]
     L += ["", "## Routing time", "",
           "Milliseconds per instruction routed one at a time (`router.route`), every 4th in-domain held-out "
-          "phrasing x 3, in the report's process (the router's encoders on one thread, its runtime; both encoders, "
-          "the gate and the repair). "
+          "phrasing x 3, in the report's process (the router's encoders on one thread, its runtime; the repair, "
+          "the encoding (one pass when the gate scores in the routing encoder's space) and the gate). "
           "The machine is shared, so these are this run's figures, not a benchmark.", "",
           "| encoder | p50 ms | p95 ms | spelling repair p50 ms | goal (at most 5 ms) |", "|---|---|---|---|---|"]
     for r in rows:
@@ -393,13 +393,15 @@ def write_markdown(rows: list[dict], command: str, out: Path, meta: dict) -> Non
                 + (f"; ... {len(g['false_accept']['sentences']) - 12} more in clustering.json"
                    if len(g["false_accept"]["sentences"]) > 12 else "")]
     L += ["", "## The unknown gate, and times", "",
-          "Gate score: cosine of the base (not fine-tuned) encoder's embedding to the nearest train phrasing. "
-          "Threshold: "
-          f"calibrated on train-side data only (leave-fold-out train phrasings vs the {meta.get('n_ood_train', 0)} "
+          "Gate score: cosine of the instruction's embedding to the nearest train phrasing's, in the gate's space "
+          "(`RouterSettings.gate_space`; default `routing`: the encoder that routes, fine-tuned or raw, so one "
+          "encoder pass per instruction). Threshold: "
+          f"calibrated on train-side data only (leave-fold-out train phrasings and the {meta.get('n_ood_train', 0)} "
           "sentences of ood_train.json) by the rule "
           f"`{rows[0]['gate_calibration'].get('rule', 'min_errors') if rows else ''}` "
-          "(no_false_reject: just below the lowest in-domain score, so no in-domain calibration phrasing is rejected; "
-          "min_errors: the fewest rejections + acceptances); see lang/gate.py.", "",
+          "(ood_rate: accept the set share (15 %) of ood_train, chosen by cross-validation on train, "
+          "[lang/typo_selection.md](lang/typo_selection.md) stage 2; no_false_reject: just below the lowest "
+          "in-domain score; min_errors: the fewest rejections + acceptances); see lang/gate.py.", "",
           "| encoder | threshold | calib. in-domain min | calib. OOD-train max | test conf min | probe OOD conf max | "
           "probe OOD max centroid cos | fine-tune s | router build s | K-Means fit s | encode ms / sentence |",
           "|---|---|---|---|---|---|---|---|---|---|---|"]

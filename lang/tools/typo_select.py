@@ -17,6 +17,16 @@ phrasings, rule ``no_false_reject``) or on repaired mistyped phrasings too (``ty
 phrasings with 1 and 2 errors of every kind, seed 2000 + fold, repaired, scored against the
 other sub-folds).
 
+Stage 2 (added on 2026-12-25, after stage 1's router, gating with the base encoder, took two encoder
+passes, about 11 ms, against the issue's 5 ms goal): every candidate speller again, with the gate in
+the fold's fine-tuned encoder's space, so that routing takes one pass. Its in-domain calibration
+scores come from phrasings that encoder was trained on, so its threshold is set from the OOD side
+alone: the (1 - q) quantile of the other OOD folds' scores, q = 0.10, 0.15 or 0.20 (lang.gate rule
+``ood_rate``). Its rule, fixed before these rows were added to the run: among the stage-2 rows with a
+false-accept rate of at most 20 % and clean accuracy of at least 99 % (the issue's goals), the highest
+mean mistyped accuracy, earlier within 0.2 points. A quick look at the chosen speller with these three
+q (the same folds) came before the rule. No held-out set is read here either.
+
 The two ``context`` candidates were added after the first run had chosen "corrects English
 words" (whose worst kind at two errors, dropped letters, stayed under the issue's 95 %); the rule
 did not change, and no held-out set had been scored. The rule, fixed before the first run: among
@@ -63,7 +73,11 @@ def candidates():
             ("edits 1/1/2, corrects English words, context", S(keep_english=False, context=True))]
 
 
-GATES = ("clean", "typed")
+GATES = ("clean", "typed")  # stage 1: the gate in the base encoder's space, rule no_false_reject
+#: stage 2: the gate in the fold's fine-tuned encoder's space (one encoder pass per instruction), its
+#: threshold accepting this share of the other OOD folds (lang.gate rule "ood_rate")
+ROUTING_GATES = {"routing q=0.10": 0.10, "routing q=0.15": 0.15, "routing q=0.20": 0.20}
+STAGE2_FA, STAGE2_CLEAN = 0.20, 0.99  # the issue's goals, as the stage-2 rule's bounds
 
 
 def _ood_folds(n: int, k: int, seed: int = 0) -> np.ndarray:
@@ -173,10 +187,29 @@ def run(log=print, cache: Path | None = None, runtime: str | None = None) -> dic
                 acc = fa.setdefault(key, [0, 0])
                 acc[0] += int((nearest_similarity(base_embed(fix(test_ood)), refs) >= th).sum())
                 acc[1] += len(test_ood)
+            ft_refs = embed(texts)
+            ft_ood_cal = nearest_similarity(embed(fix(cal_ood)), ft_refs)
+            for gate, rate in ROUTING_GATES.items():
+                th = calibrate_threshold(ft_ood_cal, ft_ood_cal, "ood_rate", ood_rate=rate)["threshold"]
+                key = (name, gate)
+                thresholds.setdefault(key, []).append(th)
+                tl = tallies.setdefault(key, {s: [0, 0] for s in sets})
+                rej = fr.setdefault(key, [0, 0])
+                for s in sets:
+                    e = embed(fix(held_sets[s]))
+                    pred, _ = router.assign(e)
+                    ok_gate = nearest_similarity(e, ft_refs) >= th
+                    tl[s][0] += int(sum(p == y and g for p, y, g in zip(pred, hlabels, ok_gate)))
+                    tl[s][1] += len(hlabels)
+                    rej[0] += int((~ok_gate).sum())
+                    rej[1] += len(hlabels)
+                acc = fa.setdefault(key, [0, 0])
+                acc[0] += int((nearest_similarity(embed(fix(test_ood)), ft_refs) >= th).sum())
+                acc[1] += len(test_ood)
         log(f"fold {f + 1}/3 done ({time.perf_counter() - t_start:.0f} s)")
     rows = []
     for name, settings in cands:
-        for gate in GATES:
+        for gate in (*GATES, *ROUTING_GATES):
             key = (name, gate)
             per = {f"{k}:{n}": tallies[key][(k, n)][0] / tallies[key][(k, n)][1] for k, n in sets}
             typed = [per[f"{k}:{n}"] for k, n in sets if n]
@@ -187,15 +220,30 @@ def run(log=print, cache: Path | None = None, runtime: str | None = None) -> dic
                          "false_reject": fr[key][0] / fr[key][1], "n_in_domain": fr[key][1],
                          "thresholds": [round(x, 4) for x in thresholds[key]]})
     today = next(r for r in rows if r["candidate"] == "none" and r["gate"] == "clean")
-    ok = [r for r in rows if r["false_accept"] <= today["false_accept"] + FA_SLACK]
+    ok = [r for r in rows if r["gate"] in GATES and r["false_accept"] <= today["false_accept"] + FA_SLACK]
     best = max(r["mistyped_mean"] for r in ok)
     chosen = next(r for r in ok if r["mistyped_mean"] >= best - TIE)
+    ok2 = [r for r in rows if r["gate"] in ROUTING_GATES and r["false_accept"] <= STAGE2_FA
+           and r["accuracy"]["clean:0"] >= STAGE2_CLEAN]
+    chosen2 = None
+    if ok2:
+        best2 = max(r["mistyped_mean"] for r in ok2)
+        chosen2 = next(r for r in ok2 if r["mistyped_mean"] >= best2 - TIE)
     return {"rows": rows, "chosen": {"candidate": chosen["candidate"], "gate": chosen["gate"],
                                      "settings": chosen["settings"]},
+            "chosen_stage2": None if chosen2 is None else {"candidate": chosen2["candidate"], "gate": chosen2["gate"],
+                                                           "settings": chosen2["settings"]},
             "rule": f"false accept <= today's + {FA_SLACK:.2f}; highest mean mistyped accuracy; earlier within {TIE}",
+            "rule_stage2": (f"gate in the routing space (one encoder pass); false accept <= {STAGE2_FA:.2f} and clean "
+                            f">= {STAGE2_CLEAN:.2f}; highest mean mistyped accuracy; earlier within {TIE}"),
             "seconds": round(time.perf_counter() - t_start, 1), "n_train": sum(map(len, train.values())),
             "runtime": runtime,
             "n_ood": len(ood)}
+
+
+def _stage2(res: dict) -> str:
+    c = res.get("chosen_stage2")
+    return "none qualified" if c is None else f"{c['candidate']}, gate `{c['gate']}`"
 
 
 def markdown(res: dict) -> str:
@@ -208,15 +256,21 @@ def markdown(res: dict) -> str:
              "sentences (see the module docstring); no test set is read. Held-out folds corrupted with "
              "lang.typos at seed 1000 + fold. Accuracy with the gate on (an `unknown` counts as wrong). Encoders "
              f"run with `{res.get('runtime', 'torch')}` (lang.encoders), as the shipped router does.", "",
-             f"Rule (fixed before the run): {res['rule']}.", "",
-             f"**Chosen: {ch['candidate']}, gate `{ch['gate']}`.**", "",
+             f"Stage 1 rule (fixed before the first run; base-space gates `clean` and `typed`): {res['rule']}.", "",
+             f"**Stage 1 chose: {ch['candidate']}, gate `{ch['gate']}`.**", "",
+             "Stage 2 (added after stage 1's router missed the 5 ms routing-time goal with two encoder passes; "
+             "rule fixed before its candidates were added to this run): "
+             f"{res.get('rule_stage2', 'not run')}.", "",
+             f"**Stage 2 chose: {_stage2(res)}** (the shipped router: lang.build.RouterSettings).", "",
              "| candidate | gate | clean | " + " | ".join(f"{k} 1 / 2 / 3" for k in KINDS)
              + " | mean mistyped | worst kind at 2 | false reject | false accept (OOD folds) |",
              "|---" * (6 + len(KINDS)) + "|"]
     for r in res["rows"]:
         a = r["accuracy"]
         cells = [f"{100 * a[f'{k}:1']:.1f} / {100 * a[f'{k}:2']:.1f} / {100 * a[f'{k}:3']:.1f}" for k in KINDS]
-        mark = "**" if (r["candidate"], r["gate"]) == (ch["candidate"], ch["gate"]) else ""
+        c2 = res.get("chosen_stage2") or {}
+        mark = "**" if (r["candidate"], r["gate"]) in ((ch["candidate"], ch["gate"]),
+                                                        (c2.get("candidate"), c2.get("gate"))) else ""
         lines.append(f"| {mark}{r['candidate']}{mark} | {r['gate']} | {100 * a['clean:0']:.1f} | " + " | ".join(cells)
                      + f" | {100 * r['mistyped_mean']:.1f} | {100 * r['at_two_min']:.1f} | "
                        f"{100 * r['false_reject']:.1f} % | {100 * r['false_accept']:.1f} % |")
@@ -242,7 +296,8 @@ def main(argv=None) -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out.with_suffix(".json"), json.dumps(res, indent=1) + "\n")
     atomic_write_text(out, markdown(res))
-    print(f"wrote {out}: chosen {res['chosen']['candidate']}, gate {res['chosen']['gate']}", file=sys.stderr)
+    print(f"wrote {out}: stage 1 chose {res['chosen']['candidate']}, gate {res['chosen']['gate']}; stage 2 chose "
+          f"{_stage2(res)}", file=sys.stderr)
     return 0
 
 

@@ -228,8 +228,13 @@ def relabel(summaries: list[dict], suffix: str) -> list[dict]:
 
 
 def frames_of(data: Path) -> int | None:
-    """How many frames the calvin_env data set's training split (A-C) holds, if built."""
-    n = sum(1 for _ in (data / "training").glob("episode_*.npz")) if (data / "training").is_dir() else 0
+    """How many frames the calvin_env data set's training split (A-C) holds, if built (None while a
+    collector is still recording it: a partial count is no fact about the data set)."""
+    from sim.demos.collect import is_complete
+
+    if not (data / "training").is_dir() or is_complete(data) is False:
+        return None
+    n = sum(1 for _ in (data / "training").glob("episode_*.npz"))
     return n or None
 
 
