@@ -9,7 +9,7 @@ links below the image. Each render still transforms them. Here a link whose mesh
 behind the eye, or wholly in front of it and beyond one side of the view, is hidden (alpha 0) for
 that render call and its colour restored after: no triangle of it could reach a pixel, so the
 image, depth and segmentation are the ones calvin_env's own render gives (tests/test_calvin_render.py
-checks all three on a replayed demonstration; sim.tools.bench_calvin compares every frame of its run).
+checks all three on a replayed demonstration; policy.tools.bench_calvin compares every frame of its run).
 The test is conservative: a box that straddles the eye plane or an edge of the view stays.
 
 What was tried and left out: rendering the table and floor once for the static camera and merging

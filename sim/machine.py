@@ -7,13 +7,38 @@ change between sessions. The model name alone does not tell them apart: two host
 onnxruntime pick other kernels on each (a demonstration data set rebuilt on the second came out
 with other frames). So the line also names the CPU's family and model and its widest vector
 instructions. Standard library only.
+
+``Timers`` adds up the wall time of the calls it wraps, by bucket, for the benchmarks' breakdowns.
 """
 
 from __future__ import annotations
 
 import os
 import platform
+import time
+from collections import defaultdict
 from pathlib import Path
+
+
+class Timers:
+    """Wraps methods of live objects to add their wall time (and count their calls) to named buckets."""
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = defaultdict(float)
+        self.calls: dict[str, int] = defaultdict(int)
+
+    def wrap(self, obj, name: str, bucket: str) -> None:
+        fn = getattr(obj, name)
+
+        def timed(*a, **k):
+            t0 = time.perf_counter()
+            try:
+                return fn(*a, **k)
+            finally:
+                self.seconds[bucket] += time.perf_counter() - t0
+                self.calls[bucket] += 1
+
+        setattr(obj, name, timed)
 
 
 def _cpuinfo() -> dict[str, str]:

@@ -30,7 +30,7 @@ import time
 from collections import defaultdict
 from pathlib import Path
 
-from sim.machine import describe
+from sim.machine import Timers, describe
 from sim.defaults import DEFAULT_DATA
 
 BEGIN, END = "<!-- policy.tools.bench_rollout: begin -->", "<!-- policy.tools.bench_rollout: end -->"
@@ -40,27 +40,6 @@ GOALS = {"hsv": (GOAL_STEPS_PER_S, " per core"), "fastsam": (20.0, ""), "grounde
 PARTS = ("physics", "render_static", "render_gripper", "task_check", "segmentation", "search", "other")
 
 _w: dict = {}
-
-
-class Timers:
-    """Wraps methods of live objects to add their wall time to named buckets."""
-
-    def __init__(self) -> None:
-        self.seconds: dict[str, float] = defaultdict(float)
-        self.calls: dict[str, int] = defaultdict(int)
-
-    def wrap(self, obj, name: str, bucket: str) -> None:
-        fn = getattr(obj, name)
-
-        def timed(*a, **k):
-            t0 = time.perf_counter()
-            try:
-                return fn(*a, **k)
-            finally:
-                self.seconds[bucket] += time.perf_counter() - t0
-                self.calls[bucket] += 1
-
-        setattr(obj, name, timed)
 
 
 def _init(index_folder: str, spec: str, search: str, max_steps: int, profile: bool, scene: str = "D",

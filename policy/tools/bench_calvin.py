@@ -1,4 +1,4 @@
-"""python -m sim.tools.bench_calvin: where a calvin_env control step's time goes, with its own
+"""python -m policy.tools.bench_calvin: where a calvin_env control step's time goes, with its own
 renders and with sim.calvin_render's, side by side in one run.
 
 Two calvin_env clients in one process, scene ``--scene`` (default D), take the same seeded random
@@ -25,31 +25,12 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.machine import describe
+from sim.machine import Timers, describe
 
-BEGIN, END = "<!-- sim.tools.bench_calvin: begin -->", "<!-- sim.tools.bench_calvin: end -->"
+BEGIN, END = "<!-- policy.tools.bench_calvin: begin -->", "<!-- policy.tools.bench_calvin: end -->"
 GOAL_STEPS_PER_S = 30.0
 PARTS = ("physics", "render_static", "render_gripper", "state_obs", "task_oracle", "hsv_masks")
 HSV = "hsv:params=segmenters/hsv_params_calvin.json"
-
-
-class _Clock:
-    """Adds the wall time of wrapped calls to named buckets."""
-
-    def __init__(self) -> None:
-        self.seconds: dict[str, float] = defaultdict(float)
-
-    def wrap(self, obj, name: str, bucket: str) -> None:
-        fn = getattr(obj, name)
-
-        def timed(*a, **k):
-            t0 = time.perf_counter()
-            try:
-                return fn(*a, **k)
-            finally:
-                self.seconds[bucket] += time.perf_counter() - t0
-
-        setattr(obj, name, timed)
 
 
 def _actions(n: int, seed: int) -> np.ndarray:
@@ -71,7 +52,7 @@ def measure(steps: int, seed: int, scene: str = "D") -> dict:
     hsv = from_spec(HSV)
     clocks = {}
     for name, env in envs.items():
-        c = clocks[name] = _Clock()
+        c = clocks[name] = Timers()
         for cam in env.env.cameras:
             c.wrap(cam, "render", f"render_{cam.name}")
         c.wrap(env.env, "get_state_obs", "state_obs")
@@ -138,7 +119,7 @@ def markdown(p: dict, json_path: Path) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m sim.tools.bench_calvin", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m policy.tools.bench_calvin", description=__doc__.split("\n\n")[0])
     ap.add_argument("--steps", type=int, default=300, help="control steps (default 300)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--scene", default="D", help="calvin_env scene: A, B, C or D (default D)")
@@ -161,7 +142,7 @@ def main(argv: list[str] | None = None) -> int:
     import shlex
 
     args = argv if argv is not None else sys.argv[1:]
-    command = "python -m sim.tools.bench_calvin " + " ".join(map(shlex.quote, args))
+    command = "python -m policy.tools.bench_calvin " + " ".join(map(shlex.quote, args))
     load0 = os.getloadavg()[0]
     payload = {"command": command.strip(), "machine": describe(), "load_at_start": load0, "scene": a.scene,
                "note": f"; {a.note}" if a.note else "", **measure(a.steps, a.seed, a.scene)}
