@@ -227,8 +227,10 @@ def main(argv=None) -> int:
         to_ship = ship_choice(rows)
         verdict = ("the chosen recipe" if slug(to_ship) == chosen else
                    f"the best that randomises; {chosen}, which does not, scored higher here")
-        line = (f"`{args.segmenter}:weights={args.ship}`: {slug(to_ship)} ({verdict}), trained on A, B, C with the "
-                f"shipped recipe otherwise (segmenters/weights/{args.segmenter}_{args.ship}.md).\n")
+        line = (f"`{args.segmenter}:weights={args.ship}`: {slug(to_ship)} ({verdict}), trained on A, B, C with "
+                f"that candidate's settings and the trainer arguments of this command "
+                f"(segmenters/weights/{args.segmenter}_{args.ship}.md has the full command; where they set the demo "
+                f"share or the epochs, the weights differ from the default ones there too).\n")
     # "Shipped as" only once it is done: while the shipped recipe trains, the report says so
     write(md + (f"\nBeing shipped (training; rerun the command if it stops) as {line}" if line else ""))
     print(md)
