@@ -64,8 +64,9 @@ class RouterSettings:
     gate_space: str = "routing"
     gate_rule: str = "ood_rate"  # lang.gate.calibrate_threshold's rule
     gate_ood_rate: float = 0.15  # the rule "ood_rate"'s share of ood_train accepted
-    #: spelling repair before routing (lang.spelling; None: route the text as typed)
-    spelling: SpellerSettings | None = SpellerSettings()
+    #: spelling repair before routing (lang.spelling; None: route the text as typed): nearest train words
+    #: with their word pairs as context, English words corrected too (results/lang/typo_selection.md, stage 2)
+    spelling: SpellerSettings | None = SpellerSettings(keep_english=False)
     #: the gate's in-domain calibration scores: "clean" (the train phrasings, leave-fold-out) or
     #: "typed" (also the same phrasings with 1 and 2 typing errors of every kind, repaired)
     gate_calibration: str = "clean"

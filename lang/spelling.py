@@ -19,9 +19,10 @@ before. The sentence encoder is uncased, so shouting needs no repair. Per word, 
    the most frequent on a tie, replaces it; with none that near it stays as typed.
 
 With ``context`` (the default), the train phrasings' word pairs rank equally near words and repair
-an English word a near word would pair with (``pin block`` -> ``pink block``). The settings (the
-defaults here) were chosen by cross-validation on the train phrasings alone (``python -m
-lang.tools.typo_select``, results/lang/typo_selection.md).
+an English word a near word would pair with (``pin block`` -> ``pink block``). The router's
+settings (``lang.build.RouterSettings.spelling``: these defaults but ``keep_english=False``) were
+chosen by cross-validation on the train phrasings alone (``python -m lang.tools.typo_select``,
+results/lang/typo_selection.md, stage 2).
 """
 
 from __future__ import annotations
@@ -52,6 +53,11 @@ class SpellerSettings:
     #: before it or precedes the one after it in some train phrasing; and repair an English word that is
     #: not in the vocabulary when a word within one edit of it does that (``pin block`` -> ``pink block``)
     context: bool = True
+    #: with ``context``, also repair a word that *is* in the vocabulary when the train phrasings never
+    #: follow the word before it with it, but do with a vocabulary word that differs from it by one
+    #: dropped letter or two swapped ones (``turn of the light`` -> ``turn off the light``: a typing
+    #: error that made another real word)
+    context_vocab: bool = False
 
     def __post_init__(self) -> None:
         if len(self.max_edits) != 3 or any((not isinstance(k, int)) or k < 0 or k > 3 for k in self.max_edits):
@@ -64,11 +70,25 @@ class SpellerSettings:
     def from_dict(cls, d: Mapping) -> "SpellerSettings":
         return cls(max_edits=tuple(d["max_edits"]), split_joined=bool(d["split_joined"]),
                    keep_english=bool(d["keep_english"]), first_letter=bool(d.get("first_letter", True)),
-                   context=bool(d.get("context", False)))
+                   context=bool(d.get("context", False)), context_vocab=bool(d.get("context_vocab", False)))
 
     def as_dict(self) -> dict:
-        return {"max_edits": list(self.max_edits), "split_joined": self.split_joined, "keep_english": self.keep_english,
-                "first_letter": self.first_letter, "context": self.context}
+        d = {"max_edits": list(self.max_edits), "split_joined": self.split_joined, "keep_english": self.keep_english,
+             "first_letter": self.first_letter, "context": self.context}
+        if self.context_vocab:  # only when set, so that routers fitted before the field existed keep their keys
+            d["context_vocab"] = True
+        return d
+
+
+def _dropped_or_swapped(typed: str, word: str) -> bool:
+    """Whether ``typed`` is ``word`` with one letter dropped, or with two neighbouring letters swapped."""
+    if len(word) == len(typed) + 1:
+        return any(word[:i] + word[i + 1:] == typed for i in range(len(word)))
+    if len(word) == len(typed):
+        diff = [i for i in range(len(word)) if word[i] != typed[i]]
+        return len(diff) == 2 and diff[1] == diff[0] + 1 and word[diff[0]] == typed[diff[1]] \
+            and word[diff[1]] == typed[diff[0]]
+    return False
 
 
 def vocabulary(texts: Iterable[str]) -> Counter:
@@ -106,6 +126,7 @@ class Speller:
     pairs: frozenset[tuple[str, str]] = frozenset()  # the train phrasings' neighbouring words (``context``)
     _words: list[str] = field(init=False, repr=False)
     _memo: dict[str, str] = field(init=False, repr=False, default_factory=dict)
+    _pair_memo: dict[str, str | None] = field(init=False, repr=False, default_factory=dict)
 
     def __post_init__(self) -> None:
         # most frequent first, so the first of equally near candidates is the most frequent
@@ -180,9 +201,27 @@ class Speller:
             self._memo[low] = out
         return word if out == low else out
 
+    def _vocab_in_context(self, prev: str, low: str, word: str) -> str:
+        """A vocabulary word ``low`` after ``prev``: itself when the train phrasings have that pair, else
+        the most frequent vocabulary word they do follow ``prev`` with that ``low`` could be typed for
+        by dropping one of its letters or swapping two neighbouring ones (if any)."""
+        if (prev, low) in self.pairs:
+            return word
+        key = f"{prev} {low}"
+        if key not in self._pair_memo:
+            from rapidfuzz.distance import OSA
+            from rapidfuzz.process import extract
+
+            hits = [h[0] for h in extract(low, self._words, scorer=OSA.distance, score_cutoff=1, limit=None)
+                    if h[0] != low and (prev, h[0]) in self.pairs and _dropped_or_swapped(low, h[0])]
+            self._pair_memo[key] = min(hits, key=lambda c: (-self.vocab[c], c)) if hits else None
+        best = self._pair_memo[key]
+        return word if best is None else best
+
     def cache_clear(self) -> None:
         """Forget the repairs made so far (they are memoised per word)."""
         self._memo.clear()
+        self._pair_memo.clear()
 
     def correct(self, text: str) -> str:
         """``text`` with each mistyped word repaired; the rest kept as typed."""
@@ -194,6 +233,9 @@ class Speller:
         for i, m in enumerate(spans):
             low = m.group().lower()
             if low in self.vocab:
+                if self.settings.context_vocab and i:
+                    prev = first[i - 1].lower().split()[-1]
+                    out[i] = self._vocab_in_context(prev, low, m.group())
                 continue
             prev = first[i - 1].lower().split()[-1] if i else None
             nxt = first[i + 1].lower().split()[0] if i + 1 < len(spans) else None

@@ -113,3 +113,21 @@ def test_context_uses_the_train_word_pairs():
     assert ctx.correct("make me a sandwich") == "make me a sandwich"
     assert ctx.correct("lift the rd block, now!") == "lift the red block, now!"
     assert ctx.correct("OPEN THE DRAWER") == "OPEN THE DRAWER"
+
+
+def test_in_vocabulary_context_repairs_a_typo_that_made_another_train_word():
+    train = {"turn_off_lightbulb": ["turn off the light", "switch the lamp off"],
+             "turn_on_lightbulb": ["turn on the light"],
+             "open_drawer": ["open the drawer", "take it out of the drawer"]}
+    ctx = Speller.from_instructions(train, SpellerSettings(context=True), english=frozenset())
+    vocab_ctx = Speller.from_instructions(train, SpellerSettings(context=True, context_vocab=True),
+                                          english=frozenset())
+    assert ctx.correct("turn of the light") == "turn of the light"  # "of" is a train word: kept
+    assert vocab_ctx.correct("turn of the light") == "turn off the light"  # but "turn of" is no train pair
+    assert vocab_ctx.correct("lamp of!") == "lamp off!"
+    assert vocab_ctx.correct("take it out of the drawer") == "take it out of the drawer"  # a train pair stays
+    assert vocab_ctx.correct("turn no the light") == "turn on the light"  # two swapped letters
+    # only a dropped or swapped letter: "it" is not read as "in" (a substitution)
+    assert vocab_ctx.correct("switch it off") == "switch it off"
+    s = SpellerSettings(context_vocab=True)
+    assert SpellerSettings.from_dict(s.as_dict()) == s and "context_vocab" not in SpellerSettings().as_dict()

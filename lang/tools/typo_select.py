@@ -27,6 +27,14 @@ false-accept rate of at most 20 % and clean accuracy of at least 99 % (the issue
 mean mistyped accuracy, earlier within 0.2 points. A quick look at the chosen speller with these three
 q (the same folds) came before the rule. No held-out set is read here either.
 
+The last candidate (``context_vocab``: a vocabulary word the train phrasings never put after the
+word before it, repaired to one they do that it could be a dropped or swapped letter of) was added
+after stage 2 had chosen, from the misses of the development set (dev_independent.json, mistyped
+at seed 0), where "off" typed as "of" was the commonest; the rules did not change. It raised stage
+2's best mean (0.9805 against 0.9800) and with it the tie window, so stage 2's choice moved from
+"edits 1/1/2, context" (now 0.0003 outside the window) to the earlier "corrects English words,
+context"; the new candidate itself came later in the list and lost the tie.
+
 The two ``context`` candidates were added after the first run had chosen "corrects English
 words" (whose worst kind at two errors, dropped letters, stayed under the issue's 95 %); the rule
 did not change, and no held-out set had been scored. The rule, fixed before the first run: among
@@ -70,7 +78,10 @@ def candidates():
             ("edits 1/1/2, corrects English words", S(keep_english=False)),
             # added after the first run (its table is this one's first 16 rows): train word pairs as context
             ("edits 1/1/2, context", S(context=True)),
-            ("edits 1/1/2, corrects English words, context", S(keep_english=False, context=True))]
+            ("edits 1/1/2, corrects English words, context", S(keep_english=False, context=True)),
+            # added after stage 2 had chosen (rules unchanged): a dropped letter that makes another vocabulary
+            # word ("turn of the light"), the commonest miss of the development set dev_independent.json
+            ("edits 1/1/2, context, in-vocabulary context", S(context=True, context_vocab=True))]
 
 
 GATES = ("clean", "typed")  # stage 1: the gate in the base encoder's space, rule no_false_reject
