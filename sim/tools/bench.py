@@ -71,10 +71,12 @@ def measure(steps: int, seed: int, scene: str = "D") -> dict[str, tuple[float, f
 
 
 def measure_calvin(steps: int, seed: int, scene: str = "D") -> dict[str, tuple[float, float]]:
-    """(wall, CPU) seconds per control step of calvin_env: its own env.step, and sim.calvin's."""
+    """(wall, CPU) seconds per control step of calvin_env, rendering as it does: its own env.step, and
+    sim.calvin's."""
     from sim.calvin import CalvinEnv
 
-    env = CalvinEnv(scene, action_mode="relative")
+    # calvin_env's own renders (sim.calvin_render's faster ones: policy.tools.bench_calvin)
+    env = CalvinEnv(scene, action_mode="relative", fast_render=False)
     acts = _actions(steps, seed)
     acts[:, 6] = np.where(acts[:, 6] >= 0, 1.0, -1.0)
 
