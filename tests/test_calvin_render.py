@@ -100,3 +100,23 @@ def test_renders_equal_calvin_envs_own_bit_for_bit_on_a_replayed_demonstration()
         for env in (plain, fast):
             env.close()
         world.close()
+
+
+@needs_calvin
+def test_the_calvin_step_benchmark_compares_both_renders_frame_by_frame(tmp_path):
+    import json
+
+    from policy.tools.bench_calvin import PARTS, main
+
+    out = tmp_path / "calvin_step.json"
+    perf = tmp_path / "performance.md"
+    assert main(["--steps", "10", "--json", str(out), "--performance", str(perf), "--note", "a test"]) == 0
+    res = json.loads(out.read_text())
+    assert res["steps"] == 10 and res["equal_frames"] == 10 and res["hidden_links_per_step"] > 0
+    for mode in ("calvin_env", "calvin_render"):
+        ms = res["modes"][mode]["ms_per_step"]
+        assert set(ms) == set(PARTS) and all(v >= 0 for v in ms.values())
+    text = perf.read_text()
+    assert "10 of 10" in text and "Goal: at least 30 control steps per second" in text and "; a test" in text
+    with pytest.raises(SystemExit):
+        main(["--scene", "E"])
