@@ -120,3 +120,48 @@ def test_the_calvin_step_benchmark_compares_both_renders_frame_by_frame(tmp_path
     assert "10 of 10" in text and "Goal: at least 30 control steps per second" in text and "; a test" in text
     with pytest.raises(SystemExit):
         main(["--scene", "E"])
+
+
+def test_fast_render_equals_a_plain_render_in_any_pybullet_scene():
+    """FastRender needs only PyBullet: the stock Panda with a camera on its hand, random arm poses;
+    every render with the unseen links hidden equals the plain render (rgb, depth, segmentation)
+    and the links' colours come back."""
+    import pybullet as p
+    import pybullet_data
+
+    from sim.calvin_render import FastRender
+
+    cid = p.connect(p.DIRECT)
+    try:
+        p.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=cid)
+        p.loadURDF("plane.urdf", physicsClientId=cid)
+        robot = p.loadURDF("franka_panda/panda.urdf", useFixedBase=True, physicsClientId=cid)
+        p.loadURDF("cube_small.urdf", [0.5, 0.0, 0.05], physicsClientId=cid)
+        fast = FastRender(p, cid, robot)
+        assert fast.boxes  # the arm's meshes were read
+        before = p.getVisualShapeData(robot, physicsClientId=cid)
+        proj = p.computeProjectionMatrixFOV(75, 1.0, 0.01, 2.0)
+        rng = np.random.default_rng(0)
+        hidden = 0
+        for _ in range(8):
+            for j in range(7):
+                p.resetJointState(robot, j, rng.uniform(-1.5, 1.5), physicsClientId=cid)
+            p.stepSimulation(physicsClientId=cid)
+            pos, orn = p.getLinkState(robot, 11, physicsClientId=cid)[4:6]
+            rot = np.array(p.getMatrixFromQuaternion(orn)).reshape(3, 3)
+            view = p.computeViewMatrix(pos, (np.asarray(pos) + rot[:, 2]).tolist(), (-rot[:, 0]).tolist())
+            for size, v in ((84, view), (120, p.computeViewMatrix([1.5, -1.0, 1.2], [0.3, 0, 0.3], [0, 0, 1]))):
+                kw = dict(width=size, height=size, viewMatrix=v, projectionMatrix=proj,
+                          flags=p.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX)
+                hidden += len(fast.unseen_links(v, proj))
+                a = p.getCameraImage(**kw, physicsClientId=cid)
+                b = fast(**kw)
+                for k in (2, 3, 4):
+                    assert np.array_equal(np.asarray(a[k]), np.asarray(b[k])), k
+        assert hidden > 0 and fast.stats["hidden_links"] == hidden
+        assert p.getVisualShapeData(robot, physicsClientId=cid) == before
+        # light or shadow settings: rendered as asked, nothing hidden
+        fast(width=32, height=32, viewMatrix=view, projectionMatrix=proj, shadow=1)
+        assert fast.stats["renders"] == 16
+    finally:
+        p.disconnect(cid)
