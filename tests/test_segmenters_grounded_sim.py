@@ -292,3 +292,23 @@ def test_recipes_are_trained_on_some_training_scenes_and_scored_on_another(tiny,
             {"options": {"randomize": "scene"}, "scores": {"mean": 0.6}}]
     assert rs.ship_choice(rows) == {"randomize": "scene"} and rs.ship_choice(rows[:1]) == {"randomize": "none"}
     assert get_segmenter("grounded", weights="sim_test").label() == "grounded [weights=sim_test]"
+
+
+def test_training_on_demonstration_frames_names_its_data_set(tiny, tmp_path, monkeypatch):
+    """--demo-share takes that share of the states from --data's demonstrations, re-rendered (in
+    calvin_env for a data set recorded there); the run's settings name the data set."""
+    from segmenters.tools import grounded_train
+    from segmenters.tools.renders import data_digest
+
+    data, _ = tiny
+    with pytest.raises(SystemExit):
+        grounded_train.parse_args(["--out", str(tmp_path), "--demo-share", "1.5"])
+    with pytest.raises(SystemExit):
+        grounded_train.parse_args(["--out", str(tmp_path), "--demo-share", "0.5", "--data", str(tmp_path / "none")])
+    monkeypatch.setattr(grounded_train, "THRESHOLDS", (0.5,))
+    args = ["--out", str(tmp_path / "run"), "--scenes", "A", "--states", "2", "--val-states", "2", "--epochs", "1",
+            "--width", "4", "--dim", "8", "--threads", "1", "--demo-share", "0.5", "--data", str(data)]
+    settings = grounded_train.settings_of(grounded_train.parse_args(args))
+    assert settings["demo_share"] == 0.5 and settings["data"] == data_digest(data) != data.name
+    report = grounded_train.main(args)
+    assert report["epochs_done"] == 1 and (tmp_path / "run" / "grounded.pt").is_file()

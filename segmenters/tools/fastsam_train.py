@@ -55,23 +55,12 @@ MATCH_IOU, UNMATCHED_IOU = 0.5, 0.2
 # ------------------------------------------------------------------------------ data
 def split_renders(scenes: list[str], images: int, seed: int, demo_share: float = 0.0, data: str | Path = "",
                   part: int = 0, randomize=None):
-    """Renders of ``scenes`` giving at least ``images`` images (two per state: both views): aimed
-    states, and with ``demo_share`` > 0 that share of them demonstration frames of the data set
-    ``data`` re-rendered (``segmenters.tools.renders.load_demo_states``; ``part`` 0 / 1: even / odd windows,
-    so training and validation share no demonstration). ``randomize`` (sim.randomize): each state under
-    a random visual shift (domain randomisation; training renders only)."""
-    from segmenters.tools.renders import RenderSet, load_demo_states, load_renders
-    from tqdm import tqdm
+    """Renders of ``scenes`` giving at least ``images`` images (two per state: both views), as
+    ``segmenters.tools.renders.mixed_renders`` makes them."""
+    from segmenters.tools.renders import mixed_renders
 
     per_scene = max(1, math.ceil(images / (2 * len(scenes))))
-    n_demo = int(round(per_scene * demo_share))
-    sets = []
-    for s in tqdm(scenes, desc=f"render {per_scene}/scene seed {seed}", leave=False):
-        if per_scene - n_demo > 0:
-            sets.append(load_renders([s], per_scene - n_demo, seed, randomize=randomize))
-        if n_demo:
-            sets.append(load_demo_states(data, [s], n_demo, seed, part=part, randomize=randomize))
-    return RenderSet.concat(sets)
+    return mixed_renders(scenes, per_scene, seed, demo_share, data, part=part, randomize=randomize)
 
 
 def mask_polygon(mask: np.ndarray) -> np.ndarray | None:

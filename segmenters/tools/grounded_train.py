@@ -4,7 +4,10 @@
 
 1. Renders (``segmenters.tools.renders``) of the training scenes, ``--states`` per scene with seed
    ``--seed``, and a validation set of ``--val-states`` per scene with another seed. Scene D is
-   refused: it is the zero-shot test scene.
+   refused: it is the zero-shot test scene. With ``--demo-share`` that share of them are
+   demonstration frames of ``--data`` re-rendered (its even windows for training, odd ones for
+   validation); a data set recorded in calvin_env is re-rendered there, so ``--data
+   data/calvin_env --demo-share 1`` trains on calvin_env's renders alone.
 2. Every phrase of ``segmenters.grounded_sim`` (training, probe and null phrases) is embedded once
    by lang's encoder.
 3. Each batch holds images of one view; each image is scored against one random training phrasing
@@ -38,7 +41,7 @@ import numpy as np
 from segmenters.base import VIEWS
 from sim.tasks import OBJECTS
 from sim.parts import PART_IDS as SIM_PART_IDS
-from sim.defaults import TRAINING_SCENES
+from sim.defaults import DEFAULT_DATA, TRAINING_SCENES
 
 TRAIN_SCENES = TRAINING_SCENES
 
@@ -69,6 +72,10 @@ def parse_args(argv=None) -> argparse.Namespace:
                     help="torch threads (default 1: beside other work, two threads on these 2 cores made a small "
                          "network's step about 100x slower; the shipped weights' command gives 2, on an idle machine)")
     ap.add_argument("--encoder", default="minilm", help="lang encoder of the phrases (default: %(default)s)")
+    ap.add_argument("--demo-share", type=float, default=0.0,
+                    help="share of the states that are demonstration frames of --data re-rendered (in calvin_env "
+                         "for a data set recorded there: training on calvin_env's renders); the rest are aimed states")
+    ap.add_argument("--data", default=DEFAULT_DATA, help="--demo-share: the data set (default: %(default)s)")
     ap.add_argument("--randomize", default="none", help="domain randomisation of the training renders (not the "
                     "validation ones): a name in sim/randomizations (photometric, scene, all) or a .json path; "
                     "default none")
@@ -85,6 +92,10 @@ def parse_args(argv=None) -> argparse.Namespace:
     for key in ("states", "val_states", "epochs", "width", "dim", "threads"):
         if getattr(args, key) < 1:
             ap.error(f"--{key.replace('_', '-')} must be >= 1, got {getattr(args, key)}")
+    if not 0.0 <= args.demo_share <= 1.0:
+        ap.error(f"--demo-share {args.demo_share} must lie in [0, 1]")
+    if args.demo_share > 0 and not Path(args.data).is_dir():
+        ap.error(f"--data {args.data}: no data set there (make one with python -m sim.demos.collect)")
     if args.lr <= 0 or args.hours < 0:
         ap.error(f"--lr must be > 0 and --hours >= 0, got {args.lr} and {args.hours}")
     if args.install:
@@ -110,6 +121,10 @@ def settings_of(args) -> dict:
         from sim.randomize import load_randomization
 
         out["randomize"] = load_randomization(args.randomize).identity()
+    if getattr(args, "demo_share", 0.0):  # older runs' settings have no key
+        from segmenters.tools.renders import data_digest
+
+        out["demo_share"], out["data"] = args.demo_share, data_digest(args.data)
     return out
 
 
@@ -390,12 +405,12 @@ def main(argv=None) -> dict:
         log_file.flush()
 
     from segmenters.grounded_sim import TRAIN_PHRASES, check_objects_covered, normalize_phrase, save_checkpoint
-    from segmenters.tools.renders import RenderSet, load_renders
+    from segmenters.tools.renders import mixed_renders
 
     check_objects_covered()
-    renders = RenderSet.concat([load_renders([s], args.states, args.seed, randomize=args.randomize)
-                                for s in args.scenes])
-    val = RenderSet.concat([load_renders([s], args.val_states, args.seed + VAL_SEED_OFFSET) for s in args.scenes])
+    renders = mixed_renders(args.scenes, args.states, args.seed, args.demo_share, args.data, part=0,
+                            randomize=args.randomize)
+    val = mixed_renders(args.scenes, args.val_states, args.seed + VAL_SEED_OFFSET, args.demo_share, args.data, part=1)
     from sim.scene_spec import HELD_OUT_SCENES
 
     assert not np.isin(np.concatenate([renders.scene, val.scene]), HELD_OUT_SCENES).any()

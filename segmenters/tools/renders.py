@@ -409,3 +409,36 @@ def load_first_steps(scenes: Iterable[str], tasks: Iterable[str], n: int, seed: 
             sets.append(_cached("first-steps", (scene, task, n, seed), make) if cache else make())
         out[task] = RenderSet.concat(sets)
     return out
+
+
+def mixed_renders(scenes: Iterable[str], per_scene: int, seed: int, demo_share: float = 0.0,
+                  data: str | Path = "", part: int = 0, randomize=None) -> RenderSet:
+    """``per_scene`` states of each scene: aimed states (``load_renders``), and with ``demo_share`` > 0
+    that share of them demonstration frames of the data set ``data`` re-rendered (``load_demo_states``;
+    in calvin_env when the data set was recorded there; ``part`` 0 / 1: even / odd windows, so training
+    and validation share no demonstration). ``randomize`` (sim.randomize): each state under a random
+    visual shift (training renders only)."""
+    from tqdm import tqdm
+
+    n_demo = int(round(per_scene * demo_share))
+    sets = []
+    for s in tqdm(list(scenes), desc=f"render {per_scene}/scene seed {seed}", leave=False):
+        if per_scene - n_demo > 0:
+            sets.append(load_renders([s], per_scene - n_demo, seed, randomize=randomize))
+        if n_demo:
+            sets.append(load_demo_states(data, [s], n_demo, seed, part=part, randomize=randomize))
+    return RenderSet.concat(sets)
+
+
+def data_digest(data_root: str | Path) -> str:
+    """A short digest of a data set's split manifests (what a training run's settings name it by); the
+    folder's name when it has no manifest of ours."""
+    h = hashlib.sha1()
+    root = Path(data_root)
+    found = False
+    for split in ("training", "validation"):
+        m = root / split / "manifest.json"
+        if m.is_file():
+            h.update(m.read_bytes())
+            found = True
+    return h.hexdigest()[:12] if found else root.resolve().name
