@@ -420,6 +420,9 @@ def write_reports(exp: Experiment, root: Path | None = None) -> list[Path]:
         module, _, fn = REPORTS[rep.kind].partition(":")
         writer = getattr(importlib.import_module(module), fn)
         options.pop("runs", None)
+        if rep.kind == "search_ac":  # a setting is complete only when every planned run of it is kept
+            options["not_kept"] = [(run.name, run.cfg.search) for run in chosen
+                                   if not (exp.kept(run) / "config.json").is_file()]
         if rep.kind != "compare":
             options.pop("marker", None)
         written += writer(folders, out, options, made_by)

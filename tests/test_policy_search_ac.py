@@ -72,3 +72,17 @@ def test_the_preset_rule_joins_single_field_winners_only_when_every_row_is_compl
     partial = rows(1)
     partial[0]["complete"] = False
     assert search_ac.choose(partial, "ours")["spec"] is None
+
+
+def test_a_setting_with_planned_runs_not_kept_is_not_complete(tmp_path):
+    """Every kept run of a setting can be complete while a planned fold has not started: policy.experiment
+    passes the planned runs with nothing kept, and those settings stay partial, so no preset is chosen."""
+    runs = [_run(tmp_path, f"{name}/A", spec, "A", "neutral", [1, 0, 1])
+            for name, spec in (("ours", "ours"), ("dwell", "ours:min_dwell=8"))]
+    out = tmp_path / "r.md"
+    search_ac.experiment_report(runs, out, {"base": "ours", "not_kept": [("dwell/B", "ours:min_dwell=8")]}, "me")
+    res = json.loads(out.with_suffix(".json").read_text())
+    rows = {r["label"]: r for r in res["rows"]}
+    assert rows["ours"]["complete"] and not rows["ours:min_dwell=8"]["complete"]
+    assert rows["ours:min_dwell=8"]["runs_not_kept"] == 1 and res["chosen"]["spec"] is None
+    assert "`ours:min_dwell=8` (partial)" in out.read_text()

@@ -160,6 +160,13 @@ def experiment_report(runs: list[tuple[str, Path]], out: Path, options: dict[str
     base = options.get("base", "ours")
     refs = tuple(options.get("references", ()))
     rows = compare(collect(runs, options.get("labels")), base, refs)
+    # planned runs with nothing kept yet (policy.experiment passes them): their settings are not complete
+    labels = options.get("labels") or {}
+    missing = [labels.get(name) or spec for name, spec in options.get("not_kept", ())]
+    for r in rows:
+        if r["label"] in missing:
+            r["complete"] = False
+            r["runs_not_kept"] = missing.count(r["label"])
     title = options.get("title", "Search settings on the A-C validation folds")
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
