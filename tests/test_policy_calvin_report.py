@@ -162,3 +162,20 @@ def test_a_data_set_still_being_recorded_gives_no_frame_count(tmp_path, monkeypa
     assert frames_of(tmp_path) == 3
     monkeypatch.setattr(collect, "is_complete", lambda out: None)  # not ours: a real CALVIN folder
     assert frames_of(tmp_path) == 3
+
+
+def test_the_report_reads_a_data_set_only_when_the_kept_runs_searched_it(tmp_path, monkeypatch):
+    import json
+
+    import policy.run_config as rc
+    from policy.tools.calvin_report import _same_data_as_runs
+
+    runs, data = tmp_path / "runs", tmp_path / "data"
+    (runs / "r").mkdir(parents=True)
+    (data / "training").mkdir(parents=True)
+    assert _same_data_as_runs(runs, data)  # no run names its data: older runs
+    (runs / "r" / "config.json").write_text(json.dumps({"data_identity": {"training": {"manifest": "aaa"}}}))
+    monkeypatch.setattr(rc, "data_identity", lambda d, splits: {"training": {"manifest": "aaa"}})
+    assert _same_data_as_runs(runs, data)
+    monkeypatch.setattr(rc, "data_identity", lambda d, splits: {"training": {"manifest": "bbb"}})
+    assert not _same_data_as_runs(runs, data)  # a data set recorded since: its frames are not the runs'

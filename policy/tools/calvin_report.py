@@ -241,13 +241,29 @@ def frames_of(data: Path) -> int | None:
 DATA_RECORD = "data.json"  # beside the calvin_env runs: what the report reads of the data sets when they are not here
 
 
+def _same_data_as_runs(runs: Path, data: Path) -> bool:
+    """Whether the calvin_env data set at ``data`` is the one the kept runs under ``runs`` searched (their
+    configs' training manifest); True when no run names one (older runs)."""
+    from policy.run_config import data_identity
+
+    named = set()
+    for cfg_path in Path(runs).glob("*/config.json"):
+        ident = (json.loads(cfg_path.read_text()).get("data_identity") or {}).get("training") or {}
+        if ident.get("manifest"):
+            named.add(ident["manifest"])
+    if not named or not (data / "training").is_dir():
+        return True
+    return (data_identity(data, ("training",)).get("training") or {}).get("manifest") in named
+
+
 def data_facts(runs: Path) -> tuple[int | None, str | None]:
     """(training frames of the calvin_env data set, the look-alike's data build) for the report: read off
     the data sets where they are here (and recorded in ``<runs>/data.json``), else off that record, so
     that the report of kept runs is the same on a machine without the data sets."""
     record = Path(runs) / DATA_RECORD
     kept = json.loads(record.read_text()) if record.is_file() else {}
-    frames = frames_of(Path(CALVIN_DATA)) or kept.get("calvin_training_frames")
+    frames = (frames_of(Path(CALVIN_DATA)) if _same_data_as_runs(Path(runs), Path(CALVIN_DATA)) else None) \
+        or kept.get("calvin_training_frames")
     build = current_build() or kept.get("look_alike_build")
     if frames and build and kept != {"calvin_training_frames": frames, "look_alike_build": build}:
         if Path(runs).is_dir():
