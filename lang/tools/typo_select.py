@@ -173,6 +173,24 @@ def run(log=print, cache: Path | None = None, runtime: str | None = None) -> dic
         for name, settings in cands:
             speller = None if settings is None else Speller.from_instructions(rest, settings, english)
             fix = (lambda xs: list(xs)) if speller is None else (lambda xs: [speller.correct(x) for x in xs])
+
+            def tally(key, th, gate_embed, gate_refs):
+                """Count the held-out fold's sets and OOD sentences for one gate (its space and threshold)."""
+                thresholds.setdefault(key, []).append(th)
+                tl = tallies.setdefault(key, {s: [0, 0] for s in sets})
+                rej = fr.setdefault(key, [0, 0])
+                for s in sets:
+                    fixed = fix(held_sets[s])
+                    pred, _ = router.assign(embed(fixed))
+                    ok_gate = nearest_similarity(gate_embed(fixed), gate_refs) >= th
+                    tl[s][0] += int(sum(p == y and g for p, y, g in zip(pred, hlabels, ok_gate)))
+                    tl[s][1] += len(hlabels)
+                    rej[0] += int((~ok_gate).sum())
+                    rej[1] += len(hlabels)
+                acc = fa.setdefault(key, [0, 0])
+                acc[0] += int((nearest_similarity(gate_embed(fix(test_ood)), gate_refs) >= th).sum())
+                acc[1] += len(test_ood)
+
             ood_cal = nearest_similarity(base_embed(fix(cal_ood)), refs)
             tt = [t for t, _ in typed_cal]
             typed_emb = base_embed(fix(tt))
@@ -183,40 +201,12 @@ def run(log=print, cache: Path | None = None, runtime: str | None = None) -> dic
             for gate in GATES:
                 in_scores = clean_in if gate == "clean" else typed_in
                 th = calibrate_threshold(in_scores, ood_cal, "no_false_reject")["threshold"]
-                thresholds.setdefault((name, gate), []).append(th)
-                key = (name, gate)
-                tl = tallies.setdefault(key, {s: [0, 0] for s in sets})
-                rej = fr.setdefault(key, [0, 0])
-                for s in sets:
-                    fixed = fix(held_sets[s])
-                    pred, _ = router.assign(embed(fixed))
-                    ok_gate = nearest_similarity(base_embed(fixed), refs) >= th
-                    tl[s][0] += int(sum(p == y and g for p, y, g in zip(pred, hlabels, ok_gate)))
-                    tl[s][1] += len(hlabels)
-                    rej[0] += int((~ok_gate).sum())
-                    rej[1] += len(hlabels)
-                acc = fa.setdefault(key, [0, 0])
-                acc[0] += int((nearest_similarity(base_embed(fix(test_ood)), refs) >= th).sum())
-                acc[1] += len(test_ood)
+                tally((name, gate), th, base_embed, refs)
             ft_refs = embed(texts)
             ft_ood_cal = nearest_similarity(embed(fix(cal_ood)), ft_refs)
             for gate, rate in ROUTING_GATES.items():
                 th = calibrate_threshold(ft_ood_cal, ft_ood_cal, "ood_rate", ood_rate=rate)["threshold"]
-                key = (name, gate)
-                thresholds.setdefault(key, []).append(th)
-                tl = tallies.setdefault(key, {s: [0, 0] for s in sets})
-                rej = fr.setdefault(key, [0, 0])
-                for s in sets:
-                    e = embed(fix(held_sets[s]))
-                    pred, _ = router.assign(e)
-                    ok_gate = nearest_similarity(e, ft_refs) >= th
-                    tl[s][0] += int(sum(p == y and g for p, y, g in zip(pred, hlabels, ok_gate)))
-                    tl[s][1] += len(hlabels)
-                    rej[0] += int((~ok_gate).sum())
-                    rej[1] += len(hlabels)
-                acc = fa.setdefault(key, [0, 0])
-                acc[0] += int((nearest_similarity(embed(fix(test_ood)), ft_refs) >= th).sum())
-                acc[1] += len(test_ood)
+                tally((name, gate), th, embed, ft_refs)
         log(f"fold {f + 1}/3 done ({time.perf_counter() - t_start:.0f} s)")
     rows = []
     for name, settings in cands:
